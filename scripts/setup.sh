@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Set up granflow on a fresh Debian machine: system packages (LIGGGHTS, Open MPI), then a virtual
+# environment in .venv with the package installed in editable mode and its test dependencies.
+# Safe to run again: it installs only what is missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+missing=()
+command -v liggghts >/dev/null 2>&1 || missing+=(liggghts)
+command -v mpirun >/dev/null 2>&1 || missing+=(openmpi-bin)
+if ((${#missing[@]})); then
+    echo "setup: installing Debian packages: ${missing[*]}"
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+python=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+    "$python" -m venv .venv
+fi
+.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
+echo "setup: ready ($(.venv/bin/python --version), $(command -v liggghts))"

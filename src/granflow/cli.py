@@ -1,0 +1,141 @@
+"""The `granflow` command. A user error prints one line and exits with status 2; --traceback shows more."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from granflow import __version__
+from granflow.angles import KINDS, critical_angles, minimum_thickness, no_solution_reason, regime, Regime
+from granflow.cooperativity import ANSATZ_FORMS
+from granflow.parameters import DEFAULT_PARAMETERS, ModelParameters
+from granflow.tables import FORMATS, to_text
+
+
+class UserError(Exception):
+    """Something the user can fix; printed as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UserError(message)
+
+
+def _model_options():
+    group = _Parser(add_help=False)
+    opts = group.add_argument_group("model parameters (defaults: the paper's)")
+    friction = opts.add_mutually_exclusive_group()
+    friction.add_argument("--mu-eff", type=float, help=f"effective friction coefficient [{DEFAULT_PARAMETERS.mu_eff:.4f}]")
+    friction.add_argument("--friction-angle", type=float, metavar="DEG", help="arctan(mu_eff) instead, in degrees [20]")
+    opts.add_argument("--a", type=float, default=DEFAULT_PARAMETERS.a, help="collision transfer fraction [%(default)s]")
+    opts.add_argument("--phi-sol", type=float, default=DEFAULT_PARAMETERS.phi_sol, metavar="DEG",
+                      help="interface roughness angle [%(default)s]")
+    opts.add_argument("--xi", type=float, default=DEFAULT_PARAMETERS.xi, help="bulk cooperative size [%(default)s]")
+    opts.add_argument("--D", type=float, default=DEFAULT_PARAMETERS.D, help="fractal dimension [%(default)s]")
+    opts.add_argument("--ansatz", choices=sorted(ANSATZ_FORMS), default="exponential", help="N_flu(R) form [%(default)s]")
+    return group
+
+
+def _params(args):
+    mu = args.mu_eff
+    if args.friction_angle is not None:
+        if not 0.0 < args.friction_angle < 90.0:
+            raise ValueError(f"friction angle = {args.friction_angle:g} is outside its allowed range (0, 90)")
+        mu = math.tan(math.radians(args.friction_angle))
+    return ModelParameters(
+        mu_eff=DEFAULT_PARAMETERS.mu_eff if mu is None else mu,
+        a=args.a, phi_sol=args.phi_sol, xi=args.xi, D=args.D, ansatz=args.ansatz,
+    )
+
+
+def _thicknesses(args):
+    values = list(args.R or [])
+    if args.range:
+        start, stop, step = args.range
+        if step <= 0:
+            raise UserError(f"--range step = {step:g} must be > 0")
+        values += np.arange(start, stop + 0.5 * step, step).tolist()
+    if not values:
+        raise UserError("give thicknesses: R values and/or --range START STOP STEP")
+    return np.array(values, dtype=float)
+
+
+def _cmd_reproduce(args):
+    from granflow.reproduce import reproduce
+
+    written = reproduce(args.out, _params(args))
+    print(f"wrote {len(written)} files into {args.out}/")
+
+
+def _cmd_angles(args):
+    params = _params(args)
+    r = _thicknesses(args)
+    sed, ero = critical_angles(r, params)
+    columns = {
+        "R": r.tolist(),
+        "theta_sed": np.atleast_1d(sed).tolist(),
+        "theta_ero": np.atleast_1d(ero).tolist(),
+    }
+    if np.isnan(sed).any() or np.isnan(ero).any():
+        columns["note"] = [
+            "; ".join(filter(None, (no_solution_reason(k, x, params) for k in KINDS))) for x in r
+        ]
+    meta = {"parameters": params.to_dict(), "units": {"R": "grain diameters", "theta": "degrees"},
+            "minimum_thickness": {k: minimum_thickness(k, params) for k in KINDS}}
+    sys.stdout.write(to_text(columns, args.format, meta))
+
+
+def _cmd_regime(args):
+    params = _params(args)
+    codes = np.atleast_1d(regime(args.theta, args.R, params, erodible=not args.non_erodible))
+    theta, r = np.broadcast_arrays(np.asarray(args.theta, float), np.asarray(args.R, float))
+    columns = {"theta": theta.tolist(), "R": r.tolist(), "regime": [Regime(int(c)).name.lower() for c in codes]}
+    sys.stdout.write(to_text(columns, args.format, {"parameters": params.to_dict()}))
+
+
+def build_parser():
+    model = _model_options()
+    parser = _Parser(prog="granflow", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"granflow {__version__}")
+    parser.add_argument("--traceback", action="store_true", help="show the full traceback on errors")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("reproduce", parents=[model], help="regenerate the paper's figures and tables")
+    p.add_argument("--out", default="paper-output", help="output folder [%(default)s]")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("angles", parents=[model], help="theta_sed and theta_ero for given thicknesses")
+    p.add_argument("R", type=float, nargs="*", help="thicknesses, in grain diameters")
+    p.add_argument("--range", type=float, nargs=3, metavar=("START", "STOP", "STEP"), help="a grid of R")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.set_defaults(func=_cmd_angles)
+
+    p = sub.add_parser("regime", parents=[model], help="sedimentation, stationary flow or erosion at (theta, R)")
+    p.add_argument("--theta", type=float, nargs="+", required=True, help="interface angles, in degrees")
+    p.add_argument("--R", type=float, nargs="+", required=True, help="thicknesses (one, or one per angle)")
+    p.add_argument("--non-erodible", action="store_true", help="glued solid phase (inclined plane): no erosion")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.set_defaults(func=_cmd_regime)
+    return parser
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    show_traceback = "--traceback" in argv
+    try:
+        args = parser.parse_args(argv)
+        args.func(args)
+    except (UserError, ValueError, OSError) as exc:
+        if show_traceback:
+            raise
+        print(f"granflow: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

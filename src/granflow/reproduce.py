@@ -1,0 +1,89 @@
+"""The main job: regenerate the paper's model figures and tables into one folder.
+
+Each product is a function ``make_x(out_dir, params) -> list of written paths`` registered in
+PRODUCTS, so adding a figure is adding one function.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from granflow import __version__, plotting
+from granflow.angles import large_thickness_limits
+from granflow.constants import PHI_SOL_BAND
+from granflow.parameters import DEFAULT_PARAMETERS
+from granflow.tables import angle_table, to_text
+
+#: Thickness grid of the shipped angle table. [grain diameters]
+TABLE_THICKNESSES = np.concatenate([np.arange(0.5, 10.0, 0.5), np.arange(10.0, 31.0, 2.0), [50.0, 100.0]])
+
+
+def _save(fig, path):
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def make_phase_diagram(out_dir, params):
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    plotting.plot_phase_diagram(params, ax=fig.add_subplot())
+    return [_save(fig, out_dir / "fig3_phase_diagram.png")]
+
+
+def make_potential_profile(out_dir, params):
+    fig = Figure(figsize=(5.0, 3.6), layout="constrained")
+    plotting.plot_potential_profile(25.0, 1.0, params, ax=fig.add_subplot())
+    return [_save(fig, out_dir / "fig1_potential_profile.png")]
+
+
+def make_ansatz_forms(out_dir, params):
+    fig = Figure(figsize=(10.0, 4.2), layout="constrained")
+    left, right = fig.subplots(1, 2)
+    plotting.plot_ansatz_forms(params, ax_nflu=left, ax_angles=right)
+    return [_save(fig, out_dir / "figS1_ansatz_forms.png")]
+
+
+def make_angle_table(out_dir, params):
+    columns = angle_table(TABLE_THICKNESSES, params, phi_sols=PHI_SOL_BAND)
+    sed_inf, ero_inf = large_thickness_limits(params)
+    meta = {
+        "granflow": __version__,
+        "parameters": params.to_dict(),
+        "phi_sol_band": list(PHI_SOL_BAND),
+        "units": {"R": "grain diameters", "theta": "degrees"},
+        "large_R_limits_at_phi_sol": {"theta_sed": sed_inf, "theta_ero": ero_inf},
+    }
+    csv_path = out_dir / "critical_angles.csv"
+    json_path = out_dir / "critical_angles.json"
+    csv_path.write_text(to_text(columns, "csv"))
+    json_path.write_text(to_text(columns, "json", meta))
+    return [csv_path, json_path]
+
+
+PRODUCTS = {
+    "Fig. 1 inset: potential over one cycle": make_potential_profile,
+    "Fig. 3: phase diagram": make_phase_diagram,
+    "Fig. S1: ansatz forms": make_ansatz_forms,
+    "table of critical angles": make_angle_table,
+}
+
+
+def reproduce(out_dir="paper-output", params=DEFAULT_PARAMETERS, *, log=print):
+    """Write every product into `out_dir`; returns the paths written, in order."""
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for i, (title, make) in enumerate(PRODUCTS.items(), start=1):
+        start = time.perf_counter()
+        paths = make(out_dir, params)
+        written += paths
+        names = ", ".join(p.name for p in paths)
+        log(f"[{i}/{len(PRODUCTS)}] {title}: {names} ({time.perf_counter() - start:.1f} s)")
+    (out_dir / "manifest.json").write_text(
+        json.dumps({"granflow": __version__, "files": [p.name for p in written]}, indent=2) + "\n"
+    )
+    return written
