@@ -96,6 +96,50 @@ def _cmd_regime(args):
     sys.stdout.write(to_text(columns, args.format, {"parameters": params.to_dict()}))
 
 
+def _cmd_grain(args):
+    from granflow.dynamics import grain_cycles
+
+    params = _params(args)
+    tr = grain_cycles(args.theta, args.R, args.energy, params, max_cycles=args.cycles)
+    columns = {"cycle": list(range(len(tr.energies))), "energy": tr.energies.tolist()}
+    meta = {"parameters": params.to_dict(), "theta": tr.theta, "R": tr.thickness, "stopped": tr.stopped,
+            "stop_cycle": tr.stop_cycle, "barrier": tr.barrier, "gain": tr.gain, "alpha": tr.alpha,
+            "limit": tr.limit, "units": {"energy": "m g d"}}
+    if args.format == "json":
+        sys.stdout.write(to_text(columns, "json", meta))
+        return
+    sys.stdout.write(to_text(columns, args.format))
+    fate = f"stopped at cycle {tr.stop_cycle}" if tr.stopped else f"still moving after {tr.cycles} cycles"
+    print(f"# barrier {tr.barrier:.6g}, gain {tr.gain:.6g}, alpha {tr.alpha:.6g}, fixed point {tr.limit:.6g} m g d;"
+          f" {fate}", file=sys.stderr)
+
+
+def _cmd_layer(args):
+    from granflow.dynamics import layer_evolution
+
+    params = _params(args)
+    h = layer_evolution(args.theta, args.R0, params, erodible=args.substrate == "erodible",
+                        max_thickness=args.max_thickness)
+    columns = {"step": list(range(len(h.thicknesses))), "R": h.thicknesses.tolist()}
+    meta = {"parameters": params.to_dict(), "theta": h.theta, "substrate": args.substrate,
+            "state": h.state, "final_R": h.final_thickness}
+    if args.format == "json":
+        sys.stdout.write(to_text(columns, "json", meta))
+        return
+    sys.stdout.write(to_text(columns, args.format))
+    print(f"# {args.substrate} bed at {h.theta:g} deg: {h.state} at R = {h.final_thickness}", file=sys.stderr)
+
+
+def _read_ints(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number: {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"{text} is not a whole number of layers")
+    return int(value)
+
+
 def build_parser():
     model = _model_options()
     parser = _Parser(prog="granflow", description=__doc__)
@@ -119,6 +163,23 @@ def build_parser():
     p.add_argument("--non-erodible", action="store_true", help="glued solid phase (inclined plane): no erosion")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_regime)
+
+    p = sub.add_parser("grain", parents=[model], help="a grain's energy cycle by cycle (Eq. 5) at (theta, R)")
+    p.add_argument("--theta", type=float, required=True, help="interface angle, in degrees")
+    p.add_argument("--R", type=float, required=True, help="fluid-layer thickness, in grain diameters")
+    p.add_argument("--energy", type=float, help="initial kinetic energy in m g d [the fixed point]")
+    p.add_argument("--cycles", type=int, default=200, help="most cycles [%(default)s]")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.set_defaults(func=_cmd_grain)
+
+    p = sub.add_parser("layer", parents=[model], help="the layer rules at a fixed angle: thinning or thickening")
+    p.add_argument("--theta", type=float, required=True, help="interface angle, in degrees")
+    p.add_argument("--R0", type=_read_ints, required=True, help="initial number of flowing layers")
+    p.add_argument("--substrate", choices=("erodible", "glued"), default="erodible",
+                   help="erodible (heap) or glued (inclined plane, never erodes) [%(default)s]")
+    p.add_argument("--max-thickness", type=_read_ints, default=1000, help="erosion is followed up to this R [%(default)s]")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.set_defaults(func=_cmd_layer)
     return parser
 
 

@@ -164,3 +164,46 @@ def plot_ansatz_forms(params=DEFAULT_PARAMETERS, *, r_max=30.0, forms=None, ax_n
     ax_angles.set_ylabel(r"$\theta$ [deg]")
     ax_angles.legend(fontsize="x-small", ncol=2)
     return ax_nflu, ax_angles
+
+
+def plot_layer_histories(histories, *, ax=None, colour="k"):
+    """Draw layer histories on a phase diagram: a staircase at fixed theta from R0 to where each ends.
+
+    Parameters
+    ----------
+    histories : iterable of LayerHistory
+    ax : matplotlib Axes, optional
+        Typically the one returned by :func:`plot_phase_diagram`.
+    """
+    ax = _axes(ax)
+    markers = {"stopped": "x", "stationary": "o", "eroding": ">"}
+    for h in histories:
+        r = h.thicknesses.astype(float)
+        y = np.full_like(r, h.theta)
+        ax.plot(r, y, color=colour, lw=0.8, marker="|", ms=4)
+        if len(r) > 1:
+            ax.annotate("", xy=(r[-1], h.theta), xytext=(r[0], h.theta),
+                        arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.2})
+        ax.plot(r[-1], h.theta, marker=markers[h.state], color=colour, ms=6, ls="none")
+    return ax
+
+
+def plot_grain_energies(trajectories, *, ax=None):
+    """Kinetic energy at the start of each cycle against cycle number, one line per trajectory.
+
+    Parameters
+    ----------
+    trajectories : iterable of GrainTrajectory
+    ax : matplotlib Axes, optional
+    """
+    ax = _axes(ax)
+    for i, tr in enumerate(trajectories):
+        colour = f"C{i}"
+        n = np.arange(len(tr.energies))
+        fate = f"stops at cycle {tr.stop_cycle}" if tr.stopped else "flows"
+        ax.plot(n, tr.energies, marker=".", color=colour, label=rf"$\theta={tr.theta:.2f}^\circ$: {fate}")
+        ax.axhline(tr.barrier, color=colour, ls=":", lw=0.8)
+    ax.set_xlabel("cycle n")
+    ax.set_ylabel(r"kinetic energy at cycle start [$m g d$]")
+    ax.legend(fontsize="small")
+    return ax

@@ -47,6 +47,27 @@ def make_ansatz_forms(out_dir, params):
     return [_save(fig, out_dir / "figS1_ansatz_forms.png")]
 
 
+def make_dynamics(out_dir, params):
+    """Layer histories on the phase diagram, and a grain's energy per cycle around theta_sed(5)."""
+    from granflow.angles import theta_sed
+    from granflow.dynamics import grain_cycles, layer_evolution
+
+    fig = Figure(figsize=(11.0, 4.4), layout="constrained")
+    left, right = fig.subplots(1, 2)
+    plotting.plot_phase_diagram(params, ax=left, r_max=20.0)
+    histories = [layer_evolution(theta, r0, params, erodible=True, max_thickness=18)
+                 for theta, r0 in ((22.0, 5), (25.0, 4), (27.0, 5), (30.0, 8), (21.0, 12))]
+    histories.append(layer_evolution(theta_sed(10.0, params) - 0.05, 10, params, erodible=False))
+    plotting.plot_layer_histories(histories, ax=left)
+    left.set_title("layer rules: x stopped, o stationary, > still eroding", fontsize="small")
+    sed5 = theta_sed(5.0, params)
+    start = 2.0 * grain_cycles(sed5 + 1.0, 5.0, params=params).limit
+    trajectories = grain_cycles([sed5 - 0.5, sed5 - 0.1, sed5 + 0.1, sed5 + 1.0], 5.0, start, params, max_cycles=40)
+    plotting.plot_grain_energies(trajectories, ax=right)
+    right.set_title(rf"a grain at $\mathcal{{R}}=5$, $\theta_{{sed}}={sed5:.2f}^\circ$", fontsize="small")
+    return [_save(fig, out_dir / "dynamics.png")]
+
+
 def make_angle_table(out_dir, params):
     columns = angle_table(TABLE_THICKNESSES, params, phi_sols=PHI_SOL_BAND)
     sed_inf, ero_inf = large_thickness_limits(params)
@@ -68,6 +89,7 @@ PRODUCTS = {
     "Fig. 1 inset: potential over one cycle": make_potential_profile,
     "Fig. 3: phase diagram": make_phase_diagram,
     "Fig. S1: ansatz forms": make_ansatz_forms,
+    "dynamics: layer histories and a grain's cycles": make_dynamics,
     "table of critical angles": make_angle_table,
 }
 
