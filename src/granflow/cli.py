@@ -12,6 +12,7 @@ from granflow import __version__
 from granflow.angles import KINDS, critical_angles, minimum_thickness, no_solution_reason, regime, Regime
 from granflow.cooperativity import ANSATZ_FORMS
 from granflow.parameters import DEFAULT_PARAMETERS, ModelParameters
+from granflow.dem.errors import DEMError
 from granflow.tables import FORMATS, to_text
 
 
@@ -130,6 +131,20 @@ def _cmd_layer(args):
     print(f"# {args.substrate} bed at {h.theta:g} deg: {h.state} at R = {h.final_thickness}", file=sys.stderr)
 
 
+def _cmd_dem_plane(args):
+    from granflow.dem.campaign import Campaign
+    from granflow.dem.engine import EngineProfile
+    from granflow.dem.plane import PlaneSetup
+
+    setup = PlaneSetup(length=args.length, width=args.width, base_coverage=args.base_coverage, dwell=args.dwell,
+                       flow_angle=args.flow_angle, ke_stop=args.ke_stop)
+    profile = EngineProfile(binary=args.engine, ranks=args.ranks)
+    campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, profile, low=args.low,
+                        precision=args.precision)
+    rows = campaign.run(workers=args.workers)
+    print(f"{len(rows)} results in {campaign.out_dir / 'stop_angles.csv'}")
+
+
 def _read_ints(text):
     try:
         value = float(text)
@@ -180,6 +195,25 @@ def build_parser():
     p.add_argument("--max-thickness", type=_read_ints, default=1000, help="erosion is followed up to this R [%(default)s]")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_layer)
+
+    dem = sub.add_parser("dem", help="discrete-element campaigns on LIGGGHTS")
+    dem_sub = dem.add_subparsers(dest="dem_command", required=True, parser_class=_Parser)
+    p = dem_sub.add_parser("plane", help="stop angle theta_stop(R) on a rough inclined plane")
+    p.add_argument("--R", type=float, nargs="+", required=True, help="nominal thicknesses, in grain diameters")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1], help="seeds [1]")
+    p.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
+    p.add_argument("--workers", type=int, default=1, help="runs at once [%(default)s]")
+    p.add_argument("--ranks", type=int, default=1, help="MPI ranks per run [%(default)s]")
+    p.add_argument("--engine", default="liggghts", help="engine binary [%(default)s]")
+    p.add_argument("--length", type=float, default=20.0, help="footprint along the flow, in d [%(default)s]")
+    p.add_argument("--width", type=float, default=10.0, help="footprint across, in d [%(default)s]")
+    p.add_argument("--base-coverage", type=float, default=0.5, help="glued base area fraction [%(default)s]")
+    p.add_argument("--dwell", type=float, default=1.0, help="longest probe, in s [%(default)s]")
+    p.add_argument("--ke-stop", type=float, default=1e-4, help="stopped below this KE per grain, m g d [%(default)s]")
+    p.add_argument("--flow-angle", type=float, default=28.0, help="angle of the saved flowing state [%(default)s]")
+    p.add_argument("--low", type=float, default=15.0, help="an angle where the layer stops [%(default)s]")
+    p.add_argument("--precision", type=float, default=0.5, help="final bracket width, deg [%(default)s]")
+    p.set_defaults(func=_cmd_dem_plane)
     return parser
 
 
@@ -190,7 +224,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         args.func(args)
-    except (UserError, ValueError, OSError) as exc:
+    except (UserError, ValueError, OSError, DEMError) as exc:
         if show_traceback:
             raise
         print(f"granflow: error: {exc}", file=sys.stderr)

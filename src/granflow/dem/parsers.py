@@ -1,0 +1,100 @@
+"""Parsers for what LIGGGHTS writes: the log's thermo blocks, fix ave/time files, dump custom files.
+
+Each parser takes the text itself or a path, maps columns by the header's names and never needs the
+engine installed.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import numpy as np
+
+from granflow.dem.errors import OutputError
+
+
+def _text(source):
+    if isinstance(source, (os.PathLike, pathlib.Path)) or (isinstance(source, str) and "\n" not in source):
+        path = pathlib.Path(source)
+        try:
+            return path.read_text(errors="replace")
+        except OSError as exc:
+            raise OutputError(f"cannot read {path}: {exc}") from exc
+    return source
+
+
+def parse_thermo(source):
+    """Thermo blocks of a LIGGGHTS/LAMMPS log: one dict {column: array} per `run`.
+
+    A block starts at a header line beginning with "Step" and ends at "Loop time of" (or at the end
+    of the text, for a run cut short). Non-numeric lines inside a block (warnings) are skipped.
+    """
+    blocks = []
+    header, rows = None, []
+
+    def close():
+        if header is not None:
+            data = np.array(rows, dtype=float).reshape(-1, len(header))
+            blocks.append({name: data[:, i] for i, name in enumerate(header)})
+
+    for line in _text(source).splitlines():
+        words = line.split()
+        if words and words[0] == "Step":
+            close()
+            header, rows = words, []
+        elif header is not None and line.startswith("Loop time of"):
+            close()
+            header = None
+        elif header is not None and len(words) == len(header):
+            try:
+                rows.append([float(w) for w in words])
+            except ValueError:
+                continue
+    close()
+    return blocks
+
+
+def parse_ave_time(source):
+    """A `fix ave/time` file (scalar mode): {column: array}, names from the last '#' header line."""
+    names, rows = None, []
+    for line in _text(source).splitlines():
+        if line.startswith("#"):
+            names = line.lstrip("# ").split()
+        elif line.strip():
+            rows.append([float(w) for w in line.split()])
+    if names is None:
+        raise OutputError("ave/time file has no '#' header line")
+    data = np.array(rows, dtype=float).reshape(-1, len(names))
+    return {name: data[:, i] for i, name in enumerate(names)}
+
+
+def parse_dump(source):
+    """Frames of a `dump custom` text file, each {"step", "box", "columns": {name: array}} sorted by id.
+
+    The number of grains may change between frames.
+    """
+    lines = _text(source).splitlines()
+    frames, i = [], 0
+    try:
+        while i < len(lines):
+            if not lines[i].startswith("ITEM: TIMESTEP"):
+                i += 1
+                continue
+            step = int(lines[i + 1])
+            count = int(lines[i + 3])
+            box = np.array([[float(v) for v in lines[i + 5 + k].split()[:2]] for k in range(3)])
+            names = lines[i + 8].split()[2:]
+            body = lines[i + 9 : i + 9 + count]
+            if len(body) != count:
+                raise OutputError(f"dump frame at step {step} is truncated ({len(body)} of {count} rows)")
+            data = np.array([row.split() for row in body], dtype=float).reshape(count, len(names))
+            columns = {name: data[:, k] for k, name in enumerate(names)}
+            if "id" in columns:
+                order = np.argsort(columns["id"], kind="stable")
+                columns = {name: col[order] for name, col in columns.items()}
+            frames.append({"step": step, "box": box, "columns": columns})
+            i += 9 + count
+    except (IndexError, ValueError) as exc:
+        raise OutputError(f"malformed dump near line {i + 1}: {exc}") from exc
+    return frames

@@ -1,0 +1,321 @@
+"""The paper's inclined-plane set-up, and a stop-angle measurement from restarts.
+
+Set-up (Supplementary Materials): identical spheres, d = 1 mm, Hertz-Mindlin, restitution 0.5, sliding
+friction 0.5, rolling friction 0.01, E = 1 MPa, nu = 0.45; periodic along the flow (x) and the span (y);
+gravity rotated to tilt the plane. Choices the paper leaves open, made here and recorded in every run:
+grain density 2500 kg/m^3 (glass); rolling model `epsd2` (elastic-plastic spring-dashpot: a rolling
+stiffness lets a static packing come to rest, where the constant-torque `cdt` model chatters); the base
+is one layer of glued grains at random (random sequential adsorption) with area coverage
+`base_coverage`, over a flat wall.
+
+Protocol: settle at 0 deg, tilt to the kick angle (35 deg, as the paper) to set the layer moving, then
+flow at `flow_angle` and save that state. A probe restarts from it at an angle theta and runs until the
+layer is calm or the dwell ends. "Stopped" means: kinetic energy per flowing grain below `ke_stop`
+(in m g d) at `calm_checks` consecutive checks `check_interval` apart. The stop angle is bracketed by
+bisection between an angle that stops and one that flows, each probe from the same flowing state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import time
+
+import numpy as np
+
+from granflow.dem.deck import base_commands, random_monolayer, resolve_deck
+from granflow.dem.engine import EngineProfile, run_deck
+from granflow.dem.errors import ConfigError, OutputError
+from granflow.dem.parsers import parse_dump
+
+ROLLING_MODELS = ("epsd2", "cdt", "epsd")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaneSetup:
+    """One inclined-plane system and its protocol. Lengths in grain diameters, times in seconds."""
+
+    thickness: float = 5.0  # nominal R: layers' worth of grains poured [d]
+    length: float = 20.0  # footprint along the flow [d]; the paper used 100
+    width: float = 10.0  # footprint across [d]; the paper used 20
+    seed: int = 1
+    diameter: float = 1e-3  # [m]
+    density: float = 2500.0  # [kg/m^3], glass; the paper gives none
+    youngs: float = 1e6  # [Pa]
+    poisson: float = 0.45
+    restitution: float = 0.5
+    friction: float = 0.5
+    rolling: float = 0.01
+    rolling_model: str = "epsd2"
+    base_coverage: float = 0.5  # area fraction of the glued random monolayer
+    gravity: float = 9.81  # [m/s^2]
+    dt: float = 1e-5  # [s]; about 7 % of the Rayleigh time for these grains
+    packing: float = 0.58  # volume fraction used to turn R into a number of grains
+    settle_time: float = 0.3
+    kick_angle: float = 35.0  # [deg]
+    kick_time: float = 0.1
+    flow_angle: float = 28.0  # [deg], where the flowing state is saved
+    flow_time: float = 0.5
+    dwell: float = 1.0  # longest probe [s]
+    check_interval: float = 0.02  # [s]
+    calm_checks: int = 5
+    ke_stop: float = 1e-4  # kinetic energy per grain, [m g d]
+
+    def __post_init__(self):
+        positive = ("thickness", "length", "width", "diameter", "density", "youngs", "gravity", "dt",
+                    "settle_time", "kick_time", "flow_time", "dwell", "check_interval", "ke_stop")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} = {value!r} must be a positive number")
+        for name, low, high in (("poisson", 0.0, 0.5), ("restitution", 0.0, 1.0), ("packing", 0.0, 0.74)):
+            value = getattr(self, name)
+            if not low < value < high:
+                raise ConfigError(f"{name} = {value!r} is outside its allowed range ({low:g}, {high:g})")
+        for name in ("friction", "rolling"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"{name} = {getattr(self, name)!r} must be >= 0")
+        for name in ("kick_angle", "flow_angle"):
+            if not 0.0 <= getattr(self, name) < 90.0:
+                raise ConfigError(f"{name} = {getattr(self, name)!r} is outside its allowed range [0, 90)")
+        if self.rolling_model not in ROLLING_MODELS:
+            raise ConfigError(f"rolling_model = {self.rolling_model!r} must be one of {ROLLING_MODELS}")
+        if not 0.0 < self.base_coverage <= 0.54:
+            raise ConfigError(f"base_coverage = {self.base_coverage!r} is outside its allowed range (0, 0.54]")
+        if not isinstance(self.seed, int) or self.seed < 1:
+            raise ConfigError(f"seed = {self.seed!r} must be an integer >= 1")
+        if not isinstance(self.calm_checks, int) or self.calm_checks < 1:
+            raise ConfigError(f"calm_checks = {self.calm_checks!r} must be an integer >= 1")
+        if self.length < 3 or self.width < 3:
+            raise ConfigError(f"footprint {self.length:g} x {self.width:g} d is too small (each side >= 3 d)")
+
+    @property
+    def n_grains(self):
+        """Flowing grains poured: R layers at volume fraction `packing` over the footprint."""
+        return max(1, round(self.thickness * self.length * self.width * self.packing / (math.pi / 6.0)))
+
+    def steps(self, seconds):
+        return max(1, round(seconds / self.dt))
+
+    def variables(self):
+        """Deck variables common to every stage, in SI units."""
+        d = self.diameter
+        return {
+            "d": d, "radius": 0.5 * d, "density": self.density, "youngs": self.youngs, "poisson": self.poisson,
+            "restitution": self.restitution, "friction": self.friction, "rolling": self.rolling,
+            "rolling_model": self.rolling_model, "gravity": self.gravity, "dt": self.dt, "skin": 0.3 * d,
+            "thermo_every": self.steps(self.check_interval) // 4 or 1,
+        }
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Probe:
+    """One probe: the angle, whether the layer stopped, and what it cost."""
+
+    theta: float
+    stopped: bool
+    simulated_time: float  # [s]
+    wall_time: float  # [s]
+    ke_final: float  # kinetic energy per grain at the end, [m g d]
+    run_dir: str
+
+
+def prime_seed(n):
+    """The smallest prime > 10000 at or after 10007 + n: LIGGGHTS accepts only such seeds."""
+    k = 10007 + int(n)
+    while any(k % f == 0 for f in range(2, int(k**0.5) + 1)):
+        k += 1
+    return k
+
+
+def _write_json(path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def prepare(setup, run_dir, profile=None):
+    """Build, settle, kick and flow the layer; returns a dict with the measured thickness and paths."""
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    d = setup.diameter
+    base = random_monolayer(setup.length, setup.width, setup.base_coverage, setup.seed)
+    fill_height = setup.thickness * setup.packing / 0.3 + 2.0  # poured loosely at about 0.3
+    lz = (fill_height + 3.0) * d
+    variables = setup.variables() | {
+        "lx": setup.length * d, "ly": setup.width * d, "lz": lz,
+        "fill_z0": 1.2 * d, "fill_z1": lz - 0.6 * d, "n_grains": setup.n_grains,
+        "seed": prime_seed(7919 * setup.seed), "seed_template": 15485863, "seed_distribution": 32452843,
+        "settle_steps": setup.steps(setup.settle_time), "kick_angle": setup.kick_angle,
+        "kick_steps": setup.steps(setup.kick_time), "flow_angle": setup.flow_angle,
+        "flow_steps": setup.steps(setup.flow_time),
+    }
+    _write_json(run_dir / "params.json", {"stage": "prepare", "setup": setup.to_dict(), "deck": variables,
+                                          "engine": {"argv": profile.argv(), "ranks": profile.ranks}})
+    deck = resolve_deck("plane_prepare.in", variables, "granflow inclined plane: prepare")
+    run = run_deck(profile, run_dir, deck, files={"base.in": base_commands(base, d)})
+    settled = parse_dump(run_dir / "settled.dump")
+    if not settled:
+        raise OutputError("settled.dump has no frame", run_dir)
+    flow_block = run.thermo[-1]
+    info = {
+        "measured_thickness": measure_thickness(settled[-1]["columns"], setup),
+        "n_grains": int(len(settled[-1]["columns"]["id"])),
+        "n_base": int(len(base)),
+        "ke_end_of_flow": float(flow_block["kpg"][-1]),
+        "flowing_at_flow_angle": bool(not _calm(flow_block["kpg"], setup)),
+        "wall_time": run.wall_time,
+        "simulated_time": setup.settle_time + setup.kick_time + setup.flow_time,
+        "engine_version": run.version,
+        "restart": str((run_dir / "flowing.restart").resolve()),
+    }
+    _write_json(run_dir / "result.json", info)
+    return info
+
+
+def _calm(kpg_series, setup):
+    """True when the last calm_checks samples, one per check_interval, are below ke_stop."""
+    per_check = 4  # thermo_every is a quarter of check_interval
+    samples = np.asarray(kpg_series)[::-1][::per_check][: setup.calm_checks]
+    return len(samples) == setup.calm_checks and bool(np.all(samples < setup.ke_stop))
+
+
+def measure_thickness(columns, setup):
+    """Settled thickness counted vertically: mean free-surface height above the base's top. [d]
+
+    The footprint is cut into 1 d x 1 d columns; in each the surface is the top of its highest grain;
+    the base's top is at one diameter.
+    """
+    d = setup.diameter
+    x, y, z = (np.asarray(columns[k]) / d for k in ("x", "y", "z"))
+    nx, ny = max(1, int(setup.length)), max(1, int(setup.width))
+    ix = np.clip((x / setup.length * nx).astype(int), 0, nx - 1)
+    iy = np.clip((y / setup.width * ny).astype(int), 0, ny - 1)
+    top = np.full(nx * ny, np.nan)
+    np.fmax.at(top, ix * ny + iy, z + 0.5)
+    return float(np.nanmean(top) - 1.0)
+
+
+def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_out="end.restart"):
+    """Restart from a flowing state at angle theta and run until calm or the dwell ends."""
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    dwell = setup.dwell if dwell is None else dwell
+    chunk = setup.steps(setup.check_interval)
+    variables = setup.variables() | {
+        "restart_in": str(restart_in), "restart_out": restart_out, "theta": float(theta),
+        "chunk_steps": chunk, "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
+        "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
+    }
+    _write_json(run_dir / "params.json", {"stage": "probe", "theta": theta, "setup": setup.to_dict(),
+                                          "deck": variables, "engine": {"argv": profile.argv()}})
+    run = run_deck(profile, run_dir, resolve_deck("plane_probe.in", variables, "granflow inclined plane: probe"))
+    ends = np.array([block["kpg"][-1] for block in run.thermo])
+    stopped = len(ends) >= setup.calm_checks and bool(np.all(ends[-setup.calm_checks:] < setup.ke_stop))
+    steps = sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
+    result = Probe(theta=float(theta), stopped=stopped, simulated_time=steps * setup.dt, wall_time=run.wall_time,
+                   ke_final=float(ends[-1]), run_dir=str(run_dir))
+    _write_json(run_dir / "result.json", dataclasses.asdict(result))
+    return result
+
+
+def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, log=None):
+    """Bracket theta_stop by bisection on probes restarted from one flowing state.
+
+    Parameters
+    ----------
+    setup : PlaneSetup
+    run_dir : path
+        Holds prepare/ and one folder per probe.
+    low : float
+        An angle at which the layer is expected to stop; checked by a first probe. [deg]
+    precision : float
+        Width of the final bracket. [deg]
+    log : callable, optional
+        Receives one line per stage (angle, outcome, kinetic energy).
+
+    Returns
+    -------
+    dict
+        theta_stop (bracket centre), bracket [last stopped, first flowing], the probes, the measured
+        thickness, wall and simulated times, the engine version.
+    """
+    log = log or (lambda line: None)
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    start = time.perf_counter()
+    prep = prepare(setup, run_dir / "prepare", profile)
+    log(f"prepared R={prep['measured_thickness']:.2f} d ({prep['n_grains']} grains), "
+        f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d")
+    if not prep["flowing_at_flow_angle"]:
+        raise ConfigError(f"the layer stopped at flow_angle = {setup.flow_angle:g} deg; raise it", run_dir)
+    probes = []
+
+    def run_probe(theta):
+        p = probe(setup, run_dir / f"probe-{len(probes) + 1:02d}-{theta:07.3f}", theta, prep["restart"], profile)
+        probes.append(p)
+        log(f"probe {theta:.3f} deg: {'stopped' if p.stopped else 'flowing'} "
+            f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated)")
+        return p.stopped
+
+    lo, hi = float(low), float(setup.flow_angle)
+    if not run_probe(lo):
+        raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
+    while hi - lo > precision:
+        mid = 0.5 * (lo + hi)
+        if run_probe(mid):
+            lo = mid
+        else:
+            hi = mid
+    spread = [p.theta for p in probes]
+    result = {
+        "theta_stop": 0.5 * (lo + hi),
+        "bracket_low": lo,
+        "bracket_high": hi,
+        "measured_thickness": prep["measured_thickness"],
+        "n_grains": prep["n_grains"],
+        "n_base": prep["n_base"],
+        "probes": [dataclasses.asdict(p) for p in probes],
+        "probe_angles": spread,
+        "simulated_time_probes": sum(p.simulated_time for p in probes),
+        "simulated_time_prepare": prep["simulated_time"],
+        "wall_time": time.perf_counter() - start,
+        "engine_version": prep["engine_version"],
+        "setup": setup.to_dict(),
+        "precision": precision,
+    }
+    _write_json(run_dir / "stop_angle.json", result)
+    return result
+
+
+def descend(setup, run_dir, profile=None, *, step=0.25, low=15.0, log=None):
+    """The paper's protocol: from the flowing state, lower the angle by `step` per dwell until it stops.
+
+    Each dwell continues from the end of the previous one. Returns the bracket and the simulated time.
+    """
+    log = log or (lambda line: None)
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    prep = prepare(setup, run_dir / "prepare", profile)
+    restart, theta, probes = prep["restart"], setup.flow_angle, []
+    while theta >= low:
+        folder = run_dir / f"step-{len(probes) + 1:02d}-{theta:07.3f}"
+        p = probe(setup, folder, theta, restart, profile)
+        probes.append(p)
+        log(f"descent {theta:.3f} deg: {'stopped' if p.stopped else 'flowing'}")
+        if p.stopped:
+            break
+        restart = str((folder / "end.restart").resolve())
+        theta -= step
+    stopped = probes[-1].stopped
+    return {
+        "theta_stop": theta + 0.5 * step if stopped else math.nan,
+        "bracket_low": theta if stopped else math.nan,
+        "bracket_high": theta + step if stopped else math.nan,
+        "simulated_time_probes": sum(p.simulated_time for p in probes),
+        "probes": [dataclasses.asdict(p) for p in probes],
+    }

@@ -1,0 +1,90 @@
+"""Parsers and log checks on recorded LIGGGHTS output (tests/data), no engine needed."""
+
+import pathlib
+
+import numpy as np
+import pytest
+
+from granflow.dem.engine import check_log, engine_version
+from granflow.dem.errors import LostGrains, OutputError, RunFailed, RunIncomplete, TimestepWarning
+from granflow.dem.parsers import parse_ave_time, parse_dump, parse_thermo
+from granflow.dem.plane import PlaneSetup, measure_thickness
+
+DATA = pathlib.Path(__file__).parent / "data"
+
+
+def test_thermo_blocks_of_a_probe_log():
+    blocks = parse_thermo(DATA / "probe.log")
+    assert len(blocks) == 15  # one block per 0.02 s chunk of a 0.3 s dwell
+    assert set(blocks[0]) == {"Step", "Atoms", "kef", "kpg"}
+    steps = np.concatenate([b["Step"] for b in blocks])
+    assert np.all(np.diff(steps) >= 0)
+    assert blocks[0]["Atoms"][0] == 137  # 106 flowing + 31 base grains
+    assert engine_version((DATA / "probe.log").read_text()) == "LIGGGHTS-PUBLIC 3.8.0"
+
+
+def test_thermo_skips_warning_lines_and_reads_text():
+    text = "Step Atoms kpg\n0 10 1.5\nWARNING: something\n100 10 2.5\nLoop time of 1.0 on 1 procs\n"
+    (block,) = parse_thermo(text)
+    np.testing.assert_array_equal(block["kpg"], [1.5, 2.5])
+
+
+def test_prepare_log_has_settle_kick_and_flow_runs():
+    blocks = parse_thermo(DATA / "prepare.log")
+    assert [b["th"][-1] for b in blocks] == [0.0, 35.0, 28.0]
+
+
+def test_dump_frames_sorted_by_id_with_changing_count():
+    frames = parse_dump(DATA / "settled.dump")
+    assert [len(f["columns"]["id"]) for f in frames] == [0, 106]  # before and after the pour
+    ids = frames[-1]["columns"]["id"]
+    assert np.all(np.diff(ids) > 0)
+    assert frames[-1]["box"].shape == (3, 2)
+
+
+def test_dump_sorting_and_truncation():
+    text = ("ITEM: TIMESTEP\n5\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp ff\n0 1\n0 1\n0 1\n"
+            "ITEM: ATOMS id z x\n7 0.5 0.1\n3 0.2 0.9\n")
+    (frame,) = parse_dump(text)
+    np.testing.assert_array_equal(frame["columns"]["id"], [3, 7])
+    np.testing.assert_array_equal(frame["columns"]["x"], [0.9, 0.1])  # mapped by header name
+    with pytest.raises(OutputError, match="truncated"):
+        parse_dump(text.rsplit("\n", 2)[0] + "\n")
+
+
+def test_ave_time_by_header_names():
+    cols = parse_ave_time("# Time-averaged data\n# TimeStep c_ke v_h\n100 1.0 2.0\n200 3.0 4.0\n")
+    np.testing.assert_array_equal(cols["v_h"], [2.0, 4.0])
+    with pytest.raises(OutputError, match="header"):
+        parse_ave_time("1 2 3\n")
+
+
+def test_measured_thickness_of_recorded_layer():
+    columns = parse_dump(DATA / "settled.dump")[-1]["columns"]
+    setup = PlaneSetup(thickness=2, length=8, width=6)
+    # 106 grains poured as R = 2 nominal; the measured surface sits a little lower (grains nest in the base)
+    assert measure_thickness(columns, setup) == pytest.approx(1.77, abs=0.01)
+
+
+GOOD = "LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled)\nStep Atoms\n0 1\nLoop time of 0.1 on 1 procs\n"
+
+
+@pytest.mark.parametrize(
+    "text, code, error, match",
+    [
+        (GOOD.replace("Loop time of", "Loop tim"), 0, RunIncomplete, "no 'Loop time of'"),
+        (GOOD + "ERROR: Illegal fix command\n", 0, RunFailed, "Illegal fix command"),
+        (GOOD, 1, RunFailed, "exited with status 1"),
+        (GOOD + "ERROR: Lost atoms: original 20 current 19\n", 1, LostGrains, "lost"),
+        (GOOD + "WARNING: time-step is 43.2 % of rayleigh time\n", 0, TimestepWarning, "rayleigh"),
+    ],
+)
+def test_check_log_tells_failures_apart(tmp_path, text, code, error, match):
+    with pytest.raises(error, match=match) as info:
+        check_log(text, code, tmp_path)
+    assert info.value.run_dir == tmp_path and info.value.log_tail
+
+
+def test_check_log_accepts_a_good_run(tmp_path):
+    check_log(GOOD, 0, tmp_path)
+    check_log((DATA / "probe.log").read_text(), 0, tmp_path)

@@ -1,0 +1,105 @@
+"""Real LIGGGHTS runs on tiny inclined planes (about a hundred grains, a fraction of a simulated second)."""
+
+import csv
+import json
+
+import pytest
+
+from granflow.dem.campaign import Campaign
+from granflow.dem.deck import resolve_deck
+from granflow.dem.engine import EngineProfile, run_deck
+from granflow.dem.errors import ConfigError, RunFailed, SetupError, TimestepWarning
+from granflow.dem.plane import PlaneSetup, find_stop_angle, prepare, probe
+
+pytestmark = pytest.mark.liggghts
+
+TINY = PlaneSetup(thickness=2.0, length=8.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
+                  dwell=0.5, flow_angle=30.0)
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("plane") / "prepare"
+    return run_dir, prepare(TINY, run_dir)
+
+
+def test_prepare_builds_runs_and_parses(prepared):
+    run_dir, info = prepared
+    for name in ("in.deck", "params.json", "stdout.txt", "stderr.txt", "log.liggghts", "base.in",
+                 "settled.dump", "flowing.dump", "flowing.restart", "result.json"):
+        assert (run_dir / name).exists(), name
+    assert info["n_grains"] == TINY.n_grains
+    assert 1.0 < info["measured_thickness"] < 2.5
+    assert info["engine_version"].startswith("LIGGGHTS-PUBLIC")
+    params = json.loads((run_dir / "params.json").read_text())
+    assert params["setup"]["thickness"] == 2.0 and params["deck"]["n_grains"] == TINY.n_grains
+
+
+def test_stop_well_below_and_flow_well_above(prepared, tmp_path):
+    _, info = prepared
+    low = probe(TINY, tmp_path / "p10", 10.0, info["restart"], dwell=0.5)
+    high = probe(TINY, tmp_path / "p40", 40.0, info["restart"], dwell=0.5)
+    assert low.stopped and low.ke_final < TINY.ke_stop
+    assert not high.stopped and high.ke_final > 100 * TINY.ke_stop
+    assert low.simulated_time < 0.4 and high.simulated_time == pytest.approx(0.5)  # calm ends a probe early
+
+
+def test_two_ranks_give_a_run_that_parses(prepared, tmp_path):
+    _, info = prepared
+    two = probe(TINY, tmp_path / "p10x2", 10.0, info["restart"], EngineProfile(ranks=2))
+    assert two.stopped
+    assert "2 by 1 by 1 MPI processor grid" in (tmp_path / "p10x2" / "log.liggghts").read_text()
+
+
+def test_bisection_brackets_the_stop_angle(tmp_path):
+    result = find_stop_angle(TINY, tmp_path, low=15.0, precision=4.0)
+    assert result["bracket_high"] - result["bracket_low"] <= 4.0
+    assert 15.0 <= result["bracket_low"] < result["theta_stop"] < result["bracket_high"] <= 30.0
+    outcomes = {p["theta"]: p["stopped"] for p in result["probes"]}
+    assert outcomes[result["bracket_low"]] is True
+    assert (tmp_path / "stop_angle.json").exists()
+
+
+def test_engine_error_is_raised_with_run_dir_and_tail(tmp_path):
+    with pytest.raises(RunFailed, match="ERROR") as info:
+        run_deck(EngineProfile(), tmp_path, "units si\nfix nonsense all no/such/style\n")
+    assert info.value.run_dir == tmp_path and "no/such/style" in info.value.log_tail
+
+
+def test_missing_engine_is_a_setup_error(tmp_path):
+    with pytest.raises(SetupError, match="not found"):
+        run_deck(EngineProfile(binary="no-such-liggghts"), tmp_path, "units si\n")
+
+
+def test_bad_parameter_is_refused_before_running(tmp_path):
+    with pytest.raises(ConfigError, match="youngs = -1"):
+        PlaneSetup(youngs=-1.0)
+    with pytest.raises(ConfigError, match="needs values for: .*lx"):
+        resolve_deck("plane_prepare.in", {})
+
+
+def test_campaign_records_no_failed_run(tmp_path, capsys):
+    bad = Campaign(tmp_path, (2.0,), (1,), TINY.__class__(**{**TINY.to_dict(), "dt": 1e-4}))
+    rows = bad.run()
+    assert rows == [] and not list((tmp_path / "results").glob("*.json"))
+    error = (tmp_path / "results" / "R2-s1.error.txt").read_text()
+    assert "time step" in error
+    with pytest.raises(TimestepWarning):
+        prepare(bad.setups["R2-s1"], tmp_path / "direct")
+
+
+def test_campaign_resumes_doing_only_the_rest(tmp_path):
+    first = Campaign(tmp_path, (2.0,), (1,), TINY, precision=8.0)
+    assert len(first.run(workers=1)) == 1
+    done = tmp_path / "results" / "R2-s1.json"
+    stamp = done.stat().st_mtime_ns
+    (tmp_path / "runs" / "R2-s2").mkdir(parents=True)  # a run killed half-way: folder, no result
+    again = Campaign(tmp_path, (2.0,), (1, 2), TINY, precision=8.0)
+    assert [s["key"] for s in again.pending()] == ["R2-s2"]
+    rows = again.run(workers=2)
+    assert done.stat().st_mtime_ns == stamp
+    assert [(r["R_nominal"], r["seed"]) for r in rows] == [(2.0, 1), (2.0, 2)]
+    with open(tmp_path / "stop_angles.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert table[0]["engine_version"].startswith("LIGGGHTS") and float(table[1]["wall_time"]) > 0
+    assert not any(p["run_dir"].startswith("/") for p in json.loads(done.read_text())["probes"])
