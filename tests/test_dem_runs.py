@@ -103,3 +103,25 @@ def test_campaign_resumes_doing_only_the_rest(tmp_path):
         table = list(csv.DictReader(fh))
     assert table[0]["engine_version"].startswith("LIGGGHTS") and float(table[1]["wall_time"]) > 0
     assert not any(p["run_dir"].startswith("/") for p in json.loads(done.read_text())["probes"])
+
+
+def test_tiny_heap_opens_refills_and_counts_what_leaves(tmp_path):
+    from granflow.dem.heap import HeapSetup, heap_experiment
+
+    setup = HeapSetup(length=16.0, width=4.0, pile_height=7.0, rate=400.0, feed_length=4.0, settle_time=0.15,
+                      flow_time=0.4, dump_interval=0.05)
+    result = heap_experiment(setup, tmp_path)
+    # inserted at the rate asked: 400 grains/s over 0.4 s, in insertions of 2 every 0.005 s
+    assert result["inserted"] == pytest.approx(400 * 0.4, rel=0.05)
+    assert result["left_the_box"] > 0  # the open front lets grains out, and the run survives it
+    grains = result["grains"]
+    assert grains[-1] == grains[0] + result["inserted"] - result["left_the_box"] or abs(
+        grains[-1] - (grains[0] + result["inserted"] - result["left_the_box"])) <= 2  # dump vs thermo step
+    assert (tmp_path / "result.json").exists() and (tmp_path / "frames.dump").exists()
+
+
+def test_heap_refill_beyond_the_feed_region_is_refused():
+    from granflow.dem.heap import HeapSetup
+
+    with pytest.raises(ConfigError, match="more than the refill region holds"):
+        HeapSetup(rate=1e6)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from granflow import DEFAULT_PARAMETERS, critical_angles, theta_ero, theta_sed
+from granflow import critical_angles, theta_ero, theta_sed
 from granflow.cli import main
 from granflow.dynamics import ERODING, STATIONARY, STOPPED, grain_cycles, layer_evolution
 

@@ -67,7 +67,9 @@ def _thicknesses(args):
 def _cmd_reproduce(args):
     from granflow.reproduce import reproduce
 
-    written = reproduce(args.out, _params(args))
+    from granflow.reproduce import DATA_DIR
+
+    written = reproduce(args.out, _params(args), data_dir=args.data or DATA_DIR)
     print(f"wrote {len(written)} files into {args.out}/")
 
 
@@ -145,6 +147,18 @@ def _cmd_dem_plane(args):
     print(f"{len(rows)} results in {campaign.out_dir / 'stop_angles.csv'}")
 
 
+def _cmd_dem_heap(args):
+    from granflow.dem.campaign import HeapCampaign
+    from granflow.dem.engine import EngineProfile
+    from granflow.dem.heap import HeapSetup
+
+    setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length)
+    campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
+                            EngineProfile(binary=args.engine, ranks=args.ranks))
+    rows = campaign.run(workers=args.workers)
+    print(f"{len(rows)} results in {campaign.out_dir / 'heap.csv'}")
+
+
 def _read_ints(text):
     try:
         value = float(text)
@@ -164,6 +178,7 @@ def build_parser():
 
     p = sub.add_parser("reproduce", parents=[model], help="regenerate the paper's figures and tables")
     p.add_argument("--out", default="paper-output", help="output folder [%(default)s]")
+    p.add_argument("--data", help="folder of DEM results [the repository's data/]")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("angles", parents=[model], help="theta_sed and theta_ero for given thicknesses")
@@ -214,6 +229,19 @@ def build_parser():
     p.add_argument("--low", type=float, default=15.0, help="an angle where the layer stops [%(default)s]")
     p.add_argument("--precision", type=float, default=0.5, help="final bracket width, deg [%(default)s]")
     p.set_defaults(func=_cmd_dem_plane)
+
+    p = dem_sub.add_parser("heap", help="heap with refill: heap angle and flowing thickness")
+    p.add_argument("--lengths", type=float, nargs="+", default=[45.0], help="box lengths, in d [45]")
+    p.add_argument("--rates", type=float, nargs="+", required=True, help="refill rates Q, in grains/s")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1], help="seeds [1]")
+    p.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
+    p.add_argument("--workers", type=int, default=1, help="runs at once [%(default)s]")
+    p.add_argument("--ranks", type=int, default=1, help="MPI ranks per run [%(default)s]")
+    p.add_argument("--engine", default="liggghts", help="engine binary [%(default)s]")
+    p.add_argument("--width", type=float, default=5.0, help="periodic width, in d [%(default)s]")
+    p.add_argument("--flow-time", type=float, default=4.0, help="simulated time after opening, s [%(default)s]")
+    p.add_argument("--feed-length", type=float, default=10.0, help="refill region length, in d [%(default)s]")
+    p.set_defaults(func=_cmd_dem_heap)
     return parser
 
 

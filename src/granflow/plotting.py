@@ -207,3 +207,52 @@ def plot_grain_energies(trajectories, *, ax=None):
     ax.set_ylabel(r"kinetic energy at cycle start [$m g d$]")
     ax.legend(fontsize="small")
     return ax
+
+
+def plot_stop_angles(summary, *, ax=None, label=r"DEM $\theta_{stop}$ (this project)", **style):
+    """Measured stop angles on a phase diagram: one point per thickness, error bar = union of brackets.
+
+    Parameters
+    ----------
+    summary : list of dict
+        As returned by :func:`granflow.dem.campaign.summarize` (R_measured, theta_stop, low, high).
+    """
+    ax = _axes(ax)
+    r = np.array([row["R_measured"] for row in summary])
+    theta = np.array([row["theta_stop"] for row in summary])
+    err = np.array([[row["theta_stop"] - row["low"] for row in summary], [row["high"] - row["theta_stop"] for row in summary]])
+    kw = {"fmt": "s", "color": SED_COLOUR, "mfc": "white", "ms": 5, "capsize": 2, "lw": 1} | style
+    ax.errorbar(r, theta, yerr=err, label=label, **kw)
+    ax.legend(loc="upper right", fontsize="small")
+    return ax
+
+
+def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
+    """Side view of a DEM layer (flow along x, height z) with grains coloured by speed.
+
+    Parameters
+    ----------
+    columns : dict
+        A dump frame's columns: x, z, vx, vy, vz (SI units).
+    diameter : float
+        Grain diameter, the length unit of the axes. [m]
+    """
+    from matplotlib.collections import EllipseCollection
+
+    ax = _axes(ax)
+    x, z = np.asarray(columns["x"]) / diameter, np.asarray(columns["z"]) / diameter
+    speed = np.sqrt(sum(np.asarray(columns[k]) ** 2 for k in ("vx", "vy", "vz")))
+    order = np.argsort(np.asarray(columns["y"])) if "y" in columns else slice(None)
+    discs = EllipseCollection(np.ones(len(x)), np.ones(len(x)), np.zeros(len(x)), units="xy",
+                              offsets=np.column_stack([x, z])[order], offset_transform=ax.transData,
+                              cmap="viridis", edgecolors="k", linewidths=0.2)
+    discs.set_array(speed[order])
+    discs.set_clim(0.0, vmax if vmax is not None else float(np.max(speed)))
+    ax.add_collection(discs)
+    ax.set_xlim(x.min() - 0.5, x.max() + 0.5)
+    ax.set_ylim(0.0, z.max() + 1.0)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [d] (downslope)")
+    ax.set_ylabel("z [d]")
+    ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", shrink=0.8)
+    return ax

@@ -19,6 +19,12 @@ from granflow.constants import PHI_SOL_BAND
 from granflow.parameters import DEFAULT_PARAMETERS
 from granflow.tables import angle_table, to_text
 
+#: The repository's data folder (DEM results with their provenance), found beside src/ in a checkout.
+DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
+#: The inclined-plane campaign drawn on Fig. 3 and the run whose flowing state is Fig. 2 (bottom).
+PLANE_CAMPAIGN = "dem/plane-20x10"
+PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump"
+
 #: Thickness grid of the shipped angle table. [grain diameters]
 TABLE_THICKNESSES = np.concatenate([np.arange(0.5, 10.0, 0.5), np.arange(10.0, 31.0, 2.0), [50.0, 100.0]])
 
@@ -28,26 +34,49 @@ def _save(fig, path):
     return path
 
 
-def make_phase_diagram(out_dir, params):
+def _plane_summary(data_dir):
+    from granflow.dem.campaign import CSV_NAME, read_table, summarize
+
+    table = data_dir / PLANE_CAMPAIGN / CSV_NAME
+    return summarize(read_table(table)) if table.exists() else None
+
+
+def make_phase_diagram(out_dir, params, data_dir):
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
-    plotting.plot_phase_diagram(params, ax=fig.add_subplot())
+    ax = plotting.plot_phase_diagram(params, ax=fig.add_subplot())
+    summary = _plane_summary(data_dir)
+    if summary:
+        plotting.plot_stop_angles(summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
     return [_save(fig, out_dir / "fig3_phase_diagram.png")]
 
 
-def make_potential_profile(out_dir, params):
+def make_dem_snapshots(out_dir, params, data_dir):
+    from granflow.dem.parsers import parse_dump
+
+    path = data_dir / PLANE_SNAPSHOT
+    if not path.exists():
+        return []
+    frame = parse_dump(path)[-1]
+    fig = Figure(figsize=(8.0, 3.2), layout="constrained")
+    ax = plotting.plot_grain_snapshot(frame["columns"], ax=fig.add_subplot())
+    ax.set_title("inclined plane, R = 10 nominal, flowing at 30 deg (Fig. 2, bottom)", fontsize="small")
+    return [_save(fig, out_dir / "fig2_plane_snapshot.png")]
+
+
+def make_potential_profile(out_dir, params, data_dir):
     fig = Figure(figsize=(5.0, 3.6), layout="constrained")
     plotting.plot_potential_profile(25.0, 1.0, params, ax=fig.add_subplot())
     return [_save(fig, out_dir / "fig1_potential_profile.png")]
 
 
-def make_ansatz_forms(out_dir, params):
+def make_ansatz_forms(out_dir, params, data_dir):
     fig = Figure(figsize=(10.0, 4.2), layout="constrained")
     left, right = fig.subplots(1, 2)
     plotting.plot_ansatz_forms(params, ax_nflu=left, ax_angles=right)
     return [_save(fig, out_dir / "figS1_ansatz_forms.png")]
 
 
-def make_dynamics(out_dir, params):
+def make_dynamics(out_dir, params, data_dir):
     """Layer histories on the phase diagram, and a grain's energy per cycle around theta_sed(5)."""
     from granflow.angles import theta_sed
     from granflow.dynamics import grain_cycles, layer_evolution
@@ -68,7 +97,7 @@ def make_dynamics(out_dir, params):
     return [_save(fig, out_dir / "dynamics.png")]
 
 
-def make_angle_table(out_dir, params):
+def make_angle_table(out_dir, params, data_dir):
     columns = angle_table(TABLE_THICKNESSES, params, phi_sols=PHI_SOL_BAND)
     sed_inf, ero_inf = large_thickness_limits(params)
     meta = {
@@ -87,23 +116,29 @@ def make_angle_table(out_dir, params):
 
 PRODUCTS = {
     "Fig. 1 inset: potential over one cycle": make_potential_profile,
-    "Fig. 3: phase diagram": make_phase_diagram,
+    "Fig. 2 (bottom): inclined-plane snapshot": make_dem_snapshots,
+    "Fig. 3: phase diagram with DEM stop angles": make_phase_diagram,
     "Fig. S1: ansatz forms": make_ansatz_forms,
     "dynamics: layer histories and a grain's cycles": make_dynamics,
     "table of critical angles": make_angle_table,
 }
 
 
-def reproduce(out_dir="paper-output", params=DEFAULT_PARAMETERS, *, log=print):
-    """Write every product into `out_dir`; returns the paths written, in order."""
+def reproduce(out_dir="paper-output", params=DEFAULT_PARAMETERS, *, data_dir=DATA_DIR, log=print):
+    """Write every product into `out_dir`; returns the paths written, in order.
+
+    Products that need DEM results read them from `data_dir`; where they are missing the product is
+    skipped with a message, never drawn from anything else.
+    """
     out_dir = pathlib.Path(out_dir)
+    data_dir = pathlib.Path(data_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for i, (title, make) in enumerate(PRODUCTS.items(), start=1):
         start = time.perf_counter()
-        paths = make(out_dir, params)
+        paths = make(out_dir, params, data_dir)
         written += paths
-        names = ", ".join(p.name for p in paths)
+        names = ", ".join(p.name for p in paths) or f"skipped (no DEM data under {data_dir})"
         log(f"[{i}/{len(PRODUCTS)}] {title}: {names} ({time.perf_counter() - start:.1f} s)")
     (out_dir / "manifest.json").write_text(
         json.dumps({"granflow": __version__, "files": [p.name for p in written]}, indent=2) + "\n"

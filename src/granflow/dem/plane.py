@@ -18,40 +18,28 @@ bisection between an angle that stops and one that flows, each probe from the sa
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import pathlib
 import time
 
 import numpy as np
 
+from granflow.dem.analysis import column_tops
 from granflow.dem.deck import base_commands, random_monolayer, resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
 from granflow.dem.errors import ConfigError, OutputError
+from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive, write_json
 from granflow.dem.parsers import parse_dump
 
-ROLLING_MODELS = ("epsd2", "cdt", "epsd")
-
-
 @dataclasses.dataclass(frozen=True)
-class PlaneSetup:
+class PlaneSetup(GrainMaterial):
     """One inclined-plane system and its protocol. Lengths in grain diameters, times in seconds."""
 
     thickness: float = 5.0  # nominal R: layers' worth of grains poured [d]
     length: float = 20.0  # footprint along the flow [d]; the paper used 100
     width: float = 10.0  # footprint across [d]; the paper used 20
     seed: int = 1
-    diameter: float = 1e-3  # [m]
-    density: float = 2500.0  # [kg/m^3], glass; the paper gives none
-    youngs: float = 1e6  # [Pa]
-    poisson: float = 0.45
-    restitution: float = 0.5
-    friction: float = 0.5
-    rolling: float = 0.01
-    rolling_model: str = "epsd2"
     base_coverage: float = 0.5  # area fraction of the glued random monolayer
-    gravity: float = 9.81  # [m/s^2]
-    dt: float = 1e-5  # [s]; about 7 % of the Rayleigh time for these grains
     packing: float = 0.58  # volume fraction used to turn R into a number of grains
     settle_time: float = 0.3
     kick_angle: float = 35.0  # [deg]
@@ -64,28 +52,16 @@ class PlaneSetup:
     ke_stop: float = 1e-4  # kinetic energy per grain, [m g d]
 
     def __post_init__(self):
-        positive = ("thickness", "length", "width", "diameter", "density", "youngs", "gravity", "dt",
-                    "settle_time", "kick_time", "flow_time", "dwell", "check_interval", "ke_stop")
-        for name in positive:
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name} = {value!r} must be a positive number")
-        for name, low, high in (("poisson", 0.0, 0.5), ("restitution", 0.0, 1.0), ("packing", 0.0, 0.74)):
-            value = getattr(self, name)
-            if not low < value < high:
-                raise ConfigError(f"{name} = {value!r} is outside its allowed range ({low:g}, {high:g})")
-        for name in ("friction", "rolling"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(f"{name} = {getattr(self, name)!r} must be >= 0")
+        super().__post_init__()
+        require_positive(self, ("thickness", "length", "width", "settle_time", "kick_time", "flow_time", "dwell",
+                                "check_interval", "ke_stop"))
+        if not 0.0 < self.packing < 0.74:
+            raise ConfigError(f"packing = {self.packing!r} is outside its allowed range (0, 0.74)")
         for name in ("kick_angle", "flow_angle"):
             if not 0.0 <= getattr(self, name) < 90.0:
                 raise ConfigError(f"{name} = {getattr(self, name)!r} is outside its allowed range [0, 90)")
-        if self.rolling_model not in ROLLING_MODELS:
-            raise ConfigError(f"rolling_model = {self.rolling_model!r} must be one of {ROLLING_MODELS}")
-        if not 0.0 < self.base_coverage <= 0.54:
-            raise ConfigError(f"base_coverage = {self.base_coverage!r} is outside its allowed range (0, 0.54]")
-        if not isinstance(self.seed, int) or self.seed < 1:
-            raise ConfigError(f"seed = {self.seed!r} must be an integer >= 1")
+        check_coverage(self.base_coverage)
+        check_seed(self.seed)
         if not isinstance(self.calm_checks, int) or self.calm_checks < 1:
             raise ConfigError(f"calm_checks = {self.calm_checks!r} must be an integer >= 1")
         if self.length < 3 or self.width < 3:
@@ -96,21 +72,8 @@ class PlaneSetup:
         """Flowing grains poured: R layers at volume fraction `packing` over the footprint."""
         return max(1, round(self.thickness * self.length * self.width * self.packing / (math.pi / 6.0)))
 
-    def steps(self, seconds):
-        return max(1, round(seconds / self.dt))
-
     def variables(self):
-        """Deck variables common to every stage, in SI units."""
-        d = self.diameter
-        return {
-            "d": d, "radius": 0.5 * d, "density": self.density, "youngs": self.youngs, "poisson": self.poisson,
-            "restitution": self.restitution, "friction": self.friction, "rolling": self.rolling,
-            "rolling_model": self.rolling_model, "gravity": self.gravity, "dt": self.dt, "skin": 0.3 * d,
-            "thermo_every": self.steps(self.check_interval) // 4 or 1,
-        }
-
-    def to_dict(self):
-        return dataclasses.asdict(self)
+        return super().variables() | {"thermo_every": self.steps(self.check_interval) // 4 or 1}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,19 +86,6 @@ class Probe:
     wall_time: float  # [s]
     ke_final: float  # kinetic energy per grain at the end, [m g d]
     run_dir: str
-
-
-def prime_seed(n):
-    """The smallest prime > 10000 at or after 10007 + n: LIGGGHTS accepts only such seeds."""
-    k = 10007 + int(n)
-    while any(k % f == 0 for f in range(2, int(k**0.5) + 1)):
-        k += 1
-    return k
-
-
-def _write_json(path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def prepare(setup, run_dir, profile=None):
@@ -154,7 +104,7 @@ def prepare(setup, run_dir, profile=None):
         "kick_steps": setup.steps(setup.kick_time), "flow_angle": setup.flow_angle,
         "flow_steps": setup.steps(setup.flow_time),
     }
-    _write_json(run_dir / "params.json", {"stage": "prepare", "setup": setup.to_dict(), "deck": variables,
+    write_json(run_dir / "params.json", {"stage": "prepare", "setup": setup.to_dict(), "deck": variables,
                                           "engine": {"argv": profile.argv(), "ranks": profile.ranks}})
     deck = resolve_deck("plane_prepare.in", variables, "granflow inclined plane: prepare")
     run = run_deck(profile, run_dir, deck, files={"base.in": base_commands(base, d)})
@@ -173,7 +123,7 @@ def prepare(setup, run_dir, profile=None):
         "engine_version": run.version,
         "restart": str((run_dir / "flowing.restart").resolve()),
     }
-    _write_json(run_dir / "result.json", info)
+    write_json(run_dir / "result.json", info)
     return info
 
 
@@ -187,17 +137,13 @@ def _calm(kpg_series, setup):
 def measure_thickness(columns, setup):
     """Settled thickness counted vertically: mean free-surface height above the base's top. [d]
 
-    The footprint is cut into 1 d x 1 d columns; in each the surface is the top of its highest grain;
-    the base's top is at one diameter.
+    The surface is the top of the highest grain in each 1 d x 1 d column of the footprint; the base's
+    top is at one diameter.
     """
     d = setup.diameter
     x, y, z = (np.asarray(columns[k]) / d for k in ("x", "y", "z"))
-    nx, ny = max(1, int(setup.length)), max(1, int(setup.width))
-    ix = np.clip((x / setup.length * nx).astype(int), 0, nx - 1)
-    iy = np.clip((y / setup.width * ny).astype(int), 0, ny - 1)
-    top = np.full(nx * ny, np.nan)
-    np.fmax.at(top, ix * ny + iy, z + 0.5)
-    return float(np.nanmean(top) - 1.0)
+    edges = np.linspace(0.0, setup.length, max(1, int(setup.length)) + 1)
+    return float(np.nanmean(column_tops(x, y, z, edges, setup.width)) - 1.0)
 
 
 def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_out="end.restart"):
@@ -211,7 +157,7 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
         "chunk_steps": chunk, "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
         "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
     }
-    _write_json(run_dir / "params.json", {"stage": "probe", "theta": theta, "setup": setup.to_dict(),
+    write_json(run_dir / "params.json", {"stage": "probe", "theta": theta, "setup": setup.to_dict(),
                                           "deck": variables, "engine": {"argv": profile.argv()}})
     run = run_deck(profile, run_dir, resolve_deck("plane_probe.in", variables, "granflow inclined plane: probe"))
     ends = np.array([block["kpg"][-1] for block in run.thermo])
@@ -219,7 +165,7 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
     steps = sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
     result = Probe(theta=float(theta), stopped=stopped, simulated_time=steps * setup.dt, wall_time=run.wall_time,
                    ke_final=float(ends[-1]), run_dir=str(run_dir))
-    _write_json(run_dir / "result.json", dataclasses.asdict(result))
+    write_json(run_dir / "result.json", dataclasses.asdict(result))
     return result
 
 
@@ -288,7 +234,7 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
         "setup": setup.to_dict(),
         "precision": precision,
     }
-    _write_json(run_dir / "stop_angle.json", result)
+    write_json(run_dir / "stop_angle.json", result)
     return result
 
 

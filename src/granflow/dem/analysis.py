@@ -1,0 +1,201 @@
+"""Measurements on DEM grain data: free surfaces, slope angles, velocity profiles, inflection points,
+steady state and intermittency. Pure functions of arrays (lengths in grain diameters, angles in degrees,
+velocities in the units given); no engine needed.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from scipy.interpolate import UnivariateSpline
+
+
+def column_tops(x, y, z, x_edges, width, cell=1.0):
+    """Free-surface height in each x bin: mean over y cells of the top of the highest grain. [d]
+
+    Parameters
+    ----------
+    x, y, z : array-like
+        Grain centres. [d]
+    x_edges : array-like
+        Bin edges along x. [d]
+    width : float
+        Periodic extent along y. [d]
+    cell : float
+        Size of the y cells. [d]
+
+    Returns
+    -------
+    numpy.ndarray
+        One height per x bin (NaN for an empty bin): grain centre + 1/2. [d]
+    """
+    x, y, z = (np.asarray(a, dtype=float) for a in (x, y, z))
+    x_edges = np.asarray(x_edges, dtype=float)
+    nx, ny = len(x_edges) - 1, max(1, int(round(width / cell)))
+    ix = np.searchsorted(x_edges, x, side="right") - 1
+    keep = (ix >= 0) & (ix < nx)
+    iy = np.clip((y[keep] / width * ny).astype(int), 0, ny - 1)
+    top = np.full(nx * ny, np.nan)
+    np.fmax.at(top, ix[keep] * ny + iy, z[keep] + 0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an empty bin is meant to give NaN
+        return np.nanmean(top.reshape(nx, ny), axis=1)
+
+
+def fit_slope_angle(x, height):
+    """Angle of a descending straight line fitted to (x, height), and its standard error. [deg]
+
+    A surface falling towards +x gives a positive angle. NaN heights are ignored.
+    """
+    x, h = np.asarray(x, dtype=float), np.asarray(height, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(h)
+    if ok.sum() < 3:
+        return math.nan, math.nan
+    coeffs, cov = np.polyfit(x[ok], h[ok], 1, cov=True)
+    slope, err = coeffs[0], math.sqrt(cov[0, 0])
+    return math.degrees(math.atan(-slope)), math.degrees(err / (1.0 + slope**2))
+
+
+def surface_line(x, y, z, x_range, width, bin_width=2.0):
+    """Fit the free surface over x_range: returns (angle [deg], its error [deg], intercept at x=0 [d])."""
+    edges = np.arange(x_range[0], x_range[1] + 1e-9, bin_width)
+    tops = column_tops(x, y, z, edges, width)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    angle, err = fit_slope_angle(centres, tops)
+    if math.isnan(angle):
+        return angle, err, math.nan
+    ok = np.isfinite(tops)
+    intercept = float(np.mean(tops[ok] + math.tan(math.radians(angle)) * centres[ok]))
+    return angle, err, intercept
+
+
+def depth_below_surface(x, z, angle, intercept):
+    """Distance of each grain centre below the fitted surface line, measured normal to it. [d]"""
+    t = math.tan(math.radians(angle))
+    surface = intercept - t * np.asarray(x, dtype=float)
+    return (surface - np.asarray(z, dtype=float)) * math.cos(math.radians(angle))
+
+
+def downslope_velocity(vx, vz, angle):
+    """Velocity component along the descending surface direction."""
+    a = math.radians(angle)
+    return np.asarray(vx) * math.cos(a) - np.asarray(vz) * math.sin(a)
+
+
+def binned_profile(depth, value, edges):
+    """Mean of `value` in depth bins: (bin centres, means, counts); empty bins give NaN."""
+    depth, value = np.asarray(depth, dtype=float), np.asarray(value, dtype=float)
+    idx = np.searchsorted(edges, depth, side="right") - 1
+    ok = (idx >= 0) & (idx < len(edges) - 1)
+    counts = np.bincount(idx[ok], minlength=len(edges) - 1)
+    sums = np.bincount(idx[ok], weights=value[ok], minlength=len(edges) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = sums / counts
+    return 0.5 * (edges[:-1] + edges[1:]), means, counts
+
+
+def inflection_depth(depth, velocity, *, smoothing=None):
+    """Depth of the inflection point of a velocity profile: where its slope is steepest. [d]
+
+    The profile decays from the free surface (depth 0) into the bed; between the flowing layer
+    (concave, or straight) and the creeping bed (convex, near exponential) its second derivative
+    changes sign, which is where |dv/d depth| is largest. A smoothing cubic spline is fitted first.
+
+    Parameters
+    ----------
+    depth, velocity : array-like
+        Profile samples, any order; NaN samples are dropped. [d], [any unit]
+    smoothing : float, optional
+        Spline smoothing factor s (scipy's UnivariateSpline); default: the number of points times the
+        variance of the residual of a 3-point running mean, a noise estimate.
+
+    Returns
+    -------
+    float
+        Depth of the inflection point; NaN if the profile has fewer than 6 usable points or no interior
+        extremum of the slope.
+    """
+    d, v = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
+    ok = np.isfinite(d) & np.isfinite(v)
+    d, v = d[ok], v[ok]
+    if len(d) < 6:
+        return math.nan
+    order = np.argsort(d)
+    d, v = d[order], v[order]
+    if smoothing is None:
+        running = np.convolve(v, np.ones(3) / 3.0, mode="same")
+        noise = np.var((v - running)[1:-1])
+        smoothing = len(d) * max(noise, 1e-10 * float(np.var(v)))  # a noiseless profile still gets s > 0
+    spline = UnivariateSpline(d, v, k=4, s=smoothing)
+    fine = np.linspace(d[0], d[-1], 2000)
+    slope = spline.derivative()(fine)
+    i = int(np.argmin(slope))  # velocity falls with depth: the steepest point has the most negative slope
+    if i == 0 or i == len(fine) - 1:
+        return math.nan
+    return float(fine[i])
+
+
+def is_intermittent(series, *, cv_limit=0.5, stall_fraction=0.2, stall_level=0.1):
+    """Flag an intermittent flow from a time series of a flow measure (e.g. surface speed, outflow).
+
+    Intermittent when the coefficient of variation exceeds `cv_limit`, or when more than
+    `stall_fraction` of the samples fall below `stall_level` times the flowing level (the 90th
+    percentile: the median itself is a stall when the flow stops most of the time).
+
+    Returns
+    -------
+    (bool, dict)
+        The flag and the statistics behind it.
+    """
+    s = np.asarray(series, dtype=float)
+    s = s[np.isfinite(s)]
+    if len(s) < 4:
+        raise ValueError(f"need at least 4 samples to judge intermittency, got {len(s)}")
+    mean, level = float(np.mean(s)), float(np.percentile(s, 90))
+    cv = float(np.std(s) / mean) if mean > 0 else math.inf
+    stalled = float(np.mean(s < stall_level * level)) if level > 0 else 1.0
+    return bool(cv > cv_limit or stalled > stall_fraction), {"cv": cv, "stalled_fraction": stalled}
+
+
+def steady_start(times, grains, angles, inflow_rate, *, window, balance=0.1, drift=0.5):
+    """First time from which the heap is steady: grain count and surface angle no longer drifting.
+
+    Parameters
+    ----------
+    times : array-like
+        Sample times. [s]
+    grains : array-like
+        Grains in the box at each time.
+    angles : array-like
+        Surface angle at each time. [deg]
+    inflow_rate : float
+        Grains inserted per second.
+    window : float
+        Length of the windows compared. [s]
+    balance : float
+        Steady when the net change of the grain count over a window is below this fraction of what
+        flowed in during it (outflow balancing inflow).
+    drift : float
+        ... and the mean angle changed by less than this between consecutive windows. [deg]
+
+    Returns
+    -------
+    float
+        The start of the first of two consecutive steady windows, or NaN if never steady.
+    """
+    t, n, a = (np.asarray(v, dtype=float) for v in (times, grains, angles))
+    starts = np.arange(t[0], t[-1] - 2 * window + 1e-12, window / 2.0)
+    for s in starts:
+        w1 = (t >= s) & (t < s + window)
+        w2 = (t >= s + window) & (t <= s + 2 * window)
+        if w1.sum() < 2 or w2.sum() < 2:
+            continue
+        net = abs(n[w2][-1] - n[w1][0])
+        if net > balance * inflow_rate * 2 * window:
+            continue
+        if abs(np.nanmean(a[w2]) - np.nanmean(a[w1])) > drift:
+            continue
+        return float(s)
+    return math.nan

@@ -1,0 +1,75 @@
+"""Heap analysis on synthetic data with known answers, and on a tiny real heap."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granflow.dem import analysis
+
+
+def logistic_profile(depth, thickness, width=0.8, v0=0.3, creep=0.002):
+    """Flowing layer over a creeping bed; inflection exactly at depth = thickness."""
+    return v0 / (1.0 + np.exp((depth - thickness) / width)) + creep
+
+
+@pytest.mark.parametrize("thickness", [3.0, 5.5, 9.0])
+def test_inflection_point_of_a_known_profile(thickness):
+    rng = np.random.default_rng(7)
+    depth = np.arange(0.25, 18.0, 0.5)
+    v = logistic_profile(depth, thickness) + rng.normal(0.0, 0.003, depth.size)  # 1 % noise
+    # tolerance: a quarter of a grain, half the bin spacing
+    assert analysis.inflection_depth(depth, v) == pytest.approx(thickness, abs=0.25)
+
+
+def test_inflection_needs_enough_points_and_an_interior_point():
+    assert math.isnan(analysis.inflection_depth([0, 1, 2], [3, 2, 1]))
+    depth = np.linspace(0, 10, 40)
+    assert math.isnan(analysis.inflection_depth(depth, 1.0 - 0.1 * depth**2 / 10))  # concave all along
+
+
+def test_surface_angle_of_a_synthetic_slope():
+    rng = np.random.default_rng(3)
+    angle = 24.0
+    x = rng.uniform(0, 60, 40000)
+    y = rng.uniform(0, 5, x.size)
+    surface = 40.0 - math.tan(math.radians(angle)) * x
+    z = surface - 0.5 - rng.uniform(0, 12, x.size) ** 2 / 12  # grains denser towards the surface
+    fitted, err, intercept = analysis.surface_line(x, y, z, (10, 50), 5.0)
+    assert fitted == pytest.approx(angle, abs=0.3) and err < 0.3
+    assert intercept == pytest.approx(40.0, abs=0.5)
+
+
+def test_depth_and_downslope_velocity_are_normal_and_along_the_surface():
+    angle = 30.0
+    t = math.radians(angle)
+    x = np.array([0.0, 10.0])
+    z = 20.0 - math.tan(t) * x - 2.0 / math.cos(t)  # 2 d below the surface, normal to it
+    np.testing.assert_allclose(analysis.depth_below_surface(x, z, angle, 20.0), [2.0, 2.0])
+    assert analysis.downslope_velocity(math.cos(t), -math.sin(t), angle) == pytest.approx(1.0)
+
+
+def test_intermittent_series_is_flagged_and_steady_is_not():
+    rng = np.random.default_rng(11)
+    steady = 0.2 + rng.normal(0, 0.01, 80)
+    bursts = np.where(rng.uniform(size=80) < 0.4, 0.3, 0.001)
+    assert analysis.is_intermittent(steady)[0] is False
+    flagged, stats = analysis.is_intermittent(bursts)
+    assert flagged and stats["stalled_fraction"] > 0.2
+    with pytest.raises(ValueError, match="at least 4"):
+        analysis.is_intermittent([1.0, 2.0])
+
+
+def test_steady_start_found_after_a_transient():
+    t = np.arange(0, 4, 0.05)
+    grains = np.where(t < 1.5, 5000 - 800 * t, 5000 - 1200) + np.random.default_rng(2).normal(0, 5, t.size)
+    angles = np.where(t < 1.5, 35 - 6 * t, 26.0)
+    start = analysis.steady_start(t, grains, angles, 2000.0, window=0.5)
+    assert 1.0 <= start <= 1.6
+    assert math.isnan(analysis.steady_start(t, 5000 - 800 * t, angles, 2000.0, window=0.5))
+
+
+def test_column_tops():
+    tops = analysis.column_tops([0.5, 0.5, 1.5], [0.5, 0.5, 0.5], [1.0, 3.0, 2.0], [0, 1, 2, 3], width=1.0)
+    np.testing.assert_array_equal(tops[:2], [3.5, 2.5])
+    assert math.isnan(tops[2])
