@@ -256,3 +256,52 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
     ax.set_ylabel("z [d]")
     ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", shrink=0.8)
     return ax
+
+
+def plot_heap_angles(rows, *, ax=None, label=r"DEM $\theta_{heap}$ (this project)", **style):
+    """Heap interface angle against flowing thickness on a phase diagram; intermittent runs hollow.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Heap results with R, R_std, theta_heap, theta_heap_std and intermittent (True/False/None).
+    """
+    ax = _axes(ax)
+    kw = {"fmt": "o", "color": ERO_COLOUR, "ms": 5, "capsize": 2, "lw": 1} | style
+    steady = [r for r in rows if str(r.get("intermittent")) == "False"]
+    flagged = [r for r in rows if str(r.get("intermittent")) == "True"]
+    for group, extra, text in ((steady, {}, label), (flagged, {"mfc": "white"}, label + ", intermittent")):
+        if not group:
+            continue
+        r = np.array([float(g["R"]) for g in group])
+        t = np.array([float(g["theta_heap"]) for g in group])
+        xerr = np.nan_to_num(np.array([float(g.get("R_std") or 0.0) for g in group]))
+        yerr = np.nan_to_num(np.array([float(g.get("theta_heap_std") or 0.0) for g in group]))
+        ax.errorbar(r, t, xerr=xerr, yerr=yerr, label=text, **(kw | extra))
+    ax.legend(loc="upper right", fontsize="small")
+    return ax
+
+
+def plot_velocity_profile(depth, velocity, inflection, *, ax=None):
+    """Downslope velocity against depth below the free surface, the inflection point marked."""
+    ax = _axes(ax)
+    ax.plot(velocity, depth, marker=".", color="k")
+    if np.isfinite(inflection):
+        ax.axhline(inflection, color=ERO_COLOUR, ls="--", label=rf"inflection: $\mathcal{{R}}={inflection:.2f}$ d")
+        ax.legend(fontsize="small")
+    ax.invert_yaxis()
+    ax.set_xlabel("downslope velocity [m/s]")
+    ax.set_ylabel("depth below the surface [d]")
+    return ax
+
+
+def plot_box_length_study(rows, *, ax=None):
+    """Heap angle against box length (Fig. S2), one point per run, error bar = spread over time blocks."""
+    ax = _axes(ax)
+    length = np.array([float(r["length"]) for r in rows])
+    theta = np.array([float(r["theta_heap"]) for r in rows])
+    err = np.nan_to_num(np.array([float(r.get("theta_heap_std") or 0.0) for r in rows]))
+    ax.errorbar(length, theta, yerr=err, fmt="o-", color=ERO_COLOUR, capsize=2)
+    ax.set_xlabel("box length [d]")
+    ax.set_ylabel(r"$\theta_{heap}$ [deg]")
+    return ax

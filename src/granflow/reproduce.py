@@ -25,6 +25,12 @@ DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
 PLANE_CAMPAIGN = "dem/plane-20x10"
 PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump"
 
+#: Heap campaigns: flow rates at one box length, and the box-length study at one rate.
+HEAP_RATES = "dem/heap-rates"
+HEAP_LENGTHS = "dem/heap-lengths"
+HEAP_STUDY_RATE = 2000.0
+HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump"
+
 #: Thickness grid of the shipped angle table. [grain diameters]
 TABLE_THICKNESSES = np.concatenate([np.arange(0.5, 10.0, 0.5), np.arange(10.0, 31.0, 2.0), [50.0, 100.0]])
 
@@ -41,13 +47,55 @@ def _plane_summary(data_dir):
     return summarize(read_table(table)) if table.exists() else None
 
 
+def _heap_rows(data_dir, campaign):
+    from granflow.dem.campaign import HEAP_CSV_NAME, read_table
+
+    table = data_dir / campaign / HEAP_CSV_NAME
+    return read_table(table) if table.exists() else []
+
+
 def make_phase_diagram(out_dir, params, data_dir):
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = plotting.plot_phase_diagram(params, ax=fig.add_subplot())
     summary = _plane_summary(data_dir)
     if summary:
         plotting.plot_stop_angles(summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
+    heap = [r for r in _heap_rows(data_dir, HEAP_RATES) if r["steady"] == "True"]
+    if heap:
+        plotting.plot_heap_angles(heap, ax=ax, label=r"DEM $\theta_{heap}$, heap 45d x 5d")
     return [_save(fig, out_dir / "fig3_phase_diagram.png")]
+
+
+def make_heap_figures(out_dir, params, data_dir):
+    import json
+
+    from granflow.dem.parsers import parse_dump
+
+    written = []
+    snapshot = data_dir / HEAP_SNAPSHOT
+    if snapshot.exists():
+        fig = Figure(figsize=(8.0, 4.0), layout="constrained")
+        ax = plotting.plot_grain_snapshot(parse_dump(snapshot)[-1]["columns"], ax=fig.add_subplot())
+        ax.set_title(f"heap, L = 45 d, Q = {HEAP_STUDY_RATE:g} grains/s, steady state (Fig. 2, top)", fontsize="small")
+        written.append(_save(fig, out_dir / "fig2_heap_snapshot.png"))
+    result_path = data_dir / HEAP_RATES / "results" / f"L45-Q{HEAP_STUDY_RATE:g}-s1.json"
+    if result_path.exists():
+        result = json.loads(result_path.read_text())
+        if result.get("steady"):
+            fig = Figure(figsize=(4.5, 4.5), layout="constrained")
+            prof = result["profile"]
+            plotting.plot_velocity_profile(np.array(prof["depth"]), np.array(prof["velocity"]), result["R"],
+                                           ax=fig.add_subplot())
+            written.append(_save(fig, out_dir / "heap_velocity_profile.png"))
+    rows = [r for r in _heap_rows(data_dir, HEAP_LENGTHS) + _heap_rows(data_dir, HEAP_RATES)
+            if float(r["rate"]) == HEAP_STUDY_RATE and r["steady"] == "True"]
+    if len(rows) >= 2:
+        rows.sort(key=lambda r: float(r["length"]))
+        fig = Figure(figsize=(5.0, 3.8), layout="constrained")
+        ax = plotting.plot_box_length_study(rows, ax=fig.add_subplot())
+        ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2)", fontsize="small")
+        written.append(_save(fig, out_dir / "figS2_heap_box_length.png"))
+    return written
 
 
 def make_dem_snapshots(out_dir, params, data_dir):
@@ -117,7 +165,8 @@ def make_angle_table(out_dir, params, data_dir):
 PRODUCTS = {
     "Fig. 1 inset: potential over one cycle": make_potential_profile,
     "Fig. 2 (bottom): inclined-plane snapshot": make_dem_snapshots,
-    "Fig. 3: phase diagram with DEM stop angles": make_phase_diagram,
+    "Fig. 2 (top), heap profile, Fig. S2: heap": make_heap_figures,
+    "Fig. 3: phase diagram with DEM stop and heap angles": make_phase_diagram,
     "Fig. S1: ansatz forms": make_ansatz_forms,
     "dynamics: layer histories and a grain's cycles": make_dynamics,
     "table of critical angles": make_angle_table,

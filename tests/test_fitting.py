@@ -1,0 +1,98 @@
+"""Fits recover known parameters from synthetic data, and refuse data that cannot constrain them."""
+
+import numpy as np
+import pytest
+
+from granflow import ModelParameters, theta_ero, theta_sed
+from granflow import measurements as m
+from granflow.fitting import FitError, compare_ansatz, fit, fit_constant_angles, model_angles
+
+THICKNESSES = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0])
+
+
+def synthetic(true, noise, seed, kinds=("stop", "heap")):
+    rng = np.random.default_rng(seed)
+    data = None
+    for kind in kinds:
+        angle = theta_sed if kind == "stop" else theta_ero
+        part = m.make(angle(THICKNESSES, true) + rng.normal(0, noise, THICKNESSES.size), THICKNESSES, kind, noise)
+        data = part if data is None else data + part
+    return data
+
+
+def test_model_at_the_papers_parameters_is_the_model_exactly():
+    data = m.make(np.full(4, 25.0), [1, 2, 5, 10], ["stop", "heap", "stop", "heap"])
+    p = ModelParameters()
+    expected = [theta_sed(1, p), theta_ero(2, p), theta_sed(5, p), theta_ero(10, p)]
+    np.testing.assert_array_equal(model_angles(data, p), expected)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_joint_fit_recovers_xi_and_d(seed):
+    true = ModelParameters(xi=6.0, D=1.2)
+    result = fit(synthetic(true, 0.2, seed), params=ModelParameters())
+    # 0.2 deg noise on 20 points: the fit must land within 4 standard errors of the truth
+    assert abs(result.values["xi"] - 6.0) < 4 * result.errors["xi"]
+    assert abs(result.values["D"] - 1.2) < 4 * result.errors["D"]
+    assert result.errors["xi"] < 1.0 and result.absolute_sigma
+    assert 0.2 < result.reduced_chi2 < 3.0 and 0.0 < result.p_value <= 1.0
+
+
+def test_noise_free_fit_is_exact_and_bootstrap_brackets_it():
+    true = ModelParameters(xi=4.7, D=0.94)
+    data = synthetic(true, 1e-9, 0)
+    result = fit(data, params=ModelParameters(xi=8.0, D=1.5), bootstrap=30, seed=3)
+    assert result.values["xi"] == pytest.approx(4.7, rel=1e-6) and result.values["D"] == pytest.approx(0.94, rel=1e-6)
+    lo, hi = result.bootstrap["xi"]
+    assert lo <= 4.7 + 1e-6 and hi >= 4.7 - 1e-6
+
+
+def test_stop_only_fit_and_the_heap_only_degeneracy():
+    true = ModelParameters(xi=5.0, D=1.0)
+    result = fit(synthetic(true, 0.05, 4, ("stop",)))
+    assert result.values["xi"] == pytest.approx(5.0, rel=0.15)
+    heap = synthetic(true, 0.05, 4, ("heap",))
+    # theta_ero depends on xi and D only through xi^(1/D): both cannot be fitted from heap data alone ...
+    with pytest.raises(FitError, match="only through the cooperative length"):
+        fit(heap)
+    # ... but xi with D fixed can
+    assert fit(heap, names=("xi",), params=ModelParameters(D=1.0)).values["xi"] == pytest.approx(5.0, rel=0.1)
+
+
+def test_extra_free_parameter_on_request():
+    true = ModelParameters(xi=5.0, D=1.0, phi_sol=27.0)
+    result = fit(synthetic(true, 0.02, 5), names=("xi", "D", "phi_sol"))
+    assert result.values["phi_sol"] == pytest.approx(27.0, abs=0.5)
+    assert result.correlation.shape == (3, 3)
+    np.testing.assert_allclose(np.diag(result.correlation), 1.0)
+
+
+def test_too_few_points_and_saturated_data_are_refused():
+    with pytest.raises(FitError, match="too few points: 2 point"):
+        fit(m.make([25.0, 24.0], [2.0, 5.0], "stop"))
+    thick = m.make(theta_sed(np.array([60.0, 80.0, 100.0, 150.0])), [60.0, 80.0, 100.0, 150.0], "stop")
+    with pytest.raises(FitError, match="saturated regime"):
+        fit(thick)
+    with pytest.raises(ValueError, match="cannot fit"):
+        fit(thick, names=("zeta",))
+
+
+def test_mixed_error_information_is_refused():
+    data = m.make([25.0, 24.0, 23.0], [2.0, 3.0, 5.0], "stop", [0.2, np.nan, 0.2])
+    with pytest.raises(FitError, match="give all or none"):
+        fit(data, names=("xi",))
+
+
+def test_two_angles_beat_one_neutral_angle_on_two_angle_data():
+    data = synthetic(ModelParameters(), 0.2, 6)
+    model = fit(data)
+    bcre = fit_constant_angles(data)
+    assert bcre.k == 1 and model.aic < bcre.aic
+    two = fit_constant_angles(data, per_kind=True)
+    assert set(two.values) == {"stop", "heap"} and two.aic < bcre.aic
+
+
+def test_ansatz_comparison_prefers_the_generating_form():
+    data = synthetic(ModelParameters(ansatz="tanh", xi=6.0, D=1.1), 0.05, 7)
+    results = compare_ansatz(data, ["exponential", "tanh", "rational"])
+    assert min(results, key=lambda k: results[k].aic) == "tanh"
