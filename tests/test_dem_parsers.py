@@ -88,3 +88,12 @@ def test_check_log_tells_failures_apart(tmp_path, text, code, error, match):
 def test_check_log_accepts_a_good_run(tmp_path):
     check_log(GOOD, 0, tmp_path)
     check_log((DATA / "probe.log").read_text(), 0, tmp_path)
+
+
+def test_last_frame_round_trip_through_gzip(tmp_path):
+    from granflow.dem.parsers import write_last_frame
+
+    target = write_last_frame(DATA / "settled.dump", tmp_path / "snap.dump.gz", columns=("id", "x", "y", "z"))
+    (frame,) = parse_dump(target)
+    original = parse_dump(DATA / "settled.dump")[-1]["columns"]
+    np.testing.assert_allclose(frame["columns"]["z"], original["z"], rtol=1e-6)

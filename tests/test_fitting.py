@@ -96,3 +96,19 @@ def test_ansatz_comparison_prefers_the_generating_form():
     data = synthetic(ModelParameters(ansatz="tanh", xi=6.0, D=1.1), 0.05, 7)
     results = compare_ansatz(data, ["exponential", "tanh", "rational"])
     assert min(results, key=lambda k: results[k].aic) == "tanh"
+
+
+def test_cli_fit_end_to_end(tmp_path, capsys):
+    from granflow.cli import main
+
+    path = tmp_path / "points.csv"
+    path.write_text(m.dumps(synthetic(ModelParameters(xi=6.0, D=1.2), 0.1, 8)))
+    assert main(["fit", str(path), "--bootstrap", "20", "--format", "csv"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("parameter,value,std_error") and out[1].startswith("xi,")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("theta,R,kind\n25,x,stop\n")
+    assert main(["fit", str(bad)]) == 2
+    assert "bad.csv line 2: R 'x' is not a number" in capsys.readouterr().err
+    assert main(["fit", str(path), "--kind", "heap"]) == 2
+    assert "cooperative length" in capsys.readouterr().err

@@ -9,4 +9,4 @@ gf=.venv/bin/granflow
 # Box-length study at Q = 2000 grains/s (400 grains/(s d)); L = 45 d comes from heap-rates below.
 $gf dem heap --lengths 30 60 --rates 2000 --out data/dem/heap-lengths --workers 1
 # Flow rates at L = 45 d.
-$gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --workers 2
+$gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --workers 1

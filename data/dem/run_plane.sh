@@ -13,7 +13,5 @@ $gf dem plane --R 2 4 6 10 14 20 --seeds 1 2 --out data/dem/plane-20x10 --worker
 $gf dem plane --R 6 --seeds 1 2 --out data/dem/checks/dwell-0.5 --workers 2 --flow-angle 30 --precision 0.5 --dwell 0.5
 $gf dem plane --R 6 --seeds 1 2 --out data/dem/checks/dwell-2 --workers 2 --flow-angle 30 --precision 0.5 --dwell 2
 $gf dem plane --R 6 --seeds 1 2 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
-$gf dem plane --R 6 --seeds 1 2 --out data/dem/checks/ke-stop-1e-5 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop 1e-5
-$gf dem plane --R 6 --seeds 3 4 --out data/dem/checks/seeds-3-4 --workers 2 --flow-angle 30 --precision 0.5
 # Footprint: 40 d x 20 d, four times the area.
 $gf dem plane --R 6 --seeds 1 2 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20

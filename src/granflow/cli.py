@@ -155,8 +155,35 @@ def _cmd_dem_heap(args):
     setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length)
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             EngineProfile(binary=args.engine, ranks=args.ranks))
-    rows = campaign.run(workers=args.workers)
+    rows = campaign.reanalyse() if args.reanalyse else campaign.run(workers=args.workers)
     print(f"{len(rows)} results in {campaign.out_dir / 'heap.csv'}")
+
+
+def _cmd_fit(args):
+    from granflow import measurements
+    from granflow.fitting import fit
+
+    data = None
+    for path in args.files:
+        part = measurements.load(path)
+        data = part if data is None else data + part
+    if args.kind:
+        data = data.select(args.kind)
+    result = fit(data, tuple(args.free), _params(args), bootstrap=args.bootstrap, seed=args.seed)
+    columns = {
+        "parameter": list(result.names),
+        "value": [result.values[n] for n in result.names],
+        "std_error": [result.errors[n] for n in result.names],
+        "boot_2.5%": [result.bootstrap.get(n, (math.nan, math.nan))[0] for n in result.names],
+        "boot_97.5%": [result.bootstrap.get(n, (math.nan, math.nan))[1] for n in result.names],
+    }
+    meta = {"n_points": result.n_points, "chi2": result.chi2, "dof": result.dof, "reduced_chi2": result.reduced_chi2,
+            "p_value": result.p_value, "aic": result.aic, "rms_deg": result.rms,
+            "correlation": result.correlation.tolist(), "errors_from": "theta_err" if result.absolute_sigma else "scatter"}
+    sys.stdout.write(to_text(columns, args.format, meta))
+    if args.format != "json":
+        print(f"# {result.n_points} points, chi2/dof = {result.reduced_chi2:.3g}, RMS {result.rms:.3g} deg, "
+              f"AIC {result.aic:.4g}", file=sys.stderr)
 
 
 def _read_ints(text):
@@ -211,6 +238,15 @@ def build_parser():
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_layer)
 
+    p = sub.add_parser("fit", parents=[model], help="fit xi and D (or more) to measured critical angles")
+    p.add_argument("files", nargs="+", help="measurement files (CSV: theta, R, kind[, theta_err, ...])")
+    p.add_argument("--free", nargs="+", default=["xi", "D"], help="parameters to fit [xi D]")
+    p.add_argument("--kind", choices=("stop", "heap"), help="use only these points")
+    p.add_argument("--bootstrap", type=int, default=0, help="bootstrap refits [0]")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed [0]")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.set_defaults(func=_cmd_fit)
+
     dem = sub.add_parser("dem", help="discrete-element campaigns on LIGGGHTS")
     dem_sub = dem.add_subparsers(dest="dem_command", required=True, parser_class=_Parser)
     p = dem_sub.add_parser("plane", help="stop angle theta_stop(R) on a rough inclined plane")
@@ -241,6 +277,7 @@ def build_parser():
     p.add_argument("--width", type=float, default=5.0, help="periodic width, in d [%(default)s]")
     p.add_argument("--flow-time", type=float, default=4.0, help="simulated time after opening, s [%(default)s]")
     p.add_argument("--feed-length", type=float, default=10.0, help="refill region length, in d [%(default)s]")
+    p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=_cmd_dem_heap)
     return parser
 

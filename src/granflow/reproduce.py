@@ -6,6 +6,7 @@ PRODUCTS, so adding a figure is adding one function.
 
 from __future__ import annotations
 
+import functools
 import json
 import pathlib
 import time
@@ -23,13 +24,13 @@ from granflow.tables import angle_table, to_text
 DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
 #: The inclined-plane campaign drawn on Fig. 3 and the run whose flowing state is Fig. 2 (bottom).
 PLANE_CAMPAIGN = "dem/plane-20x10"
-PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump"
+PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
 
 #: Heap campaigns: flow rates at one box length, and the box-length study at one rate.
 HEAP_RATES = "dem/heap-rates"
 HEAP_LENGTHS = "dem/heap-lengths"
 HEAP_STUDY_RATE = 2000.0
-HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump"
+HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
 
 #: Thickness grid of the shipped angle table. [grain diameters]
 TABLE_THICKNESSES = np.concatenate([np.arange(0.5, 10.0, 0.5), np.arange(10.0, 31.0, 2.0), [50.0, 100.0]])
@@ -54,16 +55,58 @@ def _heap_rows(data_dir, campaign):
     return read_table(table) if table.exists() else []
 
 
+def datasets(data_dir):
+    """The data the paper's Fig. 3 confronts: this project's DEM and the published stop law."""
+    from granflow import measurements, report
+
+    out = {}
+    summary = _plane_summary(data_dir)
+    if summary:
+        out["DEM plane"] = report.plane_measurements(summary)
+    heap = report.heap_measurements(_heap_rows(data_dir, HEAP_RATES))
+    if heap is not None:
+        out["DEM heap"] = heap
+    out["Forterre & Pouliquen 2003 law"] = measurements.sample_stop_law(report.LAW_THICKNESSES)
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def confrontation(data_dir, params):
+    from granflow import report
+
+    return report.confront(datasets(pathlib.Path(data_dir)), params)
+
+
 def make_phase_diagram(out_dir, params, data_dir):
+    from granflow import measurements
+
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = plotting.plot_phase_diagram(params, ax=fig.add_subplot())
+    r = np.linspace(0.3, 30.0, 300)
+    ax.plot(r, measurements.stop_angle_law(r), color="0.3", ls="-.", lw=1,
+            label="stop law, Forterre & Pouliquen 2003")
     summary = _plane_summary(data_dir)
     if summary:
         plotting.plot_stop_angles(summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
     heap = [r for r in _heap_rows(data_dir, HEAP_RATES) if r["steady"] == "True"]
     if heap:
         plotting.plot_heap_angles(heap, ax=ax, label=r"DEM $\theta_{heap}$, heap 45d x 5d")
+    joint = confrontation(str(data_dir), params)["fits"].get("DEM plane + heap (joint)")
+    if joint is not None and not isinstance(joint, Exception):
+        from granflow.angles import critical_angles
+
+        sed, ero = critical_angles(r, joint.params)
+        fitted = rf"fit: $\xi$={joint.values['xi']:.2f}, D={joint.values['D']:.2f}"
+        ax.plot(r, sed, color="k", lw=1, label=fitted)
+        ax.plot(r, ero, color="k", lw=1)
+    ax.legend(loc="upper right", fontsize="x-small")
     return [_save(fig, out_dir / "fig3_phase_diagram.png")]
+
+
+def make_report(out_dir, params, data_dir):
+    path = out_dir / "report.md"
+    path.write_text(confrontation(str(data_dir), params)["markdown"])
+    return [path]
 
 
 def make_heap_figures(out_dir, params, data_dir):
@@ -170,6 +213,7 @@ PRODUCTS = {
     "Fig. S1: ansatz forms": make_ansatz_forms,
     "dynamics: layer histories and a grain's cycles": make_dynamics,
     "table of critical angles": make_angle_table,
+    "report: fits and the paper's claims": make_report,
 }
 
 

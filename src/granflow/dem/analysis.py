@@ -10,6 +10,7 @@ import warnings
 
 import numpy as np
 from scipy.interpolate import UnivariateSpline
+from scipy.signal import savgol_filter
 
 
 def column_tops(x, y, z, x_edges, width, cell=1.0):
@@ -96,26 +97,27 @@ def binned_profile(depth, value, edges):
     return 0.5 * (edges[:-1] + edges[1:]), means, counts
 
 
-def inflection_depth(depth, velocity, *, smoothing=None):
-    """Depth of the inflection point of a velocity profile: where its slope is steepest. [d]
+def inflection_depth(depth, velocity, *, smoothing=None, significance=0.1):
+    """Depth of the inflection point of a velocity profile, where it turns from concave to convex. [d]
 
-    The profile decays from the free surface (depth 0) into the bed; between the flowing layer
-    (concave, or straight) and the creeping bed (convex, near exponential) its second derivative
-    changes sign, which is where |dv/d depth| is largest. A smoothing cubic spline is fitted first.
+    The profile decays from the free surface (depth 0) into the bed. A Bagnold-like flowing layer is
+    concave (d2v/d depth2 < 0), the creeping bed convex (> 0); the inflection point is where the second
+    derivative of a smoothing spline changes sign from negative to positive, at its steepest point.
+    A concave lobe weaker than `significance` times the convex peak counts as none (noise on a straight
+    profile): then, as for a profile without a concave or a convex part, the result is NaN.
 
     Parameters
     ----------
     depth, velocity : array-like
         Profile samples, any order; NaN samples are dropped. [d], [any unit]
     smoothing : float, optional
-        Spline smoothing factor s (scipy's UnivariateSpline); default: the number of points times the
-        variance of the residual of a 3-point running mean, a noise estimate.
+        Spline smoothing factor s (scipy's UnivariateSpline); default: the number of points times a
+        noise estimate (see _smoothing_spline).
 
     Returns
     -------
     float
-        Depth of the inflection point; NaN if the profile has fewer than 6 usable points or no interior
-        extremum of the slope.
+        Depth of the inflection point, or NaN.
     """
     d, v = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
     ok = np.isfinite(d) & np.isfinite(v)
@@ -124,17 +126,70 @@ def inflection_depth(depth, velocity, *, smoothing=None):
         return math.nan
     order = np.argsort(d)
     d, v = d[order], v[order]
-    if smoothing is None:
-        running = np.convolve(v, np.ones(3) / 3.0, mode="same")
-        noise = np.var((v - running)[1:-1])
-        smoothing = len(d) * max(noise, 1e-10 * float(np.var(v)))  # a noiseless profile still gets s > 0
-    spline = UnivariateSpline(d, v, k=4, s=smoothing)
+    spline = _smoothing_spline(d, v, smoothing)
     fine = np.linspace(d[0], d[-1], 2000)
-    slope = spline.derivative()(fine)
-    i = int(np.argmin(slope))  # velocity falls with depth: the steepest point has the most negative slope
-    if i == 0 or i == len(fine) - 1:
+    curvature = spline.derivative(2)(fine)
+    peak = int(np.argmax(curvature))
+    if curvature[peak] <= 0 or peak == 0:
         return math.nan
-    return float(fine[i])
+    above = curvature[:peak]
+    trough = int(np.argmin(above))
+    if above[trough] >= -significance * curvature[peak]:
+        return math.nan
+    # last sign change between the concave trough and the convex peak
+    segment = curvature[trough:peak + 1]
+    cross = np.nonzero((segment[:-1] < 0) & (segment[1:] >= 0))[0]
+    if len(cross) == 0:
+        return math.nan
+    j = trough + cross[-1]
+    c0, c1 = curvature[j], curvature[j + 1]
+    return float(fine[j] + (fine[j + 1] - fine[j]) * (-c0) / (c1 - c0))
+
+
+def _smoothing_spline(d, v, smoothing=None):
+    """Quartic smoothing spline; s defaults to n times the noise variance.
+
+    The noise is estimated from the residual of a local quadratic fit (Savitzky-Golay, 5 points), which
+    follows the profile's curvature and leaves only the noise: its variance is (1 - 17/35) of the noise's.
+    """
+    if smoothing is None:
+        residual = v - savgol_filter(v, 5, 2, mode="interp") if len(v) >= 5 else v - v.mean()
+        noise = float(np.var(residual)) / (1.0 - 17.0 / 35.0)
+        smoothing = len(d) * max(noise, 1e-12 * float(np.var(v)))  # a noiseless profile still gets s > 0
+    return UnivariateSpline(d, v, k=4, s=smoothing)
+
+
+def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
+    """Flowing-layer thickness from a velocity profile: the depth of the solid-fluid crossover.
+
+    Below the flowing layer the velocity decays into a creeping, near-exponential tail. The crossover
+    is taken where the smoothed profile bends most, the maximum of its curvature d2v/d depth2 (the knee
+    between the flowing part and the tail). Where the flowing part is concave (Bagnold-like), the profile
+    also has a true inflection point (steepest slope) above the knee; it is returned too, NaN when the
+    profile is convex all along (as in narrow, short heaps). Bins with fewer than `min_share` of the
+    median count (the partly filled surface bins) are dropped first.
+
+    Returns
+    -------
+    dict
+        "thickness" (the crossover) and "inflection", both in grain diameters, NaN where undefined.
+    """
+    d, v = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
+    keep = np.isfinite(d) & np.isfinite(v)
+    if counts is not None:
+        c = np.asarray(counts, dtype=float)
+        keep &= (c >= min_share * np.median(c[c > 0])) if np.any(c > 0) else False
+    d, v = d[keep], v[keep]
+    if len(d) < 6:
+        return {"inflection": math.nan, "thickness": math.nan}
+    order = np.argsort(d)
+    d, v = d[order], v[order]
+    spline = _smoothing_spline(d, v)
+    fine = np.linspace(d[0], d[-1], 2000)
+    curvature = spline.derivative(2)(fine)
+    i = int(np.argmax(curvature))
+    knee = float(fine[i]) if 0 < i < len(fine) - 1 and curvature[i] > 0 else math.nan
+    return {"inflection": inflection_depth(d, v), "thickness": knee}
 
 
 def is_intermittent(series, *, cv_limit=0.5, stall_fraction=0.2, stall_level=0.1):

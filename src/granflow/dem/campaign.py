@@ -330,6 +330,23 @@ class HeapCampaign(_Runner):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
                 "setup": self.setup.to_dict(), "pile_slope": self.pile_slope}
 
+    def reanalyse(self, log=print):
+        """Analyse every finished run again from its dumps (after a change of the analysis); returns rows."""
+        from granflow.dem.heap import analyse_heap
+
+        for key, setup in self.setups.items():
+            path = self.out_dir / "results" / f"{key}.json"
+            run_dir = self.out_dir / "runs" / key
+            if not path.exists() or not (run_dir / "frames.dump").exists():
+                continue
+            old = json.loads(path.read_text())
+            new = analyse_heap(setup, run_dir)
+            for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
+                new[name] = old[name]
+            path.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
+            log(f"{key}: {self.headline(new)}")
+        return gather(self.out_dir, self.kind)
+
     @staticmethod
     def headline(result):
         return (f"theta_heap = {result['theta_heap']:.2f} deg, R = {result['R']:.2f} d, "

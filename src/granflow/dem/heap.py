@@ -105,7 +105,7 @@ def insertions(log_text, fix_id="feeder"):
     return [(int(m.group(3)), int(m.group(2))) for m in _INSERTED.finditer(log_text) if m.group(1) == fix_id]
 
 
-def analyse_heap(setup, run_dir, *, x_margins=(0.25, 0.2), block_count=3, window=0.5, engine_log=None):
+def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, engine_log=None):
     """Steady state, surface angle, velocity profile, flowing thickness and interface angle of a heap run.
 
     Parameters
@@ -179,6 +179,7 @@ def analyse_heap(setup, run_dir, *, x_margins=(0.25, 0.2), block_count=3, window
     result.update(
         steady=True, intermittent=flagged, intermittency=stats,
         theta_surface=all_frames["theta_surface"], theta_heap=all_frames["theta_heap"], R=all_frames["R"],
+        R_inflection=all_frames["R_inflection"],
         theta_surface_std=spread["theta_surface"], theta_heap_std=spread["theta_heap"], R_std=spread["R"],
         blocks=per_block, profile=all_frames["profile"], steady_frames=len(steady),
     )
@@ -202,21 +203,21 @@ def _profile_block(frames, indices, lines, setup, x_range, n_windows=3):
         win_all.append(np.searchsorted(sub_edges, x[inside]) - 1)
     depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
     centres, mean_v, counts = analysis.binned_profile(depth, vel, edges)
-    r = analysis.inflection_depth(centres[counts > 0], mean_v[counts > 0])
-    # Interface: the inflection depth in each x window, placed below the mean surface line.
+    layer = analysis.flowing_thickness(centres, mean_v, counts)
+    # Interface: the crossover depth in each x window, placed below the mean surface line.
     intercept = float(np.nanmean([lines[i][1] for i in indices]))
     xs, zs = [], []
     for w in range(n_windows):
         sel = win == w
         c_w, v_w, n_w = analysis.binned_profile(depth[sel], vel[sel], edges)
-        r_w = analysis.inflection_depth(c_w[n_w > 0], v_w[n_w > 0])
+        r_w = analysis.flowing_thickness(c_w, v_w, n_w)["thickness"]
         if math.isfinite(r_w):
             xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
             xs.append(xm)
             zs.append(intercept - math.tan(math.radians(angle)) * xm - r_w / math.cos(math.radians(angle)))
     theta_heap = analysis.fit_slope_angle(xs, zs)[0] if len(xs) >= 3 else angle
     return {
-        "theta_surface": angle, "theta_heap": theta_heap, "R": r,
+        "theta_surface": angle, "theta_heap": theta_heap, "R": layer["thickness"], "R_inflection": layer["inflection"],
         "profile": {"depth": centres.tolist(), "velocity": mean_v.tolist(), "counts": counts.tolist()},
     }
 

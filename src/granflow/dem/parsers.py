@@ -1,11 +1,12 @@
 """Parsers for what LIGGGHTS writes: the log's thermo blocks, fix ave/time files, dump custom files.
 
-Each parser takes the text itself or a path, maps columns by the header's names and never needs the
-engine installed.
+Each parser takes the text itself or a path (gzip-compressed if it ends in .gz), maps columns by the
+header's names and never needs the engine installed.
 """
 
 from __future__ import annotations
 
+import gzip
 import os
 import pathlib
 
@@ -18,6 +19,9 @@ def _text(source):
     if isinstance(source, (os.PathLike, pathlib.Path)) or (isinstance(source, str) and "\n" not in source):
         path = pathlib.Path(source)
         try:
+            if path.suffix == ".gz":
+                with gzip.open(path, "rt", errors="replace") as fh:
+                    return fh.read()
             return path.read_text(errors="replace")
         except OSError as exc:
             raise OutputError(f"cannot read {path}: {exc}") from exc
@@ -98,3 +102,25 @@ def parse_dump(source):
     except (IndexError, ValueError) as exc:
         raise OutputError(f"malformed dump near line {i + 1}: {exc}") from exc
     return frames
+
+
+def write_last_frame(source, target, columns=("id", "x", "y", "z", "vx", "vy", "vz", "radius")):
+    """Write the last frame of a dump (text or path) to `target` (gzip if it ends in .gz), keeping `columns`.
+
+    For shipping one small snapshot of a run beside its results.
+    """
+    frame = parse_dump(source)[-1]
+    cols = frame["columns"]
+    lines = ["ITEM: TIMESTEP", str(frame["step"]), "ITEM: NUMBER OF ATOMS", str(len(cols["id"])),
+             "ITEM: BOX BOUNDS pp pp ff"] + [f"{lo:.9g} {hi:.9g}" for lo, hi in frame["box"]]
+    lines.append("ITEM: ATOMS " + " ".join(columns))
+    data = np.column_stack([cols[c] for c in columns])
+    lines += [" ".join(f"{v:.7g}" for v in row) for row in data]
+    text = "\n".join(lines) + "\n"
+    target = pathlib.Path(target)
+    if target.suffix == ".gz":
+        with gzip.open(target, "wt") as fh:
+            fh.write(text)
+    else:
+        target.write_text(text)
+    return target
