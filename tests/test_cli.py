@@ -67,12 +67,25 @@ def test_traceback_flag_reraises(capsys):
         main(["--traceback", "angles", "1", "--a", "2"])
 
 
+MODEL_PRODUCTS = ("fig1_potential_profile.png", "fig3_phase_diagram.png", "figS1_ansatz_forms.png", "dynamics.png",
+                  "critical_angles.csv", "critical_angles.json", "report.md")
+DEM_PRODUCTS = ("fig2_plane_snapshot.png", "fig2_heap_snapshot.png", "heap_velocity_profile.png",
+                "figS2_heap_box_length.png")
+
+
+def test_reproduce_without_dem_data_skips_only_the_dem_products(tmp_path, capsys):
+    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path / "out"), "--data", str(tmp_path / "none"))
+    assert code == 0 and "skipped (no DEM data" in out
+    files = json.loads((tmp_path / "out" / "manifest.json").read_text())["files"]
+    assert set(MODEL_PRODUCTS) <= set(files) and not set(DEM_PRODUCTS) & set(files)
+    assert "No DEM data were found" in (tmp_path / "out" / "report.md").read_text()
+
+
 def test_reproduce_writes_every_product(tmp_path, capsys):
     code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path))
     assert code == 0
     manifest = json.loads((tmp_path / "manifest.json").read_text())
-    for name in ("fig1_potential_profile.png", "fig3_phase_diagram.png", "figS1_ansatz_forms.png",
-                 "critical_angles.csv", "critical_angles.json"):
+    for name in MODEL_PRODUCTS + DEM_PRODUCTS:
         assert name in manifest["files"]
         assert (tmp_path / name).stat().st_size > 0
     rows = list(csv.DictReader(io.StringIO((tmp_path / "critical_angles.csv").read_text())))

@@ -22,25 +22,33 @@ def test_inflection_point_of_a_known_profile(thickness):
     assert analysis.inflection_depth(depth, v) == pytest.approx(thickness, abs=0.25)
 
 
-def test_crossover_of_a_logistic_profile_is_at_its_curvature_maximum():
-    # v = v0 / (1 + exp(x)), x = (depth - R) / w: v'' is largest at x = ln(2 + sqrt 3)
+def test_crossover_of_a_logistic_profile_from_the_tangent_at_its_inflection():
+    # v = v0 / (1 + exp((depth - R) / w)) + c: steepest at R, where v = v0/2 + c and v' = -v0 / (4 w)
     depth = np.arange(0.25, 18.0, 0.25)
-    v = logistic_profile(depth, 5.0, width=0.8)
-    result = analysis.flowing_thickness(depth, v)
-    # within 0.15 d (0.6 of a bin): the spline smooths even a noiseless profile a little
-    assert result["thickness"] == pytest.approx(5.0 + 0.8 * math.log(2 + math.sqrt(3)), abs=0.15)
+    v0, w, c = 0.3, 0.8, 0.002
+    result = analysis.flowing_thickness(depth, logistic_profile(depth, 5.0, width=w, v0=v0, creep=c))
     assert result["inflection"] == pytest.approx(5.0, abs=0.1)
+    # within 0.15 d (0.6 of a bin): the spline smooths even a noiseless profile a little
+    assert result["thickness"] == pytest.approx(5.0 + 2 * w * (1 + 2 * c / v0), abs=0.15)
 
 
 def test_crossover_of_a_linear_layer_over_an_exponential_tail():
-    # flowing layer linear down to depth R, then a C1-continuous exponential creep tail of length lam
+    # flowing layer linear down to depth R, then a C1-continuous exponential creep tail of length lam:
+    # the tangent of the linear part reaches zero at R + lam
     thickness, lam, s = 6.0, 0.6, 0.03
     depth = np.arange(0.25, 15.0, 0.5)
     v = np.where(depth < thickness, s * (thickness - depth + lam), s * lam * np.exp(-(depth - thickness) / lam))
     noisy = v + np.random.default_rng(5).normal(0, 2e-4, depth.size)
     result = analysis.flowing_thickness(depth, noisy, np.full(depth.size, 100))
-    assert result["thickness"] == pytest.approx(thickness, abs=0.5)  # within one bin of the junction
+    assert result["thickness"] == pytest.approx(thickness + lam, abs=0.3)
     assert math.isnan(result["inflection"])  # convex all along: no true inflection point
+
+
+def test_crossover_of_an_exponential_profile_is_its_decay_length():
+    depth = np.arange(0.25, 12.0, 0.5)
+    result = analysis.flowing_thickness(depth, 0.1 * np.exp(-depth / 2.5))
+    assert result["steepest"] == pytest.approx(0.25, abs=0.05)
+    assert result["thickness"] == pytest.approx(0.25 + 2.5, abs=0.15)
 
 
 def test_inflection_needs_enough_points_and_an_interior_point():

@@ -160,19 +160,21 @@ def _smoothing_spline(d, v, smoothing=None):
 
 
 def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
-    """Flowing-layer thickness from a velocity profile: the depth of the solid-fluid crossover.
+    """Flowing-layer thickness from a velocity profile: the solid-fluid crossover. [d]
 
-    Below the flowing layer the velocity decays into a creeping, near-exponential tail. The crossover
-    is taken where the smoothed profile bends most, the maximum of its curvature d2v/d depth2 (the knee
-    between the flowing part and the tail). Where the flowing part is concave (Bagnold-like), the profile
-    also has a true inflection point (steepest slope) above the knee; it is returned too, NaN when the
-    profile is convex all along (as in narrow, short heaps). Bins with fewer than `min_share` of the
-    median count (the partly filled surface bins) are dropped first.
+    One rule for every profile: take the point where the smoothed profile is steepest, and extend the
+    tangent there down to zero velocity; its depth is the thickness. For a profile with a concave
+    flowing part over a convex bed, the steepest point is the inflection point and this is the
+    classical crossover construction; for a profile convex all along (as in the narrow, short heaps
+    that fit a small machine) the steepest point is the top of the profile and the thickness is the
+    decay length of the velocity plus that depth. The true inflection point is returned beside it (NaN
+    when there is none). Bins with fewer than `min_share` of the median count (the partly filled
+    surface bins) are dropped first.
 
     Returns
     -------
     dict
-        "thickness" (the crossover) and "inflection", both in grain diameters, NaN where undefined.
+        "thickness", "steepest" (depth of the steepest point) and "inflection", in grain diameters.
     """
     d, v = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
     keep = np.isfinite(d) & np.isfinite(v)
@@ -180,16 +182,20 @@ def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
         c = np.asarray(counts, dtype=float)
         keep &= (c >= min_share * np.median(c[c > 0])) if np.any(c > 0) else False
     d, v = d[keep], v[keep]
+    nothing = {"thickness": math.nan, "steepest": math.nan, "inflection": math.nan}
     if len(d) < 6:
-        return {"inflection": math.nan, "thickness": math.nan}
+        return nothing
     order = np.argsort(d)
     d, v = d[order], v[order]
     spline = _smoothing_spline(d, v)
     fine = np.linspace(d[0], d[-1], 2000)
-    curvature = spline.derivative(2)(fine)
-    i = int(np.argmax(curvature))
-    knee = float(fine[i]) if 0 < i < len(fine) - 1 and curvature[i] > 0 else math.nan
-    return {"inflection": inflection_depth(d, v), "thickness": knee}
+    slope = spline.derivative()(fine)
+    i = int(np.argmin(slope))  # velocity falls with depth: the steepest point has the most negative slope
+    if slope[i] >= 0:
+        return nothing
+    at = float(fine[i])
+    return {"thickness": at + float(spline(at)) / -float(slope[i]), "steepest": at,
+            "inflection": inflection_depth(d, v)}
 
 
 def is_intermittent(series, *, cv_limit=0.5, stall_fraction=0.2, stall_level=0.1):

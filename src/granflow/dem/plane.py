@@ -44,7 +44,7 @@ class PlaneSetup(GrainMaterial):
     settle_time: float = 0.3
     kick_angle: float = 35.0  # [deg]
     kick_time: float = 0.1
-    flow_angle: float = 28.0  # [deg], where the flowing state is saved
+    flow_angle: float = 30.0  # [deg], where the flowing state is saved
     flow_time: float = 0.5
     dwell: float = 1.0  # longest probe [s]
     check_interval: float = 0.02  # [s]
