@@ -118,7 +118,8 @@ def make_heap_figures(out_dir, params, data_dir):
     snapshot = data_dir / HEAP_SNAPSHOT
     if snapshot.exists():
         fig = Figure(figsize=(8.0, 4.0), layout="constrained")
-        ax = plotting.plot_grain_snapshot(parse_dump(snapshot)[-1]["columns"], ax=fig.add_subplot())
+        # colour scale set by the heap's surface flow, not by the refill grains falling onto it
+        ax = plotting.plot_grain_snapshot(parse_dump(snapshot)[-1]["columns"], ax=fig.add_subplot(), vmax=0.25)
         ax.set_title(f"heap, L = 45 d, Q = {HEAP_STUDY_RATE:g} grains/s, steady state (Fig. 2, top)", fontsize="small")
         written.append(_save(fig, out_dir / "fig2_heap_snapshot.png"))
     result_path = data_dir / HEAP_RATES / "results" / f"L45-Q{HEAP_STUDY_RATE:g}-s1.json"

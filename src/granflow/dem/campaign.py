@@ -115,7 +115,8 @@ HEAP_SETUP_COLUMNS = ("pile_height", "feed_length", "feed_velocity", "settle_tim
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
 HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "steady_start", "intermittent",
-                "theta_heap", "theta_heap_std", "theta_surface", "theta_surface_std", "R", "R_std",
+                "theta_heap", "theta_heap_std", "theta_surface", "theta_surface_std", "theta_interface",
+                "theta_interface_err", "R", "R_std", "R_inflection",
                 "inserted", "inserted_rate", "left_the_box", "simulated_time", "wall_time", "ranks",
                 "engine_version") + HEAP_SETUP_COLUMNS
 

@@ -124,7 +124,9 @@ def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, windo
     -------
     dict
         Series (times, grains, surface angles), inflow and outflow counts, steady start, and for the
-        steady part: theta_surface, theta_heap (solid-fluid interface), R (flowing thickness), their
+        steady part: theta_surface, theta_heap (the interface angle, taken as the surface angle: they are
+        parallel in steady state; theta_interface, from the crossover depths along x, is kept as a
+        check), R (flowing thickness), their
         spreads over blocks, the time-averaged velocity profile, and the intermittency flag.
     """
     run_dir = pathlib.Path(run_dir)
@@ -179,7 +181,8 @@ def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, windo
     result.update(
         steady=True, intermittent=flagged, intermittency=stats,
         theta_surface=all_frames["theta_surface"], theta_heap=all_frames["theta_heap"], R=all_frames["R"],
-        R_inflection=all_frames["R_inflection"],
+        R_inflection=all_frames["R_inflection"], theta_interface=all_frames["theta_interface"],
+        theta_interface_err=all_frames["theta_interface_err"],
         theta_surface_std=spread["theta_surface"], theta_heap_std=spread["theta_heap"], R_std=spread["R"],
         blocks=per_block, profile=all_frames["profile"], steady_frames=len(steady),
     )
@@ -204,7 +207,7 @@ def _profile_block(frames, indices, lines, setup, x_range, n_windows=3):
     depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
     centres, mean_v, counts = analysis.binned_profile(depth, vel, edges)
     layer = analysis.flowing_thickness(centres, mean_v, counts)
-    # Interface: the crossover depth in each x window, placed below the mean surface line.
+    # Interface check: the crossover depth in each x window, placed below the mean surface line.
     intercept = float(np.nanmean([lines[i][1] for i in indices]))
     xs, zs = [], []
     for w in range(n_windows):
@@ -215,9 +218,12 @@ def _profile_block(frames, indices, lines, setup, x_range, n_windows=3):
             xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
             xs.append(xm)
             zs.append(intercept - math.tan(math.radians(angle)) * xm - r_w / math.cos(math.radians(angle)))
-    theta_heap = analysis.fit_slope_angle(xs, zs)[0] if len(xs) >= 3 else angle
+    interface, interface_err = analysis.fit_slope_angle(xs, zs) if len(xs) >= 3 else (math.nan, math.nan)
     return {
-        "theta_surface": angle, "theta_heap": theta_heap, "R": layer["thickness"], "R_inflection": layer["inflection"],
+        # In a steady heap the solid-fluid interface runs parallel to the free surface: theta_heap is the
+        # surface angle, which is measured far more precisely; the interface fit is kept as a check.
+        "theta_surface": angle, "theta_heap": angle, "theta_interface": interface,
+        "theta_interface_err": interface_err, "R": layer["thickness"], "R_inflection": layer["inflection"],
         "profile": {"depth": centres.tolist(), "velocity": mean_v.tolist(), "counts": counts.tolist()},
     }
 
