@@ -97,3 +97,13 @@ def test_last_frame_round_trip_through_gzip(tmp_path):
     (frame,) = parse_dump(target)
     original = parse_dump(DATA / "settled.dump")[-1]["columns"]
     np.testing.assert_allclose(frame["columns"]["z"], original["z"], rtol=1e-6)
+
+
+def test_deceleration_rule_on_kinetic_energy_series():
+    from granflow.dem.plane import _decelerating
+
+    setup = PlaneSetup(check_interval=0.02, trend_window=0.2, decel_ratio=0.8)
+    t = np.arange(40) * 0.02
+    assert _decelerating(np.exp(-t / 0.3), setup)  # falls by e^(-0.2/0.3) = 0.51 per window
+    assert not _decelerating(0.5 + 0.01 * np.sin(7 * t), setup)  # steady flow
+    assert not _decelerating(np.exp(-t / 0.3)[:15], setup)  # too short to judge

@@ -9,10 +9,13 @@ is one layer of glued grains at random (random sequential adsorption) with area 
 `base_coverage`, over a flat wall.
 
 Protocol: settle at 0 deg, tilt to the kick angle (35 deg, as the paper) to set the layer moving, then
-flow at `flow_angle` and save that state. A probe restarts from it at an angle theta and runs until the
-layer is calm or the dwell ends. "Stopped" means: kinetic energy per flowing grain below `ke_stop`
-(in m g d) at `calm_checks` consecutive checks `check_interval` apart. The stop angle is bracketed by
-bisection between an angle that stops and one that flows, each probe from the same flowing state.
+flow at `flow_angle` and save that state. A probe restarts from a flowing state at an angle theta and
+runs until the layer is calm or the dwell ends; a layer still decelerating then gets more dwells, up to
+`max_dwell`. "Stopped" means: kinetic energy per flowing grain below `ke_stop` (in m g d) at
+`calm_checks` consecutive checks `check_interval` apart. The stop angle is bracketed by bisection
+between an angle that stops and one that flows; each probe starts from the end of the lowest probe that
+flowed so far (the saved state before any did), so that, as in the paper's slow descent, the layer
+arrives at each angle from a flow just above it rather than from the fast flow at `flow_angle`.
 """
 
 from __future__ import annotations
@@ -46,7 +49,10 @@ class PlaneSetup(GrainMaterial):
     kick_time: float = 0.1
     flow_angle: float = 30.0  # [deg], where the flowing state is saved
     flow_time: float = 0.5
-    dwell: float = 1.0  # longest probe [s]
+    dwell: float = 1.0  # one dwell of a probe [s]
+    max_dwell: float = 3.0  # a probe still decelerating gets more dwells, up to this in all [s]
+    trend_window: float = 0.2  # windows compared to tell a decelerating flow [s]
+    decel_ratio: float = 0.8  # decelerating: mean KE of the last window below this times the one before
     check_interval: float = 0.02  # [s]
     calm_checks: int = 5
     ke_stop: float = 1e-4  # kinetic energy per grain, [m g d]
@@ -54,7 +60,11 @@ class PlaneSetup(GrainMaterial):
     def __post_init__(self):
         super().__post_init__()
         require_positive(self, ("thickness", "length", "width", "settle_time", "kick_time", "flow_time", "dwell",
-                                "check_interval", "ke_stop"))
+                                "max_dwell", "trend_window", "check_interval", "ke_stop"))
+        if self.max_dwell < self.dwell:
+            raise ConfigError(f"max_dwell = {self.max_dwell:g} must be >= dwell = {self.dwell:g}")
+        if not 0.0 < self.decel_ratio < 1.0:
+            raise ConfigError(f"decel_ratio = {self.decel_ratio!r} is outside its allowed range (0, 1)")
         if not 0.0 < self.packing < 0.74:
             raise ConfigError(f"packing = {self.packing!r} is outside its allowed range (0, 0.74)")
         for name in ("kick_angle", "flow_angle"):
@@ -86,6 +96,8 @@ class Probe:
     wall_time: float  # [s]
     ke_final: float  # kinetic energy per grain at the end, [m g d]
     run_dir: str
+    end_state: str = ""  # restart file of the final state
+    still_decelerating: bool = False  # not stopped, but still slowing down when max_dwell ran out
 
 
 def prepare(setup, run_dir, profile=None):
@@ -146,25 +158,45 @@ def measure_thickness(columns, setup):
     return float(np.nanmean(column_tops(x, y, z, edges, setup.width)) - 1.0)
 
 
+def _decelerating(ends, setup):
+    """True while the chunk-end kinetic energies still fall: last window below decel_ratio of the one before."""
+    n = max(2, round(setup.trend_window / setup.check_interval))
+    if len(ends) < 2 * n:
+        return False
+    return float(np.mean(ends[-n:])) < setup.decel_ratio * float(np.mean(ends[-2 * n:-n]))
+
+
 def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_out="end.restart"):
-    """Restart from a flowing state at angle theta and run until calm or the dwell ends."""
+    """Restart from a flowing state at angle theta; run until calm, or until the dwell ends with the
+    flow no longer decelerating (a layer still slowing down at the end of a dwell gets another dwell,
+    up to `max_dwell` in all, and is called flowing only if it has not stopped by then)."""
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     dwell = setup.dwell if dwell is None else dwell
     chunk = setup.steps(setup.check_interval)
-    variables = setup.variables() | {
-        "restart_in": str(restart_in), "restart_out": restart_out, "theta": float(theta),
-        "chunk_steps": chunk, "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
-        "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
-    }
-    write_json(run_dir / "params.json", {"stage": "probe", "theta": theta, "setup": setup.to_dict(),
-                                          "deck": variables, "engine": {"argv": profile.argv()}})
-    run = run_deck(profile, run_dir, resolve_deck("plane_probe.in", variables, "granflow inclined plane: probe"))
-    ends = np.array([block["kpg"][-1] for block in run.thermo])
-    stopped = len(ends) >= setup.calm_checks and bool(np.all(ends[-setup.calm_checks:] < setup.ke_stop))
-    steps = sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
-    result = Probe(theta=float(theta), stopped=stopped, simulated_time=steps * setup.dt, wall_time=run.wall_time,
-                   ke_final=float(ends[-1]), run_dir=str(run_dir))
+    ends, steps, wall, part, start = np.array([]), 0, 0.0, 0, str(restart_in)
+    while True:
+        part += 1
+        folder = run_dir if part == 1 else run_dir / f"extension-{part - 1}"
+        variables = setup.variables() | {
+            "restart_in": start, "restart_out": restart_out, "theta": float(theta),
+            "chunk_steps": chunk, "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
+            "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
+        }
+        write_json(folder / "params.json", {"stage": "probe", "theta": theta, "part": part, "setup": setup.to_dict(),
+                                            "deck": variables, "engine": {"argv": profile.argv()}})
+        run = run_deck(profile, folder, resolve_deck("plane_probe.in", variables, "granflow inclined plane: probe"))
+        ends = np.concatenate([ends, [block["kpg"][-1] for block in run.thermo]])
+        steps += sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
+        wall += run.wall_time
+        stopped = len(ends) >= setup.calm_checks and bool(np.all(ends[-setup.calm_checks:] < setup.ke_stop))
+        if stopped or not _decelerating(ends, setup) or steps * setup.dt + dwell > setup.max_dwell + 1e-9:
+            break
+        start = str((folder / restart_out).resolve())
+    end_state = str((folder / restart_out).resolve())
+    result = Probe(theta=float(theta), stopped=stopped, simulated_time=steps * setup.dt, wall_time=wall,
+                   ke_final=float(ends[-1]), run_dir=str(run_dir), end_state=end_state,
+                   still_decelerating=bool(not stopped and _decelerating(ends, setup)))
     write_json(run_dir / "result.json", dataclasses.asdict(result))
     return result
 
@@ -200,9 +232,14 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     if not prep["flowing_at_flow_angle"]:
         raise ConfigError(f"the layer stopped at flow_angle = {setup.flow_angle:g} deg; raise it", run_dir)
     probes = []
+    state = {"restart": prep["restart"]}
 
     def run_probe(theta):
-        p = probe(setup, run_dir / f"probe-{len(probes) + 1:02d}-{theta:07.3f}", theta, prep["restart"], profile)
+        # Each probe starts from the flowing state closest above it: the end of the lowest probe that
+        # flowed (the saved state at flow_angle before any did), as a descent would, without the steps.
+        p = probe(setup, run_dir / f"probe-{len(probes) + 1:02d}-{theta:07.3f}", theta, state["restart"], profile)
+        if not p.stopped and theta < setup.flow_angle:
+            state["restart"] = p.end_state
         probes.append(p)
         log(f"probe {theta:.3f} deg: {'stopped' if p.stopped else 'flowing'} "
             f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated)")
@@ -255,7 +292,7 @@ def descend(setup, run_dir, profile=None, *, step=0.25, low=15.0, log=None):
         log(f"descent {theta:.3f} deg: {'stopped' if p.stopped else 'flowing'}")
         if p.stopped:
             break
-        restart = str((folder / "end.restart").resolve())
+        restart = p.end_state
         theta -= step
     stopped = probes[-1].stopped
     return {
