@@ -27,7 +27,12 @@ def plane_measurements(summary, source="granflow DEM, inclined plane"):
 
 
 def heap_measurements(rows, source="granflow DEM, heap"):
-    """Heap points from a heap campaign's rows: steady, not intermittent, with a finite R."""
+    """Heap points from a heap campaign's rows: steady, not intermittent, with a finite R.
+
+    theta_err is the spread of theta_heap over time blocks; where a run has too few blocks for one, a
+    floor of 0.5 deg stands in (stated here because it is this project's choice, not a measurement).
+    The spread over blocks misses systematic errors such as the fit range (about 1 deg in short boxes).
+    """
     keep = [r for r in rows if str(r["steady"]) == "True" and str(r["intermittent"]) == "False"
             and math.isfinite(float(r["R"])) and math.isfinite(float(r["theta_heap"]))]
     if not keep:
