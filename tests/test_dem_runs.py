@@ -102,7 +102,8 @@ def test_campaign_resumes_doing_only_the_rest(tmp_path):
     with open(tmp_path / "stop_angles.csv") as fh:
         table = list(csv.DictReader(fh))
     assert table[0]["engine_version"].startswith("LIGGGHTS") and float(table[1]["wall_time"]) > 0
-    assert not any(p["run_dir"].startswith("/") for p in json.loads(done.read_text())["probes"])
+    probes = json.loads(done.read_text())["probes"]
+    assert not any(p["run_dir"].startswith("/") or p["end_state"].startswith("/") for p in probes)
 
 
 def test_tiny_heap_opens_refills_and_counts_what_leaves(tmp_path):

@@ -92,7 +92,8 @@ def relative_paths(result, base):
 
     out = dict(result)
     if "probes" in out:
-        out["probes"] = [dict(p, run_dir=rel(p["run_dir"])) for p in result["probes"]]
+        out["probes"] = [dict(p, run_dir=rel(p["run_dir"]), **({"end_state": rel(p["end_state"])} if p.get("end_state") else {}))
+                         for p in result["probes"]]
     return out
 
 
