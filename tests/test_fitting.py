@@ -112,3 +112,10 @@ def test_cli_fit_end_to_end(tmp_path, capsys):
     assert "bad.csv line 2: R 'x' is not a number" in capsys.readouterr().err
     assert main(["fit", str(path), "--kind", "heap"]) == 2
     assert "cooperative length" in capsys.readouterr().err
+
+
+def test_a_value_on_its_bound_is_flagged():
+    # data made with D = 50, beyond the fitting bound of 10: the fit ends on the bound and says so
+    result = fit(synthetic(ModelParameters(xi=2.5, D=50.0), 0.05, 9))
+    assert result.at_bound == ("D",) and result.values["D"] == pytest.approx(10.0)
+    assert fit(synthetic(ModelParameters(xi=6.0, D=1.2), 0.1, 9)).at_bound == ()

@@ -49,6 +49,8 @@ class FitResult:
     n_points: int
     absolute_sigma: bool
     params: object  # the fitted ModelParameters
+    at_bound: tuple = ()  # names whose best value sits on a bound of BOUNDS: not a real optimum
+
 
     @property
     def rms(self):
@@ -149,6 +151,7 @@ def fit(data, names=("xi", "D"), params=DEFAULT_PARAMETERS, *, bootstrap=0, seed
         correlation=corr, bootstrap=intervals, residuals=residuals, chi2=chi2_value, dof=dof,
         reduced_chi2=chi2_value / dof, p_value=p_value, aic=aic, bic=bic, n_points=len(data),
         absolute_sigma=absolute, params=best,
+        at_bound=tuple(n for n in names if any(math.isclose(getattr(best, n), b, rel_tol=1e-6) for b in BOUNDS[n])),
     )
 
 

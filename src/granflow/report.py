@@ -96,7 +96,7 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200):
             fits[name] = exc
             continue
         fits[name] = res
-        vals = ", ".join(f"{n} = {res.values[n]:.3g}" for n in names)
+        vals = ", ".join(f"{n} = {res.values[n]:.3g}" + (" (at its bound)" if n in res.at_bound else "") for n in names)
         errs = ", ".join(f"{res.errors[n]:.2g}" for n in names)
         boot = ", ".join(f"[{res.bootstrap[n][0]:.3g}, {res.bootstrap[n][1]:.3g}]" for n in names) if res.bootstrap else "–"
         corr = f"{res.correlation[0, 1]:+.2f}" if len(names) > 1 else "–"
