@@ -1,6 +1,8 @@
-"""Heap analysis on synthetic data with known answers, and on a tiny real heap."""
+"""Heap analysis on synthetic data with known answers, and on recorded output."""
 
+import json
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -102,3 +104,30 @@ def test_column_tops():
     tops = analysis.column_tops([0.5, 0.5, 1.5], [0.5, 0.5, 0.5], [1.0, 3.0, 2.0], [0, 1, 2, 3], width=1.0)
     np.testing.assert_array_equal(tops[:2], [3.5, 2.5])
     assert math.isnan(tops[2])
+
+
+# --- recorded output: the shipped heap run L = 45 d, Q = 2000 grains/s -------------------------------
+HEAP = pathlib.Path(__file__).parents[1] / "data" / "dem" / "heap-rates"
+
+
+def test_recorded_heap_profile_gives_its_recorded_thickness():
+    result = json.loads((HEAP / "results" / "L45-Q2000-s1.json").read_text())
+    profile = result["profile"]
+    layer = analysis.flowing_thickness(profile["depth"], profile["velocity"], profile["counts"])
+    assert layer["thickness"] == pytest.approx(result["R"], abs=1e-9)
+    assert 3.0 < layer["thickness"] < 8.0  # a few grains: the refill is 400 grains/(s d)
+    assert math.isnan(layer["inflection"])  # this profile is convex from the surface down
+
+
+def test_recorded_heap_frame_surface_angle():
+    from granflow.dem.heap import HeapSetup
+    from granflow.dem.parsers import parse_dump
+
+    result = json.loads((HEAP / "results" / "L45-Q2000-s1.json").read_text())
+    setup = HeapSetup(**result["setup"])
+    columns = parse_dump(HEAP / "snapshot_L45-Q2000.dump.gz")[-1]["columns"]
+    x, y, z = (columns[k] / setup.diameter for k in ("x", "y", "z"))
+    angle, err, _ = analysis.surface_line(x, y, z, result["x_fit_range"], setup.width)
+    # the snapshot is the run's last frame: same angle as its recorded series, and a heap-like slope
+    assert angle == pytest.approx(result["surface_angles"][-1], abs=0.05)
+    assert 18.0 < angle < 30.0 and err < 1.5
