@@ -27,20 +27,40 @@ def plane_measurements(summary, source="granflow DEM, inclined plane"):
 
 
 def heap_measurements(rows, source="granflow DEM, heap"):
-    """Heap points from a heap campaign's rows: steady, not intermittent, with a finite R.
+    """Heap points from a heap campaign's rows: steady, not intermittent, with a finite R; one point per
+    (box length, rate), averaged over seeds.
 
-    theta_err is the spread of theta_heap over time blocks; where a run has too few blocks for one, a
-    floor of 0.5 deg stands in (stated here because it is this project's choice, not a measurement).
-    The spread over blocks misses systematic errors such as the fit range (about 1 deg in short boxes).
+    theta_err combines the spread of theta_heap over time blocks (mean over seeds) with the spread over
+    seeds (sample standard deviation, when there are several); R_err likewise. Where a run has too few
+    blocks for a spread, a floor of 0.5 deg stands in (this project's choice, not a measurement). Neither
+    catches systematic errors such as the fit range (about 1 deg in short boxes).
     """
     keep = [r for r in rows if str(r["steady"]) == "True" and str(r["intermittent"]) == "False"
             and math.isfinite(float(r["R"])) and math.isfinite(float(r["theta_heap"]))]
     if not keep:
         return None
-    err = [float(r["theta_heap_std"]) if r["theta_heap_std"] not in ("", None) and math.isfinite(float(r["theta_heap_std"])) else 0.5
-           for r in keep]
-    return measurements.make([float(r["theta_heap"]) for r in keep], [float(r["R"]) for r in keep], "heap", err,
-                             [float(r["R_std"]) if r["R_std"] not in ("", None) else math.nan for r in keep],
+    groups = {}
+    for r in keep:
+        groups.setdefault((float(r["length"]), float(r["rate"])), []).append(r)
+
+    def number(value, default):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return default
+        return v if math.isfinite(v) else default
+
+    theta, radius, theta_err, radius_err = [], [], [], []
+    for group in groups.values():
+        t = np.array([float(r["theta_heap"]) for r in group])
+        h = np.array([float(r["R"]) for r in group])
+        seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
+        seeds_h = float(np.std(h, ddof=1)) if len(h) > 1 else 0.0
+        theta.append(float(t.mean()))
+        radius.append(float(h.mean()))
+        theta_err.append(math.hypot(np.mean([number(r["theta_heap_std"], 0.5) for r in group]), seeds_t))
+        radius_err.append(math.hypot(np.mean([number(r["R_std"], 0.0) for r in group]), seeds_h))
+    return measurements.make(theta, radius, "heap", theta_err, radius_err,
                              material="d = 1 mm spheres (DEM)", source=source)
 
 
