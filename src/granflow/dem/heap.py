@@ -22,7 +22,7 @@ from granflow.dem.deck import base_commands, random_monolayer, resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
 from granflow.dem.errors import ConfigError, OutputError
 from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive, write_json
-from granflow.dem.parsers import parse_dump
+from granflow.dem.parsers import parse_dump, parse_thermo
 
 _INSERTED = re.compile(r"Particle insertion (\w+): inserted (\d+) particle templates .* at step (\d+)")
 
@@ -131,8 +131,6 @@ def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, windo
     """
     run_dir = pathlib.Path(run_dir)
     log_text = engine_log if engine_log is not None else (run_dir / "log.liggghts").read_text(errors="replace")
-    from granflow.dem.parsers import parse_thermo
-
     settle, flow = parse_thermo(log_text)[-2:]
     fed = insertions(log_text)
     inserted = sum(n for _, n in fed)
