@@ -34,6 +34,10 @@ from granflow.dem.errors import ConfigError, OutputError
 from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive, write_json
 from granflow.dem.parsers import parse_dump
 
+#: Thermo lines written per stop check (the log samples the kinetic energy four times per check).
+THERMO_PER_CHECK = 4
+
+
 @dataclasses.dataclass(frozen=True)
 class PlaneSetup(GrainMaterial):
     """One inclined-plane system and its protocol. Lengths in grain diameters, times in seconds."""
@@ -83,7 +87,7 @@ class PlaneSetup(GrainMaterial):
         return max(1, round(self.thickness * self.length * self.width * self.packing / (math.pi / 6.0)))
 
     def variables(self):
-        return super().variables() | {"thermo_every": self.steps(self.check_interval) // 4 or 1}
+        return super().variables() | {"thermo_every": self.steps(self.check_interval) // THERMO_PER_CHECK or 1}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,8 +145,7 @@ def prepare(setup, run_dir, profile=None):
 
 def _calm(kpg_series, setup):
     """True when the last calm_checks samples, one per check_interval, are below ke_stop."""
-    per_check = 4  # thermo_every is a quarter of check_interval
-    samples = np.asarray(kpg_series)[::-1][::per_check][: setup.calm_checks]
+    samples = np.asarray(kpg_series)[::-1][::THERMO_PER_CHECK][: setup.calm_checks]
     return len(samples) == setup.calm_checks and bool(np.all(samples < setup.ke_stop))
 
 
