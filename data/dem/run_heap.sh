@@ -10,3 +10,8 @@ gf=.venv/bin/granflow
 $gf dem heap --lengths 30 60 --rates 2000 --out data/dem/heap-lengths --workers 1
 # Flow rates at L = 45 d.
 $gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --workers 1
+
+# The shipped results were analysed again from the runs' dumps after the analysis settled (a fresh run of
+# the commands above analyses the same way); to redo only the analysis of finished runs:
+#   $gf dem heap --lengths 30 60 --rates 2000 --out data/dem/heap-lengths --reanalyse
+#   $gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --reanalyse
