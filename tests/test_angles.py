@@ -155,3 +155,11 @@ def test_regimes_of_the_phase_diagram():
 def test_bad_inputs(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_large_thickness_limits_refuse_an_ansatz_without_a_bulk_value():
+    def grows_forever(r, xi, D):
+        return np.asarray(r, float) * xi ** (1 - 1 / D)
+
+    with pytest.raises(ValueError, match="must accept R = inf and saturate"):
+        large_thickness_limits(ModelParameters(ansatz=grows_forever))

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from granflow.cooperativity import n_flu, n_sol
+from granflow.cooperativity import n_flu, n_flu_bulk, n_sol
 from granflow.checks import check_theta, check_thickness
 from granflow.parameters import DEFAULT_PARAMETERS
 from granflow.units import as_output, deg, rad
@@ -119,7 +119,11 @@ def critical_angles(thickness, params=DEFAULT_PARAMETERS):
 
 
 def large_thickness_limits(params=DEFAULT_PARAMETERS):
-    """(theta_sed, theta_ero) for R -> inf, where N_flu saturates at its bulk value. [deg]"""
+    """(theta_sed, theta_ero) for R -> inf, where N_flu saturates at its bulk value. [deg]
+
+    Raises ValueError for a custom ansatz that cannot be evaluated at R = inf.
+    """
+    n_flu_bulk(params)
     return theta_sed(math.inf, params), theta_ero(math.inf, params)
 
 

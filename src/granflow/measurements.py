@@ -66,6 +66,7 @@ def make(theta, R, kind, theta_err=None, R_err=None, material="", source="", met
     """Build Measurements from arrays or scalars (broadcast), checking every value."""
     theta, R = np.atleast_1d(np.asarray(theta, float)), np.atleast_1d(np.asarray(R, float))
     n = max(len(theta), len(R))
+
     def full(v, dtype):
         if v is None:
             return np.full(n, np.nan if dtype is float else "", dtype=object if dtype is str else float)

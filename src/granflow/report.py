@@ -64,12 +64,6 @@ def heap_measurements(rows, source="granflow DEM, heap"):
                              material="d = 1 mm spheres (DEM)", source=source)
 
 
-def _fmt(value, err=None, digits=3):
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "–"
-    return f"{value:.{digits}g} ± {err:.2g}" if err is not None else f"{value:.{digits}g}"
-
-
 def _rms(data, params):
     r = model_angles(data, params) - data.theta
     return float(np.sqrt(np.nanmean(r**2))), float(np.nanmax(np.abs(r)))
