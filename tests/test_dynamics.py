@@ -92,7 +92,7 @@ def test_layer_rules_end_in_bounded_steps_in_every_regime():
         (lambda: layer_evolution(25.0, 30, max_thickness=10), r"exceeds max_thickness"),
         (lambda: layer_evolution(95.0, 3), r"theta = 95"),
         (lambda: grain_cycles(25.0, -2.0), r"thickness R = -2"),
-        (lambda: grain_cycles(25.0, 2.0, -1.0), r"initial_energy = -1.0 must be >= 0"),
+        (lambda: grain_cycles(25.0, 2.0, -1.0), r"initial_energy = -1.0 must be finite and >= 0"),
         (lambda: grain_cycles(25.0, 2.0, max_cycles=0), r"max_cycles = 0 must be an integer >= 1"),
     ],
 )

@@ -75,7 +75,7 @@ def _angle_from_kappa(kappa, params):
 
 
 def critical_angle(kind, thickness, params=DEFAULT_PARAMETERS):
-    """theta_sed(R) or theta_ero(R), in closed form.
+    r"""theta_sed(R) or theta_ero(R), in closed form, from Eq. (6) or Eq. (7) of [1]_.
 
     Parameters
     ----------
@@ -84,12 +84,47 @@ def critical_angle(kind, thickness, params=DEFAULT_PARAMETERS):
     thickness : array-like
         Fluid-layer thickness R, >= 0; inf gives the large-R limit. NaN propagates. [grain diameters]
     params : ModelParameters
+        The model's parameters.
 
     Returns
     -------
     numeric
         The critical interface angle. [deg] NaN where the model has no solution: see
         :func:`no_solution_reason` and :func:`minimum_thickness`.
+
+    Notes
+    -----
+    Both balances read :math:`\kappa(R)\,\Delta E_K(\theta, R) = \Delta E_B(\theta, R')`, with
+
+    .. math::
+
+        \kappa_{sed} = \frac{\alpha}{1 - \alpha} = \frac{N_{flu}(R) - a}{a}, \qquad
+        \kappa_{ero} = \frac{N_{flu}(R)}{N_{sol}} \frac{R}{R + 1},
+
+    where the factor :math:`R / (R + 1)` comes from the erosion barrier being that of the solid
+    grain under R + 1 grains, Eq. (7). R cancels out of the energies, and with
+    :math:`\theta' = \theta - \arctan\mu_{eff}` and :math:`c = 2 \kappa \sin\varphi_{sol}`
+    both become :math:`c \sin\theta' + \cos(\varphi_{sol} - \theta') = 1`, whose physical root is
+
+    .. math::
+
+        \theta' = 2 \arctan \frac{1 - \cos\varphi_{sol}}
+        {c + \sin\varphi_{sol} + \sqrt{c (c + 2 \sin\varphi_{sol})}}.
+
+    The paper solves Eqs. (6) and (7) numerically; this closed form is the same root (the tests
+    check it against a bracketed root finder). Departures from the paper, deliberate:
+
+    - R is counted vertically, in grain diameters, as in the paper's text; no conversion to a
+      thickness normal to the interface is made.
+    - Where no root lies in (arctan(mu_eff), 90] deg (kappa <= 0, i.e. N_flu <= a for
+      sedimentation, or a root beyond 90 deg), the angle is NaN, a case the paper leaves implicit.
+    - theta_ero is the angle the model predicts for a heap's free surface: the DEM and report
+      compare it with theta_heap, the paper's identification theta_heap ~ theta_ero.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Eqs. (1), (3), (6) and (7).
     """
     _check_kind(kind)
     check_thickness(thickness)
@@ -99,17 +134,87 @@ def critical_angle(kind, thickness, params=DEFAULT_PARAMETERS):
 
 
 def theta_sed(thickness, params=DEFAULT_PARAMETERS):
-    """Sedimentation angle theta_sed(R), root of Eq. (6): below it the lowest fluid layer stops. [deg]"""
+    r"""Sedimentation angle theta_sed(R), root of Eq. (6) of [1]_: below it the lowest fluid layer stops.
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0; inf gives the large-R limit; NaN propagates. [grain diameters]
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    numeric
+        theta_sed. [deg] NaN where N_flu(R) <= a (no lasting flow) or the root exceeds 90 deg.
+
+    Notes
+    -----
+    Eq. (6) is :math:`\frac{\alpha}{1-\alpha} \Delta E_K(\theta_{sed}, R) = \Delta E_B(\theta_{sed}, R)`
+    with :math:`\alpha = 1 - a / N_{flu}(R)`; see :func:`critical_angle` for the closed form. The
+    paper identifies theta_sed with the stop angle theta_stop of an inclined plane.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Eq. (6).
+    """
     return critical_angle(SEDIMENTATION, thickness, params)
 
 
 def theta_ero(thickness, params=DEFAULT_PARAMETERS):
-    """Erosion angle theta_ero(R), root of Eq. (7): above it the top solid layer starts to flow. [deg]"""
+    r"""Erosion angle theta_ero(R), root of Eq. (7) of [1]_: above it the top solid layer starts to flow.
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0; inf gives the large-R limit; NaN propagates. [grain diameters]
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    numeric
+        theta_ero. [deg] NaN where N_flu(R) = 0 or the root exceeds 90 deg.
+
+    Notes
+    -----
+    Eq. (7) is :math:`\frac{N_{flu}}{N_{sol}} \Delta E_K(\theta_{ero}, R) = \Delta E_B(\theta_{ero}, R + 1)`
+    with :math:`N_{sol} = \xi`; see :func:`critical_angle` for the closed form. The paper identifies
+    theta_ero with the heap angle theta_heap, and so does granflow's confrontation with DEM heaps.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Eq. (7).
+    """
     return critical_angle(EROSION, thickness, params)
 
 
 def critical_angles(thickness, params=DEFAULT_PARAMETERS):
-    """Both angles at once, (theta_sed, theta_ero), sharing one evaluation of N_flu. [deg]"""
+    """Both critical angles at once, (theta_sed, theta_ero), sharing one evaluation of N_flu.
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0; inf gives the large-R limit; NaN propagates. [grain diameters]
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    tuple of numeric
+        (theta_sed, theta_ero) [deg], each NaN where that balance has no root.
+
+    Notes
+    -----
+    Eqs. (6) and (7); see :func:`critical_angle`.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Eqs. (6) and (7).
+    """
     check_thickness(thickness)
     r = np.asarray(thickness, dtype=float)
     nf = n_flu(r, params)
@@ -119,9 +224,32 @@ def critical_angles(thickness, params=DEFAULT_PARAMETERS):
 
 
 def large_thickness_limits(params=DEFAULT_PARAMETERS):
-    """(theta_sed, theta_ero) for R -> inf, where N_flu saturates at its bulk value. [deg]
+    """(theta_sed, theta_ero) for R -> inf, where N_flu saturates at its bulk value xi.
 
-    Raises ValueError for a custom ansatz that cannot be evaluated at R = inf.
+    Parameters
+    ----------
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    tuple of float
+        (theta_sed(inf), theta_ero(inf)). [deg]
+
+    Raises
+    ------
+    ValueError
+        For a custom ansatz that cannot be evaluated at R = inf or does not saturate.
+
+    Notes
+    -----
+    The paper observes that theta_sed(inf) lies close to arctan(mu_eff) while theta_ero(inf) is
+    clearly above it (text after Eq. (7) in [1]_).
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows".
     """
     n_flu_bulk(params)
     return theta_sed(math.inf, params), theta_ero(math.inf, params)
@@ -139,11 +267,31 @@ def _kappa_threshold(params):
 
 
 def minimum_thickness(kind, params=DEFAULT_PARAMETERS):
-    """Infimum of the thicknesses for which the critical angle exists. [grain diameters]
+    """Infimum of the thicknesses for which the critical angle exists.
 
+    Parameters
+    ----------
+    kind : {"sedimentation", "erosion"}
+        Which balance: Eq. (6) or Eq. (7) of [1]_.
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    float
+        The threshold thickness [grain diameters]; inf if no thickness is enough, 0 if every one is.
+
+    Notes
+    -----
     For sedimentation the fluid needs N_flu(R) > a (else alpha <= 0); for erosion N_flu(R) > 0. Where
-    arctan(mu_eff) + phi_sol > 90 deg, a root above 90 deg also counts as none. Returns inf if no
-    thickness is enough. The threshold itself is excluded (the angle is NaN exactly there).
+    arctan(mu_eff) + phi_sol > 90 deg, a root above 90 deg also counts as none. The threshold itself
+    is excluded (the angle is NaN exactly there). The paper does not discuss this domain; it is the
+    edge of validity of Eqs. (6) and (7), found with a bracketed root finder.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows".
     """
     _check_kind(kind)
     need = _kappa_threshold(params)
@@ -164,7 +312,19 @@ def minimum_thickness(kind, params=DEFAULT_PARAMETERS):
 def no_solution_reason(kind, thickness, params=DEFAULT_PARAMETERS):
     """Why the critical angle is NaN at this thickness, or '' where it exists.
 
-    Returns a str for a scalar thickness, an array of str otherwise.
+    Parameters
+    ----------
+    kind : {"sedimentation", "erosion"}
+        Which balance.
+    thickness : array-like
+        Fluid-layer thickness R, >= 0. [grain diameters]
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    str or numpy.ndarray of str
+        A str for a scalar thickness, an array of str otherwise.
     """
     _check_kind(kind)
     check_thickness(thickness)
@@ -190,35 +350,52 @@ def no_solution_reason(kind, thickness, params=DEFAULT_PARAMETERS):
 
 
 def regime(theta, thickness, params=DEFAULT_PARAMETERS, *, erodible=True):
-    """Which of the three regimes of the phase diagram a layer at (theta, R) is in.
+    r"""Which of the three regimes of the phase diagram of [1]_ a layer at (theta, R) is in.
 
     Parameters
     ----------
     theta : array-like
-        Tilt of the solid-fluid interface, in [0, 90]. [deg]
+        Tilt of the solid-fluid interface, in [0, 90]; NaN propagates. [deg]
     thickness : array-like
-        Fluid-layer thickness R. [grain diameters]
+        Fluid-layer thickness R, >= 0; NaN propagates. [grain diameters]
     params : ModelParameters
+        The model's parameters.
     erodible : bool
         False for a glued (non-erodible) solid phase, as on an inclined plane: erosion never happens.
 
     Returns
     -------
-    Regime or numpy.ndarray of int
-        Regime codes (-1 sedimentation, 0 stationary, 1 erosion).
+    Regime, float or numpy.ndarray of float
+        For scalar input a :class:`Regime`, or ``nan`` where theta or R is NaN. For array input a
+        float array of regime codes (-1.0 sedimentation, 0.0 stationary, 1.0 erosion) with NaN
+        where theta or R is NaN (NaN in, NaN out; compare codes with ``Regime`` members).
 
     Notes
     -----
-    Sedimentation (theta < theta_sed, or no theta_sed at all) is tested first: a layer that cannot
-    keep its grains moving cannot erode. This matters only just above the minimum thickness, where
-    the model gives theta_sed > theta_ero (with the default parameters, R below about 0.6).
+    Sedimentation where :math:`\theta < \theta_{sed}(R)`, erosion where
+    :math:`\theta > \theta_{ero}(R)` on an erodible bed, stationary flow in between (text after
+    Eqs. (6) and (7) of [1]_). Sedimentation (theta < theta_sed, or no theta_sed at all) is tested
+    first: a layer that cannot keep its grains moving cannot erode. This matters only just above the
+    minimum thickness, where the model gives theta_sed > theta_ero (with the default parameters, R
+    below about 0.6); the paper's diagram starts at R = 1 and does not meet the case.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Eqs. (6) and (7).
     """
     check_theta(theta)
     sed, ero = critical_angles(thickness, params)
-    t, sed, ero = np.broadcast_arrays(np.asarray(theta, dtype=float), np.asarray(sed), np.asarray(ero))
-    codes = np.full(t.shape, int(Regime.STATIONARY))
+    t, r, sed, ero = np.broadcast_arrays(
+        np.asarray(theta, dtype=float), np.asarray(thickness, dtype=float), np.asarray(sed), np.asarray(ero)
+    )
+    codes = np.full(t.shape, float(Regime.STATIONARY))
     with np.errstate(invalid="ignore"):
         if erodible:
             codes[t > ero] = Regime.EROSION
         codes[np.isnan(sed) | (t < sed)] = Regime.SEDIMENTATION
-    return Regime(codes.item()) if codes.ndim == 0 else codes
+    codes[np.isnan(t) | np.isnan(r)] = np.nan  # no value in, no regime out
+    if codes.ndim == 0:
+        code = codes.item()
+        return math.nan if math.isnan(code) else Regime(int(code))
+    return codes

@@ -17,29 +17,164 @@ from granflow.constants import FRACTAL_DIM, XI
 
 
 def cooperative_length(xi=XI, D=FRACTAL_DIM):
-    """Bulk size of a cooperative region, xi^(1/D). [grain diameters]"""
-    return xi ** (1.0 / D)
+    """Bulk size of a cooperative region, xi^(1/D). [grain diameters]
+
+    Parameters
+    ----------
+    xi : float
+        Bulk number of grains in a cooperative region, > 0. [grains]
+    D : float
+        Fractal dimension of a cooperative region, > 0. [-]
+
+    Returns
+    -------
+    float
+        xi^(1/D). [grain diameters]
+
+    Raises
+    ------
+    ValueError
+        If xi^(1/D) overflows a float (e.g. xi = 4.7 with D = 1e-3), naming both values.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows" (text after Eq. (7)).
+    """
+    try:
+        length = math.pow(float(xi), 1.0 / float(D))
+    except OverflowError:
+        length = math.inf
+    if not math.isfinite(length):
+        raise ValueError(
+            f"xi = {xi:g} and D = {D:g} give a cooperative length xi^(1/D) beyond the float range; "
+            "choose a smaller xi or a larger D"
+        )
+    return length
 
 
 def n_flu_exponential(thickness, xi=XI, D=FRACTAL_DIM):
-    """The paper's ansatz, xi [1 - exp(-R / xi^(1/D))]. [grains]"""
+    r"""The paper's ansatz of [1]_, xi [1 - exp(-R / xi^(1/D))]. [grains]
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0. [grain diameters]
+    xi : float
+        Bulk number of grains in a cooperative region. [grains]
+    D : float
+        Fractal dimension of a cooperative region. [-]
+
+    Returns
+    -------
+    numpy.ndarray
+        N_flu(R). [grains]
+
+    Notes
+    -----
+    .. math::
+
+        N_{flu}(R) = \xi \left[1 - \exp\left(-R / \xi^{1/D}\right)\right],
+
+    which grows like :math:`\xi^{1 - 1/D} R` for thin layers and saturates at :math:`\xi`.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", text after Eq. (7).
+    """
     return -xi * np.expm1(-np.asarray(thickness, dtype=float) / cooperative_length(xi, D))
 
 
 def n_flu_tanh(thickness, xi=XI, D=FRACTAL_DIM):
-    """xi tanh(R / xi^(1/D)): sharper turn-over than the exponential. [grains]"""
+    """xi tanh(R / xi^(1/D)): sharper turn-over than the exponential. [grains]
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0. [grain diameters]
+    xi : float
+        Bulk number of grains in a cooperative region. [grains]
+    D : float
+        Fractal dimension of a cooperative region. [-]
+
+    Returns
+    -------
+    numpy.ndarray
+        N_flu(R). [grains]
+
+    Notes
+    -----
+    An alternative to the paper's exponential with the same thin- and thick-layer limits; the
+    paper's Supplementary Materials (Fig. S1) show that such forms give similar angles [1]_.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Supplementary Materials.
+    """
     return xi * np.tanh(np.asarray(thickness, dtype=float) / cooperative_length(xi, D))
 
 
 def n_flu_rational(thickness, xi=XI, D=FRACTAL_DIM):
-    """xi R / (R + xi^(1/D)): a slow, algebraic approach to saturation. [grains]"""
+    """xi R / (R + xi^(1/D)): a slow, algebraic approach to saturation. [grains]
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0. [grain diameters]
+    xi : float
+        Bulk number of grains in a cooperative region. [grains]
+    D : float
+        Fractal dimension of a cooperative region. [-]
+
+    Returns
+    -------
+    numpy.ndarray
+        N_flu(R). [grains]
+
+    Notes
+    -----
+    An alternative to the paper's exponential with the same thin- and thick-layer limits; the
+    paper's Supplementary Materials (Fig. S1) show that such forms give similar angles [1]_.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Supplementary Materials.
+    """
     r = np.asarray(thickness, dtype=float)
     with np.errstate(divide="ignore"):
         return xi / (1.0 + cooperative_length(xi, D) / r)
 
 
 def n_flu_algebraic(thickness, xi=XI, D=FRACTAL_DIM):
-    """xi R / sqrt(R^2 + xi^(2/D)): between the exponential and the rational form. [grains]"""
+    """xi R / sqrt(R^2 + xi^(2/D)): between the exponential and the rational form. [grains]
+
+    Parameters
+    ----------
+    thickness : array-like
+        Fluid-layer thickness R, >= 0. [grain diameters]
+    xi : float
+        Bulk number of grains in a cooperative region. [grains]
+    D : float
+        Fractal dimension of a cooperative region. [-]
+
+    Returns
+    -------
+    numpy.ndarray
+        N_flu(R). [grains]
+
+    Notes
+    -----
+    An alternative to the paper's exponential with the same thin- and thick-layer limits; the
+    paper's Supplementary Materials (Fig. S1) show that such forms give similar angles [1]_.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", Supplementary Materials.
+    """
     r = np.asarray(thickness, dtype=float)
     with np.errstate(divide="ignore"):
         return xi / np.sqrt(1.0 + (cooperative_length(xi, D) / r) ** 2)
@@ -71,20 +206,65 @@ def n_flu(thickness, params):
     Parameters
     ----------
     thickness : array-like
-        Fluid-layer thickness R, >= 0; inf gives the bulk value. [grain diameters]
+        Fluid-layer thickness R, >= 0; inf gives the bulk value; NaN gives NaN. [grain diameters]
     params : ModelParameters
 
     Returns
     -------
     numpy.ndarray
-        N_flu(R). [grains]
+        N_flu(R), of the shape of `thickness`. [grains]
+
+    Raises
+    ------
+    ValueError
+        If a custom ansatz returns an array of another shape or non-real values: it must broadcast
+        over R, one value per thickness.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows" (the ansatz after Eq. (7)).
     """
     check_thickness(thickness)
-    return np.asarray(resolve_ansatz(params.ansatz)(thickness, params.xi, params.D), dtype=float)
+    r = np.asarray(thickness, dtype=float)
+    ansatz = resolve_ansatz(params.ansatz)
+    value = np.asarray(ansatz(r, params.xi, params.D))
+    if value.shape != r.shape:
+        name = getattr(ansatz, "__name__", repr(ansatz))
+        raise ValueError(
+            f"ansatz {name} returned shape {value.shape} for thicknesses of shape {r.shape}: "
+            "it must return one N_flu per thickness"
+        )
+    if value.dtype.kind not in "iuf":
+        name = getattr(ansatz, "__name__", repr(ansatz))
+        raise ValueError(f"ansatz {name} returned values of dtype {value.dtype}: N_flu must be real")
+    return value.astype(float, copy=False)
 
 
 def n_sol(params):
-    """Grains in a cooperative region of the (deep) solid phase: the bulk value xi. [grains]"""
+    r"""Grains in a cooperative region of the (deep) solid phase: the bulk value xi. [grains]
+
+    Parameters
+    ----------
+    params : ModelParameters
+        The model's parameters.
+
+    Returns
+    -------
+    float
+        N_sol = xi. [grains]
+
+    Notes
+    -----
+    In a heap the solid phase is deep enough for its cooperative regions to be those of the bulk,
+    :math:`N_{sol} = \xi` [1]_. granflow uses the same value on an inclined plane, where the
+    glued bed never erodes and N_sol does not enter.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows", text after Eq. (7).
+    """
     return params.xi
 
 

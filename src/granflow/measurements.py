@@ -11,7 +11,10 @@ are metadata (e.g. source, material, d). Columns, by name, in any order:
     material   free text, optional
     source     free text, optional
 
-A malformed file raises ValueError naming the file and the line.
+A malformed file raises ValueError naming the file and the line. Numbers are plain decimals
+("2.5", "1e-3"): Python's other spellings ("2_5", "nan", "inf") are refused, as are a repeated
+column, R <= 0 or infinite, and fields longer than MAX_FIELD characters. A UTF-8 byte-order mark is
+accepted.
 """
 
 from __future__ import annotations
@@ -21,11 +24,17 @@ import dataclasses
 import io
 import math
 import pathlib
+import re
 
 import numpy as np
 
 KINDS = ("stop", "heap")
 REQUIRED = ("theta", "R", "kind")
+#: Longest field the loader reads, in characters: the csv module's limit, which the loader reports.
+MAX_FIELD = csv.field_size_limit()
+#: Largest measurements file the loader reads. [bytes]
+MAX_FILE_BYTES = 50_000_000
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,18 +96,51 @@ def make(theta, R, kind, theta_err=None, R_err=None, material="", source="", met
 def _check_row(theta, r, kind, theta_err, r_err):
     if not 0.0 <= theta <= 90.0:
         return f"theta = {theta:g} is outside [0, 90] deg"
-    if not r >= 0.0:
-        return f"R = {r:g} must be >= 0"
+    if not 0.0 < r < math.inf:
+        return f"R = {r:g} must be > 0 and finite (a thickness in grain diameters)"
     if kind not in KINDS:
         return f"kind = {kind!r} must be one of {KINDS}"
     for name, value in (("theta_err", theta_err), ("R_err", r_err)):
-        if not (math.isnan(value) or value >= 0.0):
-            return f"{name} = {value:g} must be >= 0"
+        if not (math.isnan(value) or 0.0 <= value < math.inf):
+            return f"{name} = {value:g} must be >= 0 and finite"
     return ""
 
 
+def _number(raw):
+    """A plain decimal number, or ValueError (float() alone would accept '2_5', 'nan', 'inf')."""
+    if not _NUMBER.fullmatch(raw):
+        raise ValueError(raw)
+    return float(raw)
+
+
+def _cells(line, name, number):
+    try:
+        return next(csv.reader([line]))
+    except csv.Error as exc:
+        raise ValueError(f"{name} line {number}: {exc}") from None
+
+
 def parse(text, name="<text>"):
-    """Measurements from the text of a file in the format above."""
+    """Measurements from the text of a file in the format above.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    Measurements
+        One entry per data row.
+
+    Raises
+    ------
+    ValueError
+        For a malformed file, naming `name` and the line.
+    """
+    text = text.removeprefix("\ufeff")
     meta, body = {}, []
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
@@ -111,14 +153,17 @@ def parse(text, name="<text>"):
             body.append((number, line))
     if not body:
         raise ValueError(f"{name}: no header line")
-    header_line, header = body[0][0], next(csv.reader([body[0][1]]))
+    header_line, header = body[0][0], _cells(body[0][1], name, body[0][0])
     header = [h.strip() for h in header]
+    repeated = sorted({h for h in header if header.count(h) > 1})
+    if repeated:
+        raise ValueError(f"{name} line {header_line}: column(s) {', '.join(repeated)} appear more than once")
     missing = [c for c in REQUIRED if c not in header]
     if missing:
         raise ValueError(f"{name} line {header_line}: header lacks column(s) {', '.join(missing)}")
     columns = {c: [] for c in ("theta", "R", "kind", "theta_err", "R_err", "material", "source")}
     for number, line in body[1:]:
-        cells = next(csv.reader([line]))
+        cells = _cells(line, name, number)
         if len(cells) != len(header):
             raise ValueError(f"{name} line {number}: {len(cells)} fields, the header has {len(header)}")
         row = dict(zip(header, (c.strip() for c in cells)))
@@ -129,7 +174,7 @@ def parse(text, name="<text>"):
                 values[col] = math.nan
                 continue
             try:
-                values[col] = float(raw)
+                values[col] = _number(raw)
             except ValueError:
                 raise ValueError(f"{name} line {number}: {col} {raw!r} is not a number") from None
         problem = _check_row(values["theta"], values["R"], row["kind"], values["theta_err"], values["R_err"])
@@ -150,9 +195,37 @@ def parse(text, name="<text>"):
 
 
 def load(path):
-    """Read a measurements file (see the module's format)."""
+    """Read a measurements file (see the module's format).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file, UTF-8 (a byte-order mark is allowed), at most MAX_FILE_BYTES.
+
+    Returns
+    -------
+    Measurements
+        One entry per data row.
+
+    Raises
+    ------
+    ValueError
+        For a file that is not UTF-8 text, too large, or malformed; the message names the file.
+    OSError
+        If the file cannot be read.
+    """
     path = pathlib.Path(path)
-    return parse(path.read_text(), name=str(path.name))
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: {size} bytes, more than MAX_FILE_BYTES = {MAX_FILE_BYTES} for a measurements file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
+    if "\x00" in text:
+        raise ValueError(f"{path}: not a text file (it holds NUL bytes)")
+    return parse(text, name=str(path.name))
 
 
 def dumps(data):
@@ -180,7 +253,7 @@ FORTERRE_POULIQUEN_2003 = {"theta1": 20.9, "theta2": 32.76, "L": 0.825e-3, "d": 
 
 
 def stop_angle_law(thickness, theta1=20.9, theta2=32.76, length_over_d=0.825 / 0.5):
-    """Pouliquen-type stop law, tan theta_stop = tan theta1 + (tan theta2 - tan theta1)/(1 + R/(L/d)). [deg]
+    r"""Pouliquen-type stop law, tan theta_stop = tan theta1 + (tan theta2 - tan theta1)/(1 + R/(L/d)).
 
     Parameters
     ----------
@@ -190,6 +263,22 @@ def stop_angle_law(thickness, theta1=20.9, theta2=32.76, length_over_d=0.825 / 0
         Large- and small-thickness limits. [deg]
     length_over_d : float
         L/d of the law. [-] The defaults are Forterre & Pouliquen (2003) for d = 0.5 mm glass beads.
+
+    Returns
+    -------
+    numeric
+        theta_stop. [deg]
+
+    Notes
+    -----
+    .. math::
+
+        \tan\theta_{stop}(h) = \tan\theta_1 + \frac{\tan\theta_2 - \tan\theta_1}{1 + h / L}.
+
+    References
+    ----------
+    .. [1] Y. Forterre and O. Pouliquen, "Long-surface-wave instability in dense granular flows",
+       J. Fluid Mech. 486, 21-50 (2003).
     """
     t1, t2 = math.tan(math.radians(theta1)), math.tan(math.radians(theta2))
     h = np.asarray(thickness, dtype=float)

@@ -10,7 +10,7 @@ import numpy as np
 
 from granflow.checks import check_mu_eff, check_phi_sol, check_range
 from granflow.constants import A_TRANSFER, FRACTAL_DIM, MU_EFF, PHI_SOL, PHI_SOL_BAND, XI
-from granflow.cooperativity import resolve_ansatz
+from granflow.cooperativity import cooperative_length, resolve_ansatz
 
 __all__ = ["A_TRANSFER", "DEFAULT_PARAMETERS", "FRACTAL_DIM", "MU_EFF", "ModelParameters", "PHI_SOL", "PHI_SOL_BAND", "XI"]
 
@@ -40,7 +40,14 @@ class ModelParameters:
     Raises
     ------
     ValueError
-        On construction, naming the parameter, its value and the allowed range.
+        On construction, naming the parameter, its value and the allowed range; also when the
+        cooperative length xi^(1/D) overflows a float.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows". The five parameters and the
+       defaults are listed after Eq. (7).
     """
 
     mu_eff: float = MU_EFF
@@ -63,6 +70,7 @@ class ModelParameters:
         check_phi_sol(self.phi_sol)
         check_range("xi", self.xi, 0.0, math.inf)
         check_range("D", self.D, 0.0, math.inf)
+        cooperative_length(self.xi, self.D)  # xi^(1/D) must be a finite float
         resolve_ansatz(self.ansatz)
 
     @property
