@@ -6,11 +6,17 @@ velocities in the units given); no engine needed.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
 from scipy.interpolate import UnivariateSpline
 from scipy.signal import savgol_filter
+
+from granflow.dem.errors import OutputError
+from granflow.dem.parsers import parse_thermo
+
+_INSERTED = re.compile(r"Particle insertion (\w+): inserted (\d+) particle templates .* at step (\d+)")
 
 
 def column_tops(x, y, z, x_edges, width, cell=1.0):
@@ -260,3 +266,135 @@ def steady_start(times, grains, angles, inflow_rate, *, window, balance=0.1, dri
             continue
         return float(s)
     return math.nan
+
+
+# --- The heap: from a run's log and dump frames to its measurements ---------------------------------
+
+
+def insertions(log_text, fix_id="feeder"):
+    """(step, grains inserted) for every insertion event of one insert fix, from the log."""
+    return [(int(m.group(3)), int(m.group(2))) for m in _INSERTED.finditer(log_text) if m.group(1) == fix_id]
+
+
+def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, run_dir=None):
+    """Steady state, surface angle, velocity profile, flowing thickness and interface angle of a heap run.
+
+    Parameters
+    ----------
+    setup : HeapSetup
+        The run's set-up (geometry, rate, time step, grain diameter).
+    log_text : str
+        The engine's log of the run (a settle run, then the flow run).
+    frames : list of dict
+        Dump frames of the flow run, as :func:`granflow.dem.parsers.parse_dump` returns them.
+    x_margins : (float, float)
+        Fractions of the box length left out of the fits after the refill region and before the exit.
+    block_count : int
+        The steady part is cut into this many time blocks; the spread over blocks is the uncertainty.
+    window : float
+        Window of the steady-state test. [s]
+
+    Returns
+    -------
+    dict
+        Series (times, grains, surface angles), inflow and outflow counts, steady start, and for the
+        steady part: theta_surface, theta_heap (the interface angle, taken as the surface angle: they are
+        parallel in steady state; theta_interface, from the crossover depths along x, is kept as a
+        check), R (flowing thickness), their
+        spreads over blocks, the time-averaged velocity profile, and the intermittency flag.
+    """
+    blocks_of_log = parse_thermo(log_text)
+    if len(blocks_of_log) < 2:
+        raise OutputError("the heap log has fewer than two runs (settle, flow)", run_dir)
+    settle, flow = blocks_of_log[-2:]
+    fed = insertions(log_text)
+    inserted = sum(n for _, n in fed)
+    n_start, n_end = int(flow["nflow"][0]), int(flow["nflow"][-1])
+    left = inserted - (n_end - n_start)
+    if not frames:
+        raise OutputError("frames.dump has no frame", run_dir)
+    d = setup.diameter
+    step0 = int(flow["Step"][0])
+    x_lo = setup.feed_length + x_margins[0] * setup.length
+    x_hi = setup.length * (1.0 - x_margins[1])
+    times, angles, grains, speeds, lines = [], [], [], [], []
+    for frame in frames:
+        c = frame["columns"]
+        x, y, z = c["x"] / d, c["y"] / d, c["z"] / d
+        angle, _, intercept = surface_line(x, y, z, (x_lo, x_hi), setup.width)
+        times.append((frame["step"] - step0) * setup.dt)
+        angles.append(angle)
+        grains.append(len(x))
+        lines.append((angle, intercept))
+        inside = (x > x_lo) & (x < x_hi)
+        depth = depth_below_surface(x[inside], z[inside], angle, intercept) if math.isfinite(angle) else np.array([])
+        top = depth < 2.0
+        v = downslope_velocity(c["vx"][inside][top], c["vz"][inside][top], angle) if top.any() else [np.nan]
+        speeds.append(float(np.mean(v)))
+    times, angles, grains, speeds = map(np.array, (times, angles, grains, speeds))
+    start = steady_start(times, grains, angles, setup.rate, window=window)
+    result = {
+        "times": times.tolist(), "surface_angles": angles.tolist(), "grains": grains.tolist(),
+        "surface_speed": speeds.tolist(), "inserted": inserted, "insertions": len(fed),
+        "inserted_rate": inserted / setup.flow_time, "left_the_box": int(left), "steady_start": start,
+        "x_fit_range": [x_lo, x_hi], "rate": setup.rate, "rate_per_width": setup.rate_per_width,
+        "length": setup.length, "width": setup.width, "seed": setup.seed,
+    }
+    if math.isnan(start):
+        result.update(steady=False, theta_surface=math.nan, theta_heap=math.nan, R=math.nan, intermittent=None)
+        return result
+    steady = np.nonzero(times >= start)[0]
+    flagged, stats = is_intermittent(speeds[steady]) if len(steady) >= 4 else (None, {})
+    blocks = np.array_split(steady, max(1, min(block_count, len(steady) // 2)))
+    per_block = [profile_block(frames, b, lines, setup, (x_lo, x_hi)) for b in blocks]
+    all_frames = profile_block(frames, steady, lines, setup, (x_lo, x_hi))
+    spread = {k: float(np.nanstd([p[k] for p in per_block], ddof=1)) if len(per_block) > 1 else math.nan
+              for k in ("theta_surface", "theta_heap", "R")}
+    result.update(
+        steady=True, intermittent=flagged, intermittency=stats,
+        theta_surface=all_frames["theta_surface"], theta_heap=all_frames["theta_heap"], R=all_frames["R"],
+        R_inflection=all_frames["R_inflection"], theta_interface=all_frames["theta_interface"],
+        theta_interface_err=all_frames["theta_interface_err"],
+        theta_surface_std=spread["theta_surface"], theta_heap_std=spread["theta_heap"], R_std=spread["R"],
+        blocks=per_block, profile=all_frames["profile"], steady_frames=len(steady),
+    )
+    return result
+
+
+def profile_block(frames, indices, lines, setup, x_range, n_windows=3):
+    """Time-averaged velocity profile over some frames, its inflection depth, and the interface angle."""
+    d = setup.diameter
+    edges = np.arange(-1.0, 20.0 + 1e-9, 0.5)
+    angle = float(np.nanmean([lines[i][0] for i in indices]))
+    sub_edges = np.linspace(x_range[0], x_range[1], n_windows + 1)
+    depth_all, vel_all, win_all = [], [], []
+    for i in indices:
+        c = frames[i]["columns"]
+        x, z = c["x"] / d, c["z"] / d
+        a, intercept = lines[i]
+        inside = (x > x_range[0]) & (x < x_range[1])
+        depth_all.append(depth_below_surface(x[inside], z[inside], a, intercept))
+        vel_all.append(downslope_velocity(c["vx"][inside], c["vz"][inside], a))
+        win_all.append(np.searchsorted(sub_edges, x[inside]) - 1)
+    depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
+    centres, mean_v, counts = binned_profile(depth, vel, edges)
+    layer = flowing_thickness(centres, mean_v, counts)
+    # Interface check: the crossover depth in each x window, placed below the mean surface line.
+    intercept = float(np.nanmean([lines[i][1] for i in indices]))
+    xs, zs = [], []
+    for w in range(n_windows):
+        sel = win == w
+        c_w, v_w, n_w = binned_profile(depth[sel], vel[sel], edges)
+        r_w = flowing_thickness(c_w, v_w, n_w)["thickness"]
+        if math.isfinite(r_w):
+            xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
+            xs.append(xm)
+            zs.append(intercept - math.tan(math.radians(angle)) * xm - r_w / math.cos(math.radians(angle)))
+    interface, interface_err = fit_slope_angle(xs, zs) if len(xs) >= 3 else (math.nan, math.nan)
+    return {
+        # In a steady heap the solid-fluid interface runs parallel to the free surface: theta_heap is the
+        # surface angle, which is measured far more precisely; the interface fit is kept as a check.
+        "theta_surface": angle, "theta_heap": angle, "theta_interface": interface,
+        "theta_interface_err": interface_err, "R": layer["thickness"], "R_inflection": layer["inflection"],
+        "profile": {"depth": centres.tolist(), "velocity": mean_v.tolist(), "counts": counts.tolist()},
+    }

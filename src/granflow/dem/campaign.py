@@ -1,40 +1,52 @@
-"""Campaigns of stop-angle runs: parallel, resumable, with progress, gathered into one CSV table.
+"""Campaigns of DEM runs (inclined plane, heap): parallel, resumable, safe under faults, gathered into
+one typed CSV table.
 
-A campaign folder holds `campaign.json` (what was asked), `runs/<key>/` (engine run directories),
-`results/<key>.json` (written atomically when a run finishes; its presence is what "done" means) and
-`stop_angles.csv` (gathered from the results). Restarting a campaign skips every key with a result
-and redoes the others from scratch. Failed runs leave `results/<key>.error.txt`, never a result.
+A campaign folder holds `campaign.json` (what was asked), `campaign.lock` (held by the one runner at
+work, with its pid), `runs/<key>/` (engine run directories), `results/<key>.json` (written atomically
+when a run finishes; a result that reads back whole is what "done" means) and the table
+(`stop_angles.csv` or `heap.csv`, gathered from the results). Restarting a campaign skips every key
+with a readable result, redoes the others from scratch, and warns about (and redoes) a result file that
+is empty or truncated. Failed runs leave `results/<key>.error.txt`, never a result.
 
 Runs go to a `concurrent.futures.Executor`: a local process pool by default. Any executor with the same
-`submit` interface (submitit's AutoExecutor for Slurm, dask's Client.get_executor()) can take them
-unchanged; every path is absolute and each run only needs the shared campaign folder.
+`submit` interface (submitit's AutoExecutor for Slurm or its local mode, dask's Client.get_executor())
+can take them unchanged; every path is absolute and each run only needs the shared campaign folder.
+
+Signals: SIGTERM or SIGINT to the runner ends its pool workers and their engine processes (workers also
+end by themselves when the runner disappears, even by SIGKILL) and raises
+:class:`~granflow.dem.errors.Interrupted` after saving the table of what finished.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import csv
+import ctypes
 import dataclasses
-import json
+import fcntl
+import io
+import math
+import multiprocessing
 import os
 import pathlib
+import shutil
+import signal
 import sys
+import threading
 import time
+import traceback
+import warnings
 
-from granflow.dem.engine import EngineProfile
-from granflow.dem.errors import DEMError
-from granflow.dem.plane import PlaneSetup, find_stop_angle
+from granflow.dem.engine import EngineProfile, end_all_engines
+from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted
+from granflow.dem.files import read_result, remove_stale_tmp, write_atomic, write_json
+from granflow.dem.plane import PlaneSetup, check_bisection, find_stop_angle
 
-CSV_NAME = "stop_angles.csv"
-SETUP_COLUMNS = ("length", "width", "base_coverage", "dwell", "ke_stop", "check_interval", "calm_checks",
-                 "flow_angle", "flow_time", "kick_angle", "friction", "rolling", "rolling_model", "restitution",
-                 "youngs", "poisson", "density", "diameter", "dt")
-CSV_COLUMNS = ("R_nominal", "seed", "R_measured", "theta_stop", "bracket_low", "bracket_high", "precision",
-               "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks", "engine_version") + SETUP_COLUMNS
+LOCK_NAME = "campaign.lock"
 
 
-def job_key(thickness, seed):
-    return f"R{thickness:g}-s{seed}"
+# --------------------------------------------------------------------------------------------------
+# One measurement per kind of campaign: the function a worker runs, and the deck checks made first.
 
 
 def _measure_plane(spec, run_dir, profile, log):
@@ -53,16 +65,39 @@ def _measure_heap(spec, run_dir, profile, log):
     return result
 
 
+def _check_plane(setup, profile):
+    from granflow.dem.plane import PREPARE, PROBE
+
+    PREPARE.check(setup, profile)
+    PROBE.check(setup, profile)
+
+
+def _check_heap(setup, profile):
+    from granflow.dem.heap import HEAP
+
+    HEAP.check(setup, profile)
+
+
 MEASUREMENTS = {"plane": _measure_plane, "heap": _measure_heap}
+DECK_CHECKS = {"plane": _check_plane, "heap": _check_heap}
+
+
+def job_key(thickness, seed):
+    return f"R{thickness:g}-s{seed}"
 
 
 def run_job(spec):
-    """Run one measurement of a campaign; module-level so any executor can pickle it. Returns the result."""
+    """Run one measurement of a campaign; module-level so any executor can pickle it. Returns the result.
+
+    The run directory is emptied first (a run is redone from scratch); the result is written atomically.
+    """
     profile = EngineProfile(**spec["profile"])
     key = spec["key"]
     run_dir = pathlib.Path(spec["run_dir"])
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
     progress = run_dir / "progress.log"
-    run_dir.mkdir(parents=True, exist_ok=True)
 
     def log(line):
         with open(progress, "a") as fh:
@@ -73,10 +108,7 @@ def run_job(spec):
     result["key"] = key
     result["ranks"] = profile.ranks
     result = relative_paths(result, run_dir.parent.parent)
-    final = pathlib.Path(spec["result_path"])
-    tmp = final.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, final)
+    write_json(pathlib.Path(spec["result_path"]), result)
     return result
 
 
@@ -95,6 +127,43 @@ def relative_paths(result, base):
         out["probes"] = [dict(p, run_dir=rel(p["run_dir"]), **({"end_state": rel(p["end_state"])} if p.get("end_state") else {}))
                          for p in result["probes"]]
     return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Tables: one type for every kind of campaign, written atomically, read back typed.
+
+
+@dataclasses.dataclass(frozen=True)
+class ResultTable:
+    """A campaign's CSV table: its file name, columns, how a result becomes a row, and the row order.
+
+    `required` are the result keys a readable result must have (a result without them is redone).
+    """
+
+    name: str
+    columns: tuple
+    row: object
+    order: object
+    required: tuple = ()
+
+    def rows(self, results):
+        return sorted((self.row(r) for r in results), key=self.order)
+
+    def write(self, path, rows):
+        """Write rows as CSV, atomically."""
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        write_atomic(path, buffer.getvalue())
+
+
+SETUP_COLUMNS = ("length", "width", "base_coverage", "dwell", "ke_stop", "check_interval", "calm_checks",
+                 "flow_angle", "flow_time", "kick_angle", "friction", "rolling", "rolling_model", "restitution",
+                 "youngs", "poisson", "density", "diameter", "dt")
+CSV_NAME = "stop_angles.csv"
+CSV_COLUMNS = ("R_nominal", "seed", "R_measured", "theta_stop", "bracket_low", "bracket_high", "precision",
+               "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks", "engine_version") + SETUP_COLUMNS
 
 
 def _row(result):
@@ -129,39 +198,96 @@ def _heap_row(result):
     return row
 
 
-#: Per kind of campaign: the table's name, its columns, the row builder and the sort key.
+#: Per kind of campaign, its table.
 TABLES = {
-    "plane": (CSV_NAME, CSV_COLUMNS, _row, lambda r: (r["R_nominal"], r["seed"])),
-    "heap": (HEAP_CSV_NAME, HEAP_COLUMNS, _heap_row, lambda r: (r["length"], r["rate"], r["seed"])),
+    "plane": ResultTable(CSV_NAME, CSV_COLUMNS, _row, lambda r: (r["R_nominal"], r["seed"]),
+                         required=("setup", "theta_stop", "bracket_low", "bracket_high", "measured_thickness",
+                                   "probes", "n_grains", "n_base", "simulated_time_probes",
+                                   "simulated_time_prepare", "wall_time", "engine_version", "precision")),
+    "heap": ResultTable(HEAP_CSV_NAME, HEAP_COLUMNS, _heap_row, lambda r: (r["length"], r["rate"], r["seed"]),
+                        required=("setup", "length", "width", "rate", "seed", "steady", "wall_time",
+                                  "engine_version")),
 }
 
+_BOOL_COLUMNS = {"steady", "intermittent"}
+_INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
+_STR_COLUMNS = {"engine_version", "rolling_model", "key"}
 
-def gather(out_dir, kind="plane"):
-    """Collect every finished result of a campaign into its CSV table; returns the rows."""
+
+def _typed(name, text):
+    """A table cell back to its type: bool, int, float, str; an empty cell is None."""
+    if text is None or text == "" or text == "None":
+        return None
+    if name in _STR_COLUMNS:
+        return text
+    if name in _BOOL_COLUMNS or text in ("True", "False"):
+        if text not in ("True", "False"):
+            raise ValueError(f"column {name}: {text!r} is not True or False")
+        return text == "True"
+    if name in _INT_COLUMNS:
+        value = float(text)
+        if not value.is_integer():
+            raise ValueError(f"column {name}: {text!r} is not a whole number")
+        return int(value)
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_table(path):
+    """Rows of a gathered campaign table (stop_angles.csv, heap.csv) with their types.
+
+    Booleans are bool (steady, intermittent), counts and seeds int, names str, every other column float;
+    an empty cell is None. Raises ValueError naming the file and row for a cell of the wrong type.
+    """
+    path = pathlib.Path(path)
+    with open(path, newline="") as fh:
+        rows = []
+        for number, raw in enumerate(csv.DictReader(fh), start=2):
+            try:
+                rows.append({name: _typed(name, text) for name, text in raw.items()})
+            except ValueError as exc:
+                raise ValueError(f"{path}, line {number}: {exc}") from None
+        return rows
+
+
+def gather(out_dir, kind="plane", warn=None):
+    """Collect every readable result of a campaign into its CSV table (written atomically); returns the
+    rows, typed as :func:`read_table` gives them. An unreadable result is left out with a warning."""
     out_dir = pathlib.Path(out_dir)
-    name, columns, make_row, order = TABLES[kind]
-    rows = sorted((make_row(json.loads(p.read_text())) for p in sorted((out_dir / "results").glob("*.json"))),
-                  key=order)
-    with open(out_dir / name, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
-    return rows
+    table = TABLES[kind]
+    results = []
+    for path in sorted((out_dir / "results").glob("*.json")):
+        result = read_result(path, table.required)
+        if result is None:
+            (warn or _warn)(f"{path} is empty, truncated or incomplete: left out of the table")
+            continue
+        results.append(result)
+    rows = table.rows(results)
+    table.write(out_dir / table.name, rows)
+    return read_table(out_dir / table.name)
+
+
+def _warn(message):
+    warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
 def completed(futures, poll=5.0):
-    """Yield futures as they finish: concurrent.futures ones directly, others (submitit jobs) by polling .done()."""
+    """Yield futures as they finish: concurrent.futures ones directly, others (submitit jobs, dask
+    futures) by polling .done(), first every 0.05 s and then more slowly, up to every `poll` s."""
     if all(isinstance(f, concurrent.futures.Future) for f in futures):
         yield from concurrent.futures.as_completed(futures)
         return
-    waiting = list(futures)
+    waiting, pause = list(futures), min(0.05, poll)
     while waiting:
         ready = [f for f in waiting if f.done()]
         for f in ready:
             waiting.remove(f)
             yield f
         if waiting and not ready:
-            time.sleep(poll)
+            time.sleep(pause)
+            pause = min(poll, pause * 1.5)
 
 
 def summarize(rows):
@@ -187,14 +313,138 @@ def summarize(rows):
     return out
 
 
-def read_table(path):
-    """Rows of a gathered stop_angles.csv, as dicts of strings."""
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+# --------------------------------------------------------------------------------------------------
+# Process hygiene: the folder's lock, the pool's workers tied to the runner, signals.
 
 
-class _Runner:
-    """What plane and heap campaigns share: job specs, resuming, the executor loop, gathering."""
+class CampaignLock:
+    """An exclusive lock on a campaign folder (fcntl.flock on campaign.lock, which holds the pid)."""
+
+    def __init__(self, folder):
+        self.folder = pathlib.Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self._fd = None
+
+    def acquire(self):
+        self.folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise CampaignBusy(f"campaign folder {self.folder} is in use by another runner (pid {holder}); "
+                               "wait for it to end or stop it") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        os.fsync(fd)
+        os.set_inheritable(fd, False)
+        self._fd = fd
+        return self
+
+    def release(self):
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent_pid):
+    """Pool worker set-up: die with the runner (kernel parent-death signal and a watchdog on its pid),
+    and on SIGTERM end the engine it started before exiting."""
+
+    def on_term(signum, frame):
+        end_all_engines()
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # not Linux: the watchdog below still ends the worker
+
+    def watchdog():
+        while True:
+            if os.getppid() != parent_pid:
+                end_all_engines()
+                os._exit(1)
+            time.sleep(0.5)
+
+    if os.getppid() != parent_pid:  # the runner died before the worker started
+        os._exit(1)
+    threading.Thread(target=watchdog, name="granflow-watchdog", daemon=True).start()
+
+
+def _end_pool(executor, grace=8.0):
+    """Terminate a process pool's workers (each ends its engine first) and wait for them."""
+    processes = list(getattr(executor, "_processes", {}).values()) if executor is not None else []
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.monotonic() + grace
+    for proc in processes:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+    executor.shutdown(wait=False, cancel_futures=True)
+
+
+class _Signals:
+    """While active, SIGTERM and SIGINT raise Interrupted in the main thread."""
+
+    def __enter__(self):
+        self._old = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._old[sig] = signal.signal(sig, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise Interrupted(signum)
+
+    def __exit__(self, *exc):
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+
+def _check_positive_int(name, value):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"{name} = {value!r} must be an integer >= 1")
+
+
+def _check_values(name, values, positive=True):
+    values = tuple(values)
+    if not values:
+        raise ConfigError(f"{name}: give at least one value")
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+            raise ConfigError(f"{name}: {v!r} must be a positive finite number")
+    if len(set(values)) != len(values):
+        raise ConfigError(f"{name}: {list(values)} has repeated values")
+    return values
+
+
+# --------------------------------------------------------------------------------------------------
+# The runner, shared by every kind of campaign.
+
+
+class Runner:
+    """What plane and heap campaigns share: validation, job specs, resuming, the lock, the executor
+    loop with signal handling, the table. A subclass sets `kind`, builds `self.setups` (key -> set-up)
+    and says `options`, `describe` and `headline`."""
 
     kind = ""
 
@@ -204,58 +454,127 @@ class _Runner:
     def describe(self):
         return {}
 
+    @property
+    def table(self):
+        return TABLES[self.kind]
+
+    def check(self):
+        """Every set-up against its decks, before anything runs (ConfigError on the first that cannot run)."""
+        for key, setup in self.setups.items():
+            try:
+                DECK_CHECKS[self.kind](setup, self.profile)
+            except ConfigError as exc:
+                raise ConfigError(f"run {key}: {exc}") from None
+
     def specs(self):
         return [{
             "key": key, "kind": self.kind, "setup": setup.to_dict(), "profile": dataclasses.asdict(self.profile),
             "run_dir": str(self.out_dir / "runs" / key), "result_path": str(self.out_dir / "results" / f"{key}.json"),
         } | self.options() for key, setup in self.setups.items()]
 
-    def pending(self):
-        return [s for s in self.specs() if not pathlib.Path(s["result_path"]).exists()]
+    def pending(self, warn=None):
+        """Specs without a readable result. An unreadable result file is set aside (as
+        `<key>.json.unreadable`) with a warning naming it, and its run is redone."""
+        todo = []
+        for spec in self.specs():
+            path = pathlib.Path(spec["result_path"])
+            if not path.exists():
+                todo.append(spec)
+                continue
+            if read_result(path, self.table.required) is None:
+                (warn or _warn)(f"{path} is empty, truncated or incomplete: its run is redone")
+                os.replace(path, path.with_name(path.name + ".unreadable"))
+                todo.append(spec)
+        return todo
 
     def run(self, executor=None, workers=None, log=print):
-        """Run what is not done yet; returns the gathered rows. Failures are reported, not recorded."""
+        """Run what is not done yet; returns the gathered rows (typed).
+
+        Failures are reported and listed in `self.failed`, never recorded as results. SIGTERM/SIGINT end
+        the pool (workers and engines), save the table, and raise Interrupted.
+
+        Raises
+        ------
+        ConfigError
+            A bad option (workers, a set-up the decks cannot run), before anything runs.
+        CampaignBusy
+            Another runner holds the folder.
+        SetupError, Interrupted
+        """
+        if executor is None:
+            _check_positive_int("workers", 1 if workers is None else workers)
+        self.check()
         self.profile.check()
-        (self.out_dir / "results").mkdir(parents=True, exist_ok=True)
-        (self.out_dir / "campaign.json").write_text(json.dumps(self.describe() | {
-            "kind": self.kind, "profile": dataclasses.asdict(self.profile),
-            "command": " ".join(["granflow", *sys.argv[1:]]),
-        }, indent=2) + "\n")
-        todo = self.pending()
-        total = len(self.setups)
-        done = total - len(todo)
-        log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
-        own = executor is None
-        if own:
-            executor = concurrent.futures.ProcessPoolExecutor(max_workers=workers or 1)
-        start = time.perf_counter()
-        failures = []
-        try:
-            futures = {executor.submit(run_job, spec): spec for spec in todo}
-            finished = 0
-            for future in completed(futures):
-                spec = futures[future]
-                finished += 1
-                left = (time.perf_counter() - start) / finished * (len(todo) - finished)
-                try:
-                    result = future.result()
-                except DEMError as exc:
-                    failures.append(spec["key"])
-                    pathlib.Path(spec["result_path"]).with_suffix(".error.txt").write_text(exc.details() + "\n")
-                    log(f"[{done + finished}/{total}] {spec['key']} FAILED: {exc}")
-                    continue
-                log(f"[{done + finished}/{total}] {spec['key']}: {self.headline(result)}; about {left:.0f} s left")
-        finally:
+        self.failed = []
+        with CampaignLock(self.out_dir), _Signals():
+            results = self.out_dir / "results"
+            results.mkdir(parents=True, exist_ok=True)
+            remove_stale_tmp(results)
+            write_json(self.out_dir / "campaign.json", self.describe() | {
+                "kind": self.kind, "profile": dataclasses.asdict(self.profile),
+                "command": " ".join(["granflow", *sys.argv[1:]]),
+            })
+            warn = (lambda message: log(f"warning: {message}"))
+            todo = self.pending(warn)
+            total = len(self.setups)
+            done = total - len(todo)
+            log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
+            own = executor is None and bool(todo)
             if own:
-                executor.shutdown()
-        rows = gather(self.out_dir, self.kind)
-        if failures:
-            log(f"{len(failures)} runs failed ({', '.join(failures)}); rerun the same command to retry them")
+                context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+                executor = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=workers or 1, mp_context=context, initializer=_worker_init,
+                    initargs=(os.getpid(),))
+            futures = {}
+            try:
+                start = time.perf_counter()
+                futures = {executor.submit(run_job, spec): spec for spec in todo}
+                finished = 0
+                for future in completed(futures):
+                    spec = futures[future]
+                    finished += 1
+                    left = (time.perf_counter() - start) / finished * (len(todo) - finished)
+                    try:
+                        result = future.result()
+                    except Exception as exc:  # a failed run, a lost worker, a cluster job that died
+                        self._record_failure(spec, exc)
+                        log(f"[{done + finished}/{total}] {spec['key']} FAILED: {_one_line(exc)}")
+                        continue
+                    log(f"[{done + finished}/{total}] {spec['key']}: {self.headline(result)}; "
+                        f"about {left:.0f} s left")
+            except BaseException:
+                if own:
+                    _end_pool(executor)
+                else:
+                    for future in futures:
+                        future.cancel()
+                own = False
+                gather(self.out_dir, self.kind, warn)
+                raise
+            finally:
+                if own:
+                    executor.shutdown()
+            rows = gather(self.out_dir, self.kind, warn)
+        if self.failed:
+            log(f"{len(self.failed)} runs failed ({', '.join(self.failed)}); rerun the same command to retry them")
         return rows
+
+    def _record_failure(self, spec, exc):
+        self.failed.append(spec["key"])
+        if isinstance(exc, DEMError):
+            text = exc.details()
+        else:
+            text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        write_atomic(pathlib.Path(spec["result_path"]).with_suffix(".error.txt"), text + "\n")
+
+
+def _one_line(exc):
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}" if not isinstance(exc, DEMError) else text[0]
 
 
 @dataclasses.dataclass
-class Campaign(_Runner):
+class Campaign(Runner):
     """Stop angles for every (thickness, seed) pair with one base set-up.
 
     Attributes
@@ -282,11 +601,16 @@ class Campaign(_Runner):
 
     def __post_init__(self):
         self.out_dir = pathlib.Path(self.out_dir).resolve()
-        if not self.thicknesses or not self.seeds:
-            raise ValueError("a campaign needs at least one thickness and one seed")
+        self.thicknesses = _check_values("thicknesses", self.thicknesses)
+        self.seeds = tuple(self.seeds)
+        if not self.seeds:
+            raise ConfigError("seeds: give at least one seed")
+        check_bisection(self.low, self.precision, self.setup.flow_angle)
         # Building every set-up validates every parameter before anything runs.
-        self.setups = {job_key(r, s): dataclasses.replace(self.setup, thickness=float(r), seed=int(s))
+        self.setups = {job_key(r, s): dataclasses.replace(self.setup, thickness=float(r), seed=s)
                        for r in self.thicknesses for s in self.seeds}
+        if len(self.setups) != len(self.thicknesses) * len(self.seeds):
+            raise ConfigError(f"seeds: {list(self.seeds)} has repeated values")
 
     def options(self):
         return {"low": self.low, "precision": self.precision}
@@ -302,7 +626,7 @@ class Campaign(_Runner):
 
 
 @dataclasses.dataclass
-class HeapCampaign(_Runner):
+class HeapCampaign(Runner):
     """Heap runs for every (box length, refill rate, seed) with one base set-up."""
 
     out_dir: pathlib.Path
@@ -319,14 +643,20 @@ class HeapCampaign(_Runner):
 
         self.out_dir = pathlib.Path(self.out_dir).resolve()
         self.setup = self.setup or HeapSetup()
-        if not self.lengths or not self.rates or not self.seeds:
-            raise ValueError("a heap campaign needs at least one length, one rate and one seed")
+        self.lengths = _check_values("lengths", self.lengths)
+        self.rates = _check_values("rates", self.rates)
+        self.seeds = tuple(self.seeds)
+        if not self.seeds:
+            raise ConfigError("seeds: give at least one seed")
+        _check_values("pile_slope", (self.pile_slope,))
         self.setups = {
             f"L{length:g}-Q{rate:g}-s{seed}": dataclasses.replace(
-                self.setup, length=float(length), rate=float(rate), seed=int(seed),
+                self.setup, length=float(length), rate=float(rate), seed=seed,
                 pile_height=round(self.pile_slope * float(length) + 4.0, 1))
             for length in self.lengths for rate in self.rates for seed in self.seeds
         }
+        if len(self.setups) != len(self.lengths) * len(self.rates) * len(self.seeds):
+            raise ConfigError(f"seeds: {list(self.seeds)} has repeated values")
 
     def describe(self):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
@@ -336,20 +666,25 @@ class HeapCampaign(_Runner):
         """Analyse every finished run again from its dumps (after a change of the analysis); returns rows."""
         from granflow.dem.heap import analyse_heap
 
-        for key, setup in self.setups.items():
-            path = self.out_dir / "results" / f"{key}.json"
-            run_dir = self.out_dir / "runs" / key
-            if not path.exists() or not (run_dir / "frames.dump").exists():
-                continue
-            old = json.loads(path.read_text())
-            new = analyse_heap(setup, run_dir)
-            for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
-                new[name] = old[name]
-            path.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
-            log(f"{key}: {self.headline(new)}")
-        return gather(self.out_dir, self.kind)
+        with CampaignLock(self.out_dir):
+            for key, setup in self.setups.items():
+                path = self.out_dir / "results" / f"{key}.json"
+                run_dir = self.out_dir / "runs" / key
+                old = read_result(path, self.table.required)
+                if old is None or not (run_dir / "frames.dump").exists():
+                    continue
+                new = analyse_heap(setup, run_dir, engine_log=(run_dir / self.profile.log_name).read_text(errors="replace"))
+                for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
+                    new[name] = old[name]
+                write_json(path, new)
+                log(f"{key}: {self.headline(new)}")
+            return gather(self.out_dir, self.kind)
 
     @staticmethod
     def headline(result):
         return (f"theta_heap = {result['theta_heap']:.2f} deg, R = {result['R']:.2f} d, "
                 f"intermittent = {result['intermittent']}, {result['wall_time']:.0f} s")
+
+
+#: The old name of the shared runner.
+_Runner = Runner

@@ -1,9 +1,13 @@
 """Deck templates shipped with the package, resolved into runnable decks, and the glued base layer.
 
-A template is a static LIGGGHTS deck that refers to `${name}` variables. Resolving it puts one
-`variable name index value` line per parameter at the top and expands `#@include FILE` lines, so the
-resolved deck in a run directory runs by hand with `liggghts -in in.deck`, and `-var name value`
-still overrides any parameter.
+A template is a static deck of one engine family (folder `decks/` for LIGGGHTS; see
+:data:`granflow.dem.engine.ENGINES`) that refers to `${name}` variables. Shared blocks (the header,
+the material, the kinetic-energy thermo) are separate shipped files that each deck reads with the
+engine's own `include FILE`; they are copied beside the deck into the run directory, so the resolved
+deck runs by hand with `liggghts -in in.deck` there, and `-var name value` still overrides any
+parameter. Resolving puts one `variable name index value` line per parameter at the top. A file may
+declare `#@choices NAME a b c`: the only values the deck can run for that variable (checked before a run).
+Older `#@include FILE` lines are still expanded in place.
 """
 
 from __future__ import annotations
@@ -17,32 +21,84 @@ import numpy as np
 from granflow.dem.errors import ConfigError
 
 _VARIABLE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
-_INCLUDE = re.compile(r"^#@include\s+(\S+)\s*$", re.MULTILINE)
+_EXPAND = re.compile(r"^#@include\s+(\S+)\s*$", re.MULTILINE)
+_INCLUDE = re.compile(r"^\s*include\s+(\S+)\s*$", re.MULTILINE)
+_CHOICES = re.compile(r"^#@choices\s+(\w+)\s+(.+?)\s*$", re.MULTILINE)
 _DEFINED = re.compile(r"^\s*(?:variable|label)\s+(\w+)", re.MULTILINE)
+#: A string deck variable that is not a declared choice must be a plain file name or path.
+_SAFE_WORD = re.compile(r"^[A-Za-z0-9_.,+/-]+$")
 
 
-def template_text(name):
-    """Text of a shipped template (e.g. "plane_prepare.in")."""
-    return resources.files("granflow.dem").joinpath("decks", name).read_text()
+def _folder(engine):
+    from granflow.dem.engine import engine_family
+
+    root = resources.files("granflow.dem")
+    for part in engine_family(engine).deck_dir.split("/"):
+        root = root.joinpath(part)
+    return root
 
 
-def resolve_deck(name, variables, title="granflow"):
-    """A runnable deck: parameter lines, then the template with its includes expanded.
+def template_text(name, engine="liggghts"):
+    """Text of a shipped template of an engine family (e.g. "plane_prepare.in")."""
+    path = _folder(engine).joinpath(name)
+    if not path.is_file():
+        raise ConfigError(f"engine {engine!r} has no deck {name!r}")
+    return _EXPAND.sub(lambda m: template_text(m.group(1), engine).rstrip("\n"), path.read_text())
 
-    Raises ConfigError if the template uses a `${name}` that neither `variables` nor the deck defines.
-    """
-    body = _INCLUDE.sub(lambda m: template_text(m.group(1)).rstrip("\n"), template_text(name))
+
+def deck_includes(name, engine="liggghts"):
+    """Shipped files a template reads with `include` (recursively): name -> text. Other includes
+    (files a set-up writes, such as base.in) are left to the set-up."""
+    folder, found, todo = _folder(engine), {}, [template_text(name, engine)]
+    while todo:
+        for included in _INCLUDE.findall(todo.pop()):
+            if included not in found and folder.joinpath(included).is_file():
+                found[included] = template_text(included, engine)
+                todo.append(found[included])
+    return found
+
+
+def deck_choices(name, engine="liggghts"):
+    """Values a template (with its includes) can run, per variable declared with `#@choices`."""
+    texts = [template_text(name, engine), *deck_includes(name, engine).values()]
+    return {var: tuple(values.split()) for text in texts for var, values in _CHOICES.findall(text)}
+
+
+def check_variables(name, variables, engine="liggghts"):
+    """Raise ConfigError unless every `${name}` the deck uses has a value and every declared choice holds."""
+    texts = [template_text(name, engine), *deck_includes(name, engine).values()]
+    body = "\n".join(texts)
     defined = set(_DEFINED.findall(body)) | set(variables)
     missing = sorted(set(_VARIABLE.findall(body)) - defined)
     if missing:
         raise ConfigError(f"deck {name} needs values for: {', '.join(missing)}")
-    header = [f"# {title}: resolved from template {name}"]
+    for var, allowed in deck_choices(name, engine).items():
+        if var in variables and str(variables[var]) not in allowed:
+            raise ConfigError(f"{var} = {variables[var]!r} cannot be run by the {engine} deck {name}; "
+                              f"it provides {allowed}")
+    choices = deck_choices(name, engine)
+    for key, value in variables.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise ConfigError(f"deck variable {key} = {value!r} must be a number or a name")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"deck variable {key} = {value!r} must be finite")
+        if isinstance(value, str) and key not in choices and not _SAFE_WORD.match(value):
+            raise ConfigError(f"deck variable {key} = {value!r} must be one word of letters, digits and ._-/")
+
+
+def resolve_deck(name, variables, title="granflow", engine="liggghts"):
+    """A runnable deck: parameter lines, then the template. Shipped files it includes are listed by
+    :func:`deck_includes` and must be written beside it (the deck templates do that).
+
+    Raises ConfigError if the template uses a `${name}` that neither `variables` nor the deck defines,
+    or a variable is outside the values the deck declares it can run.
+    """
+    check_variables(name, variables, engine)
+    header = [f"# {title}: resolved from the {engine} template {name}"]
     for key, value in variables.items():
         text = f"{value:.10g}" if isinstance(value, float) else str(value)
-        if not text or any(c.isspace() for c in text):
-            raise ConfigError(f"deck variable {key} = {value!r} must be one word")
         header.append(f"variable {key} index {text}")
-    return "\n".join(header) + "\n\n" + body
+    return "\n".join(header) + "\n\n" + template_text(name, engine)
 
 
 def random_monolayer(length, width, coverage, seed, *, max_attempts_per_grain=4000):

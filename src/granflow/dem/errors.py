@@ -48,3 +48,20 @@ class TimestepWarning(RunFailed):
 
 class OutputError(DEMError):
     """An output file is missing or cannot be parsed."""
+
+
+class CampaignBusy(DEMError):
+    """Another runner holds the campaign folder's lock."""
+
+
+class Interrupted(BaseException):
+    """A campaign was stopped by a signal (SIGTERM, SIGINT); what finished is saved.
+
+    A BaseException, as KeyboardInterrupt is, so that no `except Exception` on the way swallows it.
+    """
+
+    def __init__(self, signum):
+        import signal
+
+        self.signum = int(signum)
+        super().__init__(f"interrupted by {signal.Signals(self.signum).name}; rerun the same command to resume")

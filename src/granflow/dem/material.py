@@ -9,10 +9,10 @@ rest, where the constant-torque `cdt` model chatters, which matters for deciding
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 
 from granflow.dem.errors import ConfigError
+from granflow.dem.files import write_json  # noqa: F401  (kept for callers of the old name)
 
 ROLLING_MODELS = ("epsd2", "cdt", "epsd")
 
@@ -40,11 +40,6 @@ def prime_seed(n):
     while any(k % f == 0 for f in range(2, int(k**0.5) + 1)):
         k += 1
     return k
-
-
-def write_json(path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 @dataclasses.dataclass(frozen=True)

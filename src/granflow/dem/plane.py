@@ -28,10 +28,11 @@ import time
 import numpy as np
 
 from granflow.dem.analysis import column_tops
-from granflow.dem.deck import base_commands, random_monolayer, resolve_deck
-from granflow.dem.engine import EngineProfile, run_deck
+from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import ConfigError, OutputError
-from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive, write_json
+from granflow.dem.files import write_json
+from granflow.dem.material import GrainMaterial, check_coverage, check_seed, require_positive
+from granflow.dem.templates import DeckTemplate, engine_seeds
 from granflow.dem.parsers import parse_dump
 
 #: Thermo lines written per stop check (the log samples the kinetic energy four times per check).
@@ -104,41 +105,74 @@ class Probe:
     still_decelerating: bool = False  # not stopped, but still slowing down when max_dwell ran out
 
 
+class PreparePlane(DeckTemplate):
+    """Stage 1: glued base, pour, settle, kick, flow; reads the settled thickness and the flowing state."""
+
+    stage = "prepare"
+    deck = "plane_prepare.in"
+    title = "granflow inclined plane: prepare"
+    base_layer = True
+
+    def variables(self, setup, **context):
+        d = setup.diameter
+        fill_height = setup.thickness * setup.packing / 0.3 + 2.0  # poured loosely at about 0.3
+        lz = (fill_height + 3.0) * d
+        return setup.variables() | engine_seeds(setup.seed) | {
+            "lx": setup.length * d, "ly": setup.width * d, "lz": lz,
+            "fill_z0": 1.2 * d, "fill_z1": lz - 0.6 * d, "n_grains": setup.n_grains,
+            "settle_steps": setup.steps(setup.settle_time), "kick_angle": setup.kick_angle,
+            "kick_steps": setup.steps(setup.kick_time), "flow_angle": setup.flow_angle,
+            "flow_steps": setup.steps(setup.flow_time),
+        }
+
+    def read_results(self, setup, run_dir, run, **context):
+        settled = parse_dump(run_dir / "settled.dump")
+        if not settled:
+            raise OutputError("settled.dump has no frame", run_dir)
+        flow_block = run.thermo[-1]
+        n_base = (run_dir / "base.in").read_text().count("create_atoms")
+        return {
+            "measured_thickness": measure_thickness(settled[-1]["columns"], setup),
+            "n_grains": int(len(settled[-1]["columns"]["id"])),
+            "n_base": int(n_base),
+            "ke_end_of_flow": float(flow_block["kpg"][-1]),
+            "flowing_at_flow_angle": bool(not _calm(flow_block["kpg"], setup)),
+            "wall_time": run.wall_time,
+            "simulated_time": setup.settle_time + setup.kick_time + setup.flow_time,
+            "engine_version": run.version,
+            "restart": str((run_dir / "flowing.restart").resolve()),
+        }
+
+
+class ProbePlane(DeckTemplate):
+    """Stage 2: one dwell at an angle from a restart, ended early once calm; reads the engine run."""
+
+    stage = "probe"
+    deck = "plane_probe.in"
+    title = "granflow inclined plane: probe"
+
+    def variables(self, setup, *, theta=20.0, restart_in="flowing.restart", restart_out="end.restart",
+                  dwell=None, **context):
+        dwell = setup.dwell if dwell is None else dwell
+        return setup.variables() | {
+            "restart_in": str(restart_in), "restart_out": restart_out, "theta": float(theta),
+            "chunk_steps": setup.steps(setup.check_interval),
+            "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
+            "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
+        }
+
+    def params(self, setup, *, theta=20.0, part=1, **context):
+        return {"theta": theta, "part": part}
+
+
+PREPARE = PreparePlane()
+PROBE = ProbePlane()
+
+
 def prepare(setup, run_dir, profile=None):
     """Build, settle, kick and flow the layer; returns a dict with the measured thickness and paths."""
-    profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
-    d = setup.diameter
-    base = random_monolayer(setup.length, setup.width, setup.base_coverage, setup.seed)
-    fill_height = setup.thickness * setup.packing / 0.3 + 2.0  # poured loosely at about 0.3
-    lz = (fill_height + 3.0) * d
-    variables = setup.variables() | {
-        "lx": setup.length * d, "ly": setup.width * d, "lz": lz,
-        "fill_z0": 1.2 * d, "fill_z1": lz - 0.6 * d, "n_grains": setup.n_grains,
-        "seed": prime_seed(7919 * setup.seed), "seed_template": 15485863, "seed_distribution": 32452843,
-        "settle_steps": setup.steps(setup.settle_time), "kick_angle": setup.kick_angle,
-        "kick_steps": setup.steps(setup.kick_time), "flow_angle": setup.flow_angle,
-        "flow_steps": setup.steps(setup.flow_time),
-    }
-    write_json(run_dir / "params.json", {"stage": "prepare", "setup": setup.to_dict(), "deck": variables,
-                                          "engine": {"argv": profile.argv(), "ranks": profile.ranks}})
-    deck = resolve_deck("plane_prepare.in", variables, "granflow inclined plane: prepare")
-    run = run_deck(profile, run_dir, deck, files={"base.in": base_commands(base, d)})
-    settled = parse_dump(run_dir / "settled.dump")
-    if not settled:
-        raise OutputError("settled.dump has no frame", run_dir)
-    flow_block = run.thermo[-1]
-    info = {
-        "measured_thickness": measure_thickness(settled[-1]["columns"], setup),
-        "n_grains": int(len(settled[-1]["columns"]["id"])),
-        "n_base": int(len(base)),
-        "ke_end_of_flow": float(flow_block["kpg"][-1]),
-        "flowing_at_flow_angle": bool(not _calm(flow_block["kpg"], setup)),
-        "wall_time": run.wall_time,
-        "simulated_time": setup.settle_time + setup.kick_time + setup.flow_time,
-        "engine_version": run.version,
-        "restart": str((run_dir / "flowing.restart").resolve()),
-    }
+    info = PREPARE.execute(setup, run_dir, profile)
     write_json(run_dir / "result.json", info)
     return info
 
@@ -176,19 +210,12 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     dwell = setup.dwell if dwell is None else dwell
-    chunk = setup.steps(setup.check_interval)
     ends, steps, wall, part, start = np.array([]), 0, 0.0, 0, str(restart_in)
     while True:
         part += 1
         folder = run_dir if part == 1 else run_dir / f"extension-{part - 1}"
-        variables = setup.variables() | {
-            "restart_in": start, "restart_out": restart_out, "theta": float(theta),
-            "chunk_steps": chunk, "n_chunks": max(setup.calm_checks, math.ceil(dwell / setup.check_interval)),
-            "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
-        }
-        write_json(folder / "params.json", {"stage": "probe", "theta": theta, "part": part, "setup": setup.to_dict(),
-                                            "deck": variables, "engine": {"argv": profile.argv()}})
-        run = run_deck(profile, folder, resolve_deck("plane_probe.in", variables, "granflow inclined plane: probe"))
+        run = PROBE.execute(setup, folder, profile, theta=theta, restart_in=start, restart_out=restart_out,
+                            dwell=dwell, part=part)
         ends = np.concatenate([ends, [block["kpg"][-1] for block in run.thermo]])
         steps += sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
         wall += run.wall_time
@@ -202,6 +229,21 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
                    still_decelerating=bool(not stopped and _decelerating(ends, setup)))
     write_json(run_dir / "result.json", dataclasses.asdict(result))
     return result
+
+
+#: Finest bisection bracket accepted: below it the bracket would chase rounding, not physics. [deg]
+MIN_PRECISION = 1e-3
+
+
+def check_bisection(low, precision, flow_angle):
+    """Raise ConfigError unless `low` and `precision` make a bisection that starts and ends."""
+    for name, value in (("low", low), ("precision", precision)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{name} = {value!r} must be a finite number of degrees")
+    if not MIN_PRECISION <= precision < 90.0:
+        raise ConfigError(f"precision = {precision!r} is outside its allowed range [{MIN_PRECISION:g}, 90) deg")
+    if not 0.0 <= low < flow_angle:
+        raise ConfigError(f"low = {low!r} is outside its allowed range [0, flow_angle = {flow_angle:g}) deg")
 
 
 def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, log=None):
@@ -225,6 +267,7 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
         theta_stop (bracket centre), bracket [last stopped, first flowing], the probes, the measured
         thickness, wall and simulated times, the engine version.
     """
+    check_bisection(low, precision, setup.flow_angle)
     log = log or (lambda line: None)
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)

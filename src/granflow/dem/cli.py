@@ -1,0 +1,179 @@
+"""The `granflow dem` commands: inclined-plane and heap campaigns.
+
+Every option is checked as it is parsed (a bad value is a one-line error, exit status 2), and every
+set-up against its decks before a run starts. Exit status: 0 when every run is done, 1 when some run
+failed (the others are saved; rerun the same command to retry), 128 + the signal's number when the
+campaign was stopped by SIGTERM or SIGINT (rerun to resume).
+
+The engine comes from ``--engine`` / ``--binary`` / ``--ranks`` when given, else from the
+environment (``GRANFLOW_ENGINE``, ``GRANFLOW_ENGINE_BINARY``, ``GRANFLOW_RANKS``,
+``GRANFLOW_LAUNCHER``, ``GRANFLOW_TIMEOUT``), else from the TOML file named by ``--engine-config`` or
+``GRANFLOW_CONFIG`` (an ``[engine]`` table), else the defaults (LIGGGHTS, one rank).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+
+from granflow.dem.errors import Interrupted
+
+#: Exit status of a campaign in which some run failed.
+EXIT_FAILED_RUNS = 1
+
+
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _number(text):
+    if not _DECIMAL.fullmatch(text.strip()):
+        raise argparse.ArgumentTypeError(f"invalid number: {text!r}")
+    value = float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def positive(text):
+    """argparse type: a finite number > 0."""
+    value = _number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return value
+
+
+def count(text):
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 1")
+    return value
+
+
+def angle(text):
+    """argparse type: an angle in [0, 90) degrees."""
+    value = _number(text)
+    if not 0.0 <= value < 90.0:
+        raise argparse.ArgumentTypeError(f"{text} is outside [0, 90) degrees")
+    return value
+
+
+def fraction(text):
+    """argparse type: a number in (0, 1)."""
+    value = _number(text)
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is outside (0, 1)")
+    return value
+
+
+def _profile(args):
+    from granflow.dem.engine import EngineProfile
+
+    return EngineProfile.from_config(args.engine_config, engine=args.engine, binary=args.binary, ranks=args.ranks)
+
+
+def _finish(campaign, rows, table):
+    print(f"{len(rows)} results in {campaign.out_dir / table}")
+    failed = getattr(campaign, "failed", [])
+    if failed:
+        print(f"granflow: {len(failed)} runs failed ({', '.join(failed)}); their errors are in "
+              f"{campaign.out_dir / 'results'}/<key>.error.txt; rerun the same command to retry them",
+              file=sys.stderr)
+        return EXIT_FAILED_RUNS
+    return 0
+
+
+def _interrupted(exc):
+    print(f"granflow: {exc}", file=sys.stderr)
+    return 128 + exc.signum
+
+
+def cmd_plane(args):
+    from granflow.dem.campaign import Campaign
+    from granflow.dem.plane import PlaneSetup
+
+    max_dwell = args.max_dwell if args.max_dwell is not None else max(PlaneSetup.max_dwell, args.dwell)
+    setup = PlaneSetup(length=args.length, width=args.width, base_coverage=args.base_coverage, dwell=args.dwell,
+                       max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop,
+                       rolling_model=args.rolling_model)
+    campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
+                        precision=args.precision)
+    try:
+        rows = campaign.run(workers=args.workers)
+    except Interrupted as exc:
+        return _interrupted(exc)
+    return _finish(campaign, rows, "stop_angles.csv")
+
+
+def cmd_heap(args):
+    from granflow.dem.campaign import HeapCampaign
+    from granflow.dem.heap import HeapSetup
+
+    setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length,
+                      rolling_model=args.rolling_model)
+    campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
+                            _profile(args))
+    try:
+        rows = campaign.reanalyse() if args.reanalyse else campaign.run(workers=args.workers)
+    except Interrupted as exc:
+        return _interrupted(exc)
+    return _finish(campaign, rows, "heap.csv")
+
+
+def _campaign_options(parser_class):
+    from granflow.dem.engine import ENGINES
+
+    parent = parser_class(add_help=False)
+    p = parent.add_argument_group("campaign")
+    p.add_argument("--seeds", type=count, nargs="+", default=[1], help="seeds, integers >= 1 [1]")
+    p.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
+    p.add_argument("--workers", type=count, default=1, help="runs at once [%(default)s]")
+    p.add_argument("--rolling-model", default="epsd2", help="rolling friction model; the decks provide epsd2 "
+                   "and cdt [%(default)s]")
+    e = parent.add_argument_group("engine (default: GRANFLOW_* environment variables, then the config file)")
+    e.add_argument("--engine", choices=sorted(ENGINES), help="engine family [liggghts]")
+    e.add_argument("--binary", help="engine executable [the family's, e.g. liggghts]")
+    e.add_argument("--ranks", type=count, help="MPI ranks per run [1]")
+    e.add_argument("--engine-config", metavar="FILE", help="TOML file with an [engine] table [$GRANFLOW_CONFIG]")
+    return parent
+
+
+def add_dem_parser(subparsers, parents=()):
+    """Add `dem plane` and `dem heap` to a command's subparsers (argparse's add_subparsers object).
+
+    The subcommands' parsers are of the subparsers' parser class; each sets `func` to a callable that
+    takes the parsed arguments and returns the exit status.
+    """
+    dem = subparsers.add_parser("dem", parents=list(parents), help="discrete-element campaigns (LIGGGHTS)",
+                                description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser_class = type(dem)
+    campaign = _campaign_options(parser_class)
+    dem_sub = dem.add_subparsers(dest="dem_command", required=True, parser_class=parser_class)
+
+    p = dem_sub.add_parser("plane", parents=[campaign], help="stop angle theta_stop(R) on a rough inclined plane")
+    p.add_argument("--R", type=positive, nargs="+", required=True, help="nominal thicknesses, in grain diameters")
+    p.add_argument("--length", type=positive, default=20.0, help="footprint along the flow, in d [%(default)s]")
+    p.add_argument("--width", type=positive, default=10.0, help="footprint across, in d [%(default)s]")
+    p.add_argument("--base-coverage", type=fraction, default=0.5, help="glued base area fraction [%(default)s]")
+    p.add_argument("--dwell", type=positive, default=1.0, help="one probe's dwell, in s [%(default)s]")
+    p.add_argument("--max-dwell", type=positive, help="a decelerating probe's dwells in all, s [max(3, dwell)]")
+    p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this KE per grain, m g d [%(default)s]")
+    p.add_argument("--flow-angle", type=angle, default=30.0, help="angle of the saved flowing state [%(default)s]")
+    p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops [%(default)s]")
+    p.add_argument("--precision", type=positive, default=0.5, help="final bracket width, deg [%(default)s]")
+    p.set_defaults(func=cmd_plane)
+
+    p = dem_sub.add_parser("heap", parents=[campaign], help="heap with refill: heap angle and flowing thickness")
+    p.add_argument("--lengths", type=positive, nargs="+", default=[45.0], help="box lengths, in d [45]")
+    p.add_argument("--rates", type=positive, nargs="+", required=True, help="refill rates Q, in grains/s")
+    p.add_argument("--width", type=positive, default=5.0, help="periodic width, in d [%(default)s]")
+    p.add_argument("--flow-time", type=positive, default=4.0, help="simulated time after opening, s [%(default)s]")
+    p.add_argument("--feed-length", type=positive, default=10.0, help="refill region length, in d [%(default)s]")
+    p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
+    p.set_defaults(func=cmd_heap)
+    return dem
