@@ -133,32 +133,6 @@ def _cmd_layer(args):
     print(f"# {args.substrate} bed at {h.theta:g} deg: {h.state} at R = {h.final_thickness}", file=sys.stderr)
 
 
-def _cmd_dem_plane(args):
-    from granflow.dem.campaign import Campaign
-    from granflow.dem.engine import EngineProfile
-    from granflow.dem.plane import PlaneSetup
-
-    setup = PlaneSetup(length=args.length, width=args.width, base_coverage=args.base_coverage, dwell=args.dwell,
-                       flow_angle=args.flow_angle, ke_stop=args.ke_stop)
-    profile = EngineProfile(binary=args.engine, ranks=args.ranks)
-    campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, profile, low=args.low,
-                        precision=args.precision)
-    rows = campaign.run(workers=args.workers)
-    print(f"{len(rows)} results in {campaign.out_dir / 'stop_angles.csv'}")
-
-
-def _cmd_dem_heap(args):
-    from granflow.dem.campaign import HeapCampaign
-    from granflow.dem.engine import EngineProfile
-    from granflow.dem.heap import HeapSetup
-
-    setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length)
-    campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
-                            EngineProfile(binary=args.engine, ranks=args.ranks))
-    rows = campaign.reanalyse() if args.reanalyse else campaign.run(workers=args.workers)
-    print(f"{len(rows)} results in {campaign.out_dir / 'heap.csv'}")
-
-
 def _cmd_fit(args):
     from granflow import measurements
     from granflow.fitting import fit
@@ -247,36 +221,9 @@ def build_parser():
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_fit)
 
-    campaign = _Parser(add_help=False)
-    p = campaign.add_argument_group("campaign")
-    p.add_argument("--seeds", type=int, nargs="+", default=[1], help="seeds [1]")
-    p.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
-    p.add_argument("--workers", type=int, default=1, help="runs at once [%(default)s]")
-    p.add_argument("--ranks", type=int, default=1, help="MPI ranks per run [%(default)s]")
-    p.add_argument("--engine", default="liggghts", help="engine binary [%(default)s]")
+    from granflow.dem.cli import add_dem_parser
 
-    dem = sub.add_parser("dem", help="discrete-element campaigns on LIGGGHTS")
-    dem_sub = dem.add_subparsers(dest="dem_command", required=True, parser_class=_Parser)
-    p = dem_sub.add_parser("plane", parents=[campaign], help="stop angle theta_stop(R) on a rough inclined plane")
-    p.add_argument("--R", type=float, nargs="+", required=True, help="nominal thicknesses, in grain diameters")
-    p.add_argument("--length", type=float, default=20.0, help="footprint along the flow, in d [%(default)s]")
-    p.add_argument("--width", type=float, default=10.0, help="footprint across, in d [%(default)s]")
-    p.add_argument("--base-coverage", type=float, default=0.5, help="glued base area fraction [%(default)s]")
-    p.add_argument("--dwell", type=float, default=1.0, help="longest probe, in s [%(default)s]")
-    p.add_argument("--ke-stop", type=float, default=1e-4, help="stopped below this KE per grain, m g d [%(default)s]")
-    p.add_argument("--flow-angle", type=float, default=30.0, help="angle of the saved flowing state [%(default)s]")
-    p.add_argument("--low", type=float, default=15.0, help="an angle where the layer stops [%(default)s]")
-    p.add_argument("--precision", type=float, default=0.5, help="final bracket width, deg [%(default)s]")
-    p.set_defaults(func=_cmd_dem_plane)
-
-    p = dem_sub.add_parser("heap", parents=[campaign], help="heap with refill: heap angle and flowing thickness")
-    p.add_argument("--lengths", type=float, nargs="+", default=[45.0], help="box lengths, in d [45]")
-    p.add_argument("--rates", type=float, nargs="+", required=True, help="refill rates Q, in grains/s")
-    p.add_argument("--width", type=float, default=5.0, help="periodic width, in d [%(default)s]")
-    p.add_argument("--flow-time", type=float, default=4.0, help="simulated time after opening, s [%(default)s]")
-    p.add_argument("--feed-length", type=float, default=10.0, help="refill region length, in d [%(default)s]")
-    p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
-    p.set_defaults(func=_cmd_dem_heap)
+    add_dem_parser(sub)
     return parser
 
 
@@ -286,13 +233,13 @@ def main(argv=None):
     show_traceback = "--traceback" in argv
     try:
         args = parser.parse_args(argv)
-        args.func(args)
+        status = args.func(args)
     except (UserError, ValueError, OSError, DEMError) as exc:
         if show_traceback:
             raise
         print(f"granflow: error: {exc}", file=sys.stderr)
         return 2
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":
