@@ -16,7 +16,9 @@ API = pathlib.Path(__file__).resolve().parent / "api"
 GROUPS = {
     "The model": ["granflow", "granflow.parameters", "granflow.constants", "granflow.cooperativity",
                   "granflow.energy", "granflow.angles", "granflow.dynamics"],
-    "Data and fitting": ["granflow.measurements", "granflow.fitting", "granflow.report"],
+    "Continuum model": ["granflow.continuum", "granflow.continuum.solver", "granflow.continuum.closures",
+                        "granflow.continuum.analytic"],
+    "Data and fitting": ["granflow.measurements", "granflow.fitting", "granflow.report", "granflow.datapath"],
     "Figures, tables and the command line": ["granflow.reproduce", "granflow.plotting", "granflow.tables",
                                              "granflow.cli", "granflow.__main__"],
     "DEM": ["granflow.dem", "granflow.dem.engine", "granflow.dem.lammps", "granflow.dem.templates",

@@ -2,6 +2,7 @@
 example script of the gallery runs and prints what the library computes."""
 
 import csv
+import importlib.util
 import os
 import pathlib
 import pkgutil
@@ -53,6 +54,9 @@ def test_docs_build_without_warnings(tmp_path):
     example = (out / "examples" / "fit_glass_beads.html").read_text()
     assert "sample_stop_law" in example  # the script itself is on the page
     assert (out / "guide" / "dem_plane.html").is_file()
+    cli = (out / "guide" / "cli.html").read_text()
+    for option in ("--max-thickness", "--non-erodible", "--bootstrap", "--traceback"):
+        assert option in cli, f"the command reference lacks {option}"  # written from the real parser
 
 
 def test_every_module_has_an_api_page():
@@ -219,3 +223,26 @@ def test_example_dem_table(tmp_path, which):
         assert float(theta) == pytest.approx(mean_theta, abs=5e-4)
         assert float(model) == pytest.approx(gf.theta_sed(mean_r), abs=5e-4)
     assert_figure(tmp_path / "dem_table.png")
+
+
+def test_docstring_bars_are_escaped_only_in_plain_text():
+    spec = importlib.util.spec_from_file_location("granflow_docs_conf", DOCS / "conf.py")
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    lines = [
+        "Ends once |E_n - E_inf| <= rtol |E_inf|.",
+        "Literal ``|x|`` and :math:`|x|` stay.",
+        "",
+        ".. math::",
+        "",
+        "   |F_n| \\le \\mu |F_t|",
+        "",
+        "After the block, |y| again.",
+        "A table rule | like this | is not a value.",
+    ]
+    conf.escape_absolute_values(None, "function", "f", None, {}, lines)
+    assert lines[0] == "Ends once \\|E_n - E_inf\\| <= rtol \\|E_inf\\|."
+    assert lines[1] == "Literal ``|x|`` and :math:`|x|` stay."
+    assert lines[5] == "   |F_n| \\le \\mu |F_t|"
+    assert lines[7] == "After the block, \\|y\\| again."
+    assert lines[8] == "A table rule | like this | is not a value."
