@@ -25,6 +25,7 @@ from granflow.energy import (
     kinetic_gain,
     potential_energy,
 )
+from granflow.datapath import DataNotFoundError, data_dir
 from granflow.parameters import DEFAULT_PARAMETERS, PHI_SOL_BAND, ModelParameters
 
 __version__ = "0.1.0"
@@ -32,6 +33,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ANSATZ_FORMS",
     "DEFAULT_PARAMETERS",
+    "DataNotFoundError",
     "PHI_SOL_BAND",
     "ModelParameters",
     "Regime",
@@ -40,6 +42,7 @@ __all__ = [
     "critical_angle",
     "critical_angles",
     "cycle_step",
+    "data_dir",
     "fixed_point_energy",
     "kinetic_gain",
     "large_thickness_limits",

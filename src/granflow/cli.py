@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import re
 import sys
 
 import numpy as np
@@ -25,17 +27,47 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(message)
 
 
+#: Most thicknesses one `angles` command tabulates (a --range beyond it is refused).
+MAX_GRID_POINTS = 1_000_000
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _real(text, *, allow_inf):
+    """A number from the command line: plain decimals only (no NaN, no '2_5'); inf only where it means something."""
+    word = text.strip().lower()
+    if word in ("inf", "+inf", "infinity", "+infinity", "-inf", "-infinity"):
+        if allow_inf and not word.startswith("-"):
+            return math.inf
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number")
+    if not _DECIMAL.fullmatch(word):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number" + (" (NaN is refused)" if "nan" in word else ""))
+    value = float(word)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is beyond the range of a float")
+    return value
+
+
+def finite(text):
+    """argparse type: a finite number."""
+    return _real(text, allow_inf=False)
+
+
+def finite_or_inf(text):
+    """argparse type: a finite number, or inf for the large-thickness limit."""
+    return _real(text, allow_inf=True)
+
+
 def _model_options():
     group = _Parser(add_help=False)
     opts = group.add_argument_group("model parameters (defaults: the paper's)")
     friction = opts.add_mutually_exclusive_group()
-    friction.add_argument("--mu-eff", type=float, help=f"effective friction coefficient [{DEFAULT_PARAMETERS.mu_eff:.4f}]")
-    friction.add_argument("--friction-angle", type=float, metavar="DEG", help="arctan(mu_eff) instead, in degrees [20]")
-    opts.add_argument("--a", type=float, default=DEFAULT_PARAMETERS.a, help="collision transfer fraction [%(default)s]")
-    opts.add_argument("--phi-sol", type=float, default=DEFAULT_PARAMETERS.phi_sol, metavar="DEG",
+    friction.add_argument("--mu-eff", type=finite, help=f"effective friction coefficient [{DEFAULT_PARAMETERS.mu_eff:.4f}]")
+    friction.add_argument("--friction-angle", type=finite, metavar="DEG", help="arctan(mu_eff) instead, in degrees [20]")
+    opts.add_argument("--a", type=finite, default=DEFAULT_PARAMETERS.a, help="collision transfer fraction [%(default)s]")
+    opts.add_argument("--phi-sol", type=finite, default=DEFAULT_PARAMETERS.phi_sol, metavar="DEG",
                       help="interface roughness angle [%(default)s]")
-    opts.add_argument("--xi", type=float, default=DEFAULT_PARAMETERS.xi, help="bulk cooperative size [%(default)s]")
-    opts.add_argument("--D", type=float, default=DEFAULT_PARAMETERS.D, help="fractal dimension [%(default)s]")
+    opts.add_argument("--xi", type=finite, default=DEFAULT_PARAMETERS.xi, help="bulk cooperative size [%(default)s]")
+    opts.add_argument("--D", type=finite, default=DEFAULT_PARAMETERS.D, help="fractal dimension [%(default)s]")
     opts.add_argument("--ansatz", choices=sorted(ANSATZ_FORMS), default="exponential", help="N_flu(R) form [%(default)s]")
     return group
 
@@ -58,6 +90,10 @@ def _thicknesses(args):
         start, stop, step = args.range
         if step <= 0:
             raise UserError(f"--range step = {step:g} must be > 0")
+        count = math.floor((stop - start) / step + 0.5) + 1 if stop >= start else 0
+        if count > MAX_GRID_POINTS:
+            raise UserError(f"--range {start:g} {stop:g} {step:g} gives {count} thicknesses, "
+                            f"more than MAX_GRID_POINTS = {MAX_GRID_POINTS}; use a larger step")
         values += np.arange(start, stop + 0.5 * step, step).tolist()
     if not values:
         raise UserError("give thicknesses: R values and/or --range START STOP STEP")
@@ -137,6 +173,12 @@ def _cmd_fit(args):
     from granflow import measurements
     from granflow.fitting import fit
 
+    seen = {}
+    for path in args.files:
+        key = os.path.realpath(path)
+        if key in seen:
+            raise UserError(f"{path}: the same file is given twice (also as {seen[key]}); each point would count twice")
+        seen[key] = path
     data = None
     for path in args.files:
         part = measurements.load(path)
@@ -151,20 +193,20 @@ def _cmd_fit(args):
         "boot_2.5%": [result.bootstrap.get(n, (math.nan, math.nan))[0] for n in result.names],
         "boot_97.5%": [result.bootstrap.get(n, (math.nan, math.nan))[1] for n in result.names],
     }
-    meta = {"n_points": result.n_points, "chi2": result.chi2, "dof": result.dof, "reduced_chi2": result.reduced_chi2,
+    meta = {"n_points": result.n_points, "n_excluded": result.n_excluded, "chi2": result.chi2, "dof": result.dof, "reduced_chi2": result.reduced_chi2,
             "p_value": result.p_value, "aic": result.aic, "rms_deg": result.rms,
             "correlation": result.correlation.tolist(), "errors_from": "theta_err" if result.absolute_sigma else "scatter"}
     sys.stdout.write(to_text(columns, args.format, meta))
     if args.format != "json":
         print(f"# {result.n_points} points, chi2/dof = {result.reduced_chi2:.3g}, RMS {result.rms:.3g} deg, "
               f"AIC {result.aic:.4g}", file=sys.stderr)
+    if result.n_excluded:
+        print(f"# {result.n_excluded} point(s) excluded: the model has no angle there at the best parameters",
+              file=sys.stderr)
 
 
 def _read_ints(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid number: {text!r}") from None
+    value = finite(text)
     if not value.is_integer():
         raise argparse.ArgumentTypeError(f"{text} is not a whole number of layers")
     return int(value)
@@ -183,28 +225,28 @@ def build_parser():
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("angles", parents=[model], help="theta_sed and theta_ero for given thicknesses")
-    p.add_argument("R", type=float, nargs="*", help="thicknesses, in grain diameters")
-    p.add_argument("--range", type=float, nargs=3, metavar=("START", "STOP", "STEP"), help="a grid of R")
+    p.add_argument("R", type=finite_or_inf, nargs="*", help="thicknesses, in grain diameters (inf: the bulk limit)")
+    p.add_argument("--range", type=finite, nargs=3, metavar=("START", "STOP", "STEP"), help="a grid of R")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_angles)
 
     p = sub.add_parser("regime", parents=[model], help="sedimentation, stationary flow or erosion at (theta, R)")
-    p.add_argument("--theta", type=float, nargs="+", required=True, help="interface angles, in degrees")
-    p.add_argument("--R", type=float, nargs="+", required=True, help="thicknesses (one, or one per angle)")
+    p.add_argument("--theta", type=finite, nargs="+", required=True, help="interface angles, in degrees")
+    p.add_argument("--R", type=finite_or_inf, nargs="+", required=True, help="thicknesses (one, or one per angle)")
     p.add_argument("--non-erodible", action="store_true", help="glued solid phase (inclined plane): no erosion")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_regime)
 
     p = sub.add_parser("grain", parents=[model], help="a grain's energy cycle by cycle (Eq. 5) at (theta, R)")
-    p.add_argument("--theta", type=float, required=True, help="interface angle, in degrees")
-    p.add_argument("--R", type=float, required=True, help="fluid-layer thickness, in grain diameters")
-    p.add_argument("--energy", type=float, help="initial kinetic energy in m g d [the fixed point]")
+    p.add_argument("--theta", type=finite, required=True, help="interface angle, in degrees")
+    p.add_argument("--R", type=finite, required=True, help="fluid-layer thickness, > 0, in grain diameters")
+    p.add_argument("--energy", type=finite, help="initial kinetic energy in m g d [the fixed point]")
     p.add_argument("--cycles", type=int, default=200, help="most cycles [%(default)s]")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.set_defaults(func=_cmd_grain)
 
     p = sub.add_parser("layer", parents=[model], help="the layer rules at a fixed angle: thinning or thickening")
-    p.add_argument("--theta", type=float, required=True, help="interface angle, in degrees")
+    p.add_argument("--theta", type=finite, required=True, help="interface angle, in degrees")
     p.add_argument("--R0", type=_read_ints, required=True, help="initial number of flowing layers")
     p.add_argument("--substrate", choices=("erodible", "glued"), default="erodible",
                    help="erodible (heap) or glued (inclined plane, never erodes) [%(default)s]")
@@ -230,7 +272,10 @@ def build_parser():
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
-    show_traceback = "--traceback" in argv
+    # --traceback is honoured anywhere on the line (before "--"), not only before the subcommand
+    end = argv.index("--") if "--" in argv else len(argv)
+    show_traceback = "--traceback" in argv[:end]
+    argv = [a for a in argv[:end] if a != "--traceback"] + argv[end:]
     try:
         args = parser.parse_args(argv)
         status = args.func(args)

@@ -5,6 +5,10 @@ scipy.optimize.least_squares (trust-region reflective, with bounds); standard er
 come from its Jacobian, a bootstrap over the points gives intervals, and an information criterion
 compares models on the same data. Points with a known theta_err are weighted by it; where no error is
 known every point has the same weight and the errors are scaled by the residual scatter.
+
+Points where the model has no angle at the best parameters (e.g. a stop point thinner than the
+minimum thickness, N_flu <= a) are excluded from the fit and counted in the result
+(:attr:`FitResult.n_excluded`); they never enter chi2 as a made-up residual.
 """
 
 from __future__ import annotations
@@ -22,8 +26,12 @@ from granflow.parameters import DEFAULT_PARAMETERS
 
 #: Parameters that can be fitted, with their bounds (the model's physical ranges, kept off the edges).
 BOUNDS = {"xi": (1e-3, 1e3), "D": (0.05, 10.0), "phi_sol": (1.0, 60.0), "mu_eff": (1e-3, 5.0), "a": (1e-3, 0.999)}
-#: Penalty, in degrees, for a point where the model has no angle at all (e.g. N_flu <= a).
+#: Residual, in degrees, that steers the optimizer away from parameters where a point has no angle
+#: (N_flu <= a, or a root beyond 90 deg). It only shapes the search: a point still unsolved at the
+#: optimum is excluded and counted, never scored with it.
 NO_SOLUTION_PENALTY = 30.0
+#: Most rounds of "fit, exclude the points left without an angle, refit".
+MAX_EXCLUSION_ROUNDS = 5
 
 
 class FitError(ValueError):
@@ -39,22 +47,29 @@ class FitResult:
     errors: dict
     correlation: np.ndarray
     bootstrap: dict  # name -> (2.5 %, 97.5 %) interval, empty if not asked
-    residuals: np.ndarray  # model - data [deg]
+    residuals: np.ndarray  # model - data [deg], one per input point; NaN for excluded points
     chi2: float
     dof: int
     reduced_chi2: float
     p_value: float  # NaN when errors were not given (the scatter sets them)
     aic: float
     bic: float
-    n_points: int
+    n_points: int  # points used in the fit (input points less the excluded ones)
     absolute_sigma: bool
     params: object  # the fitted ModelParameters
     at_bound: tuple = ()  # names whose best value sits on a bound of BOUNDS: not a real optimum
+    excluded: np.ndarray = None  # bool, one per input point: True where the model has no angle at the optimum
 
+    @property
+    def n_excluded(self):
+        """Input points left out because the model has no angle there at the best parameters."""
+        return 0 if self.excluded is None else int(np.count_nonzero(self.excluded))
 
     @property
     def rms(self):
-        return float(np.sqrt(np.mean(self.residuals**2)))
+        """Root-mean-square residual over the points used. [deg]"""
+        used = self.residuals[np.isfinite(self.residuals)]
+        return float(np.sqrt(np.mean(used**2))) if used.size else math.nan
 
 
 def model_angles(data, params):
@@ -100,7 +115,7 @@ def _check_constrained(data, names, params):
 
 
 def fit(data, names=("xi", "D"), params=DEFAULT_PARAMETERS, *, bootstrap=0, seed=0):
-    """Fit the named parameters of `params` to `data` (stop and/or heap points).
+    r"""Fit the named parameters of `params` to `data` (stop and/or heap points).
 
     Parameters
     ----------
@@ -117,41 +132,69 @@ def fit(data, names=("xi", "D"), params=DEFAULT_PARAMETERS, *, bootstrap=0, seed
     Returns
     -------
     FitResult
+        Best values, standard errors, goodness of fit; points without a model angle at the optimum
+        are in ``excluded`` and counted by ``n_excluded``.
 
     Raises
     ------
     FitError
         Too few points, or points that cannot constrain the parameters (all saturated, or a singular
         Jacobian at the optimum).
+
+    Notes
+    -----
+    Minimises :math:`\chi^2 = \sum_i [(\theta_{model}(R_i) - \theta_i) / \sigma_i]^2` with
+    :math:`\theta_{model} = \theta_{sed}` (Eq. (6) of [1]_) for stop points and
+    :math:`\theta_{ero}` (Eq. (7)) for heap points, the paper's identifications
+    :math:`\theta_{stop} \simeq \theta_{sed}` and :math:`\theta_{heap} \simeq \theta_{ero}`.
+    A point without a model angle at the optimum is excluded and the fit is redone on the rest.
+
+    References
+    ----------
+    .. [1] P. Soulard, D. Dumont, T. Salez, E. Raphaël and P. Damman, "A microscopic picture of
+       erosion and sedimentation processes in dense granular flows".
     """
     names = tuple(names)
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
         raise ValueError(f"cannot fit {unknown}: choose among {sorted(BOUNDS)}")
-    _check_constrained(data, names, params)
-    sigma, absolute = _sigma(data)
-    best = _least_squares(data, names, params, sigma)
-    residuals = model_angles(data, best)
-    residuals = residuals - data.theta
-    jac = _jacobian(data, names, best, sigma)
+    excluded = np.zeros(len(data), dtype=bool)
+    for _ in range(MAX_EXCLUSION_ROUNDS):
+        used = data.subset(~excluded)
+        _check_constrained(used, names, params)
+        sigma, absolute = _sigma(used)
+        best = _least_squares(used, names, params, sigma)
+        unsolved = np.isnan(model_angles(used, best))
+        if not unsolved.any():
+            break
+        excluded[np.flatnonzero(~excluded)[unsolved]] = True
+    else:
+        raise FitError(f"the model still has no angle at {np.count_nonzero(unsolved)} point(s) after "
+                       f"{MAX_EXCLUSION_ROUNDS} rounds of excluding them")
+    residuals_used = model_angles(used, best) - used.theta
+    jac = _jacobian(used, names, best, sigma)
     if np.linalg.matrix_rank(jac, tol=1e-8 * max(1.0, np.abs(jac).max())) < len(names):
         raise FitError(f"the data cannot constrain {', '.join(names)} together (singular Jacobian at the optimum)")
-    chi2_value = float(np.sum((np.nan_to_num(residuals, nan=NO_SOLUTION_PENALTY) / sigma) ** 2))
-    dof = len(data) - len(names)
+    chi2_value = float(np.sum((residuals_used / sigma) ** 2))
+    n = len(used)
+    dof = n - len(names)
     cov = np.linalg.pinv(jac.T @ jac)
     if not absolute:
         cov *= chi2_value / dof
     err = np.sqrt(np.diag(cov))
     corr = cov / np.outer(err, err)
     p_value = float(chi2.sf(chi2_value, dof)) if absolute else math.nan
-    aic, bic = _information(chi2_value, len(data), len(names), absolute)
-    intervals = _bootstrap(data, names, best, bootstrap, seed) if bootstrap else {}
+    aic, bic = _information(chi2_value, n, len(names), absolute)
+    intervals = _bootstrap(used, names, best, bootstrap, seed) if bootstrap else {}
+    residuals = np.full(len(data), np.nan)
+    residuals[~excluded] = residuals_used
     return FitResult(
         names=names, values={n: getattr(best, n) for n in names}, errors=dict(zip(names, err.tolist())),
         correlation=corr, bootstrap=intervals, residuals=residuals, chi2=chi2_value, dof=dof,
-        reduced_chi2=chi2_value / dof, p_value=p_value, aic=aic, bic=bic, n_points=len(data),
+        reduced_chi2=chi2_value / dof, p_value=p_value, aic=aic, bic=bic, n_points=n,
         absolute_sigma=absolute, params=best,
         at_bound=tuple(n for n in names if any(math.isclose(getattr(best, n), b, rel_tol=1e-6) for b in BOUNDS[n])),
+        excluded=excluded,
     )
 
 

@@ -48,18 +48,47 @@ def _cell(value):
     return str(value)
 
 
+def _json_ready(value):
+    """`value` with every non-finite float (NaN, inf) as None, numpy scalars and arrays as Python values."""
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def to_text(columns, fmt="table", meta=None):
-    """Render a column table as aligned text, CSV, or JSON ({"meta": ..., "rows": [...]})."""
+    """Render a column table as aligned text, CSV, or JSON.
+
+    Parameters
+    ----------
+    columns : dict
+        Column name -> list of values, all of one length.
+    fmt : {"table", "csv", "json"}
+        Aligned text, CSV, or JSON ``{"meta": ..., "rows": [...]}``.
+    meta : dict, optional
+        Written into the JSON form only.
+
+    Returns
+    -------
+    str
+        The text. The JSON is strict: NaN and infinities, in rows and meta alike, are written as
+        ``null`` (``json.dumps(..., allow_nan=False)``).
+    """
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r} is not one of {FORMATS}")
     names = list(columns)
     rows = list(zip(*(columns[n] for n in names)))
     if fmt == "json":
-        records = [
-            {n: (None if isinstance(v, float) and math.isnan(v) else v) for n, v in zip(names, row)}
-            for row in rows
-        ]
-        return json.dumps({"meta": meta or {}, "rows": records}, indent=2) + "\n"
+        records = [dict(zip(names, row)) for row in rows]
+        doc = _json_ready({"meta": meta or {}, "rows": records})
+        return json.dumps(doc, indent=2, allow_nan=False) + "\n"
     if fmt == "csv":
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
