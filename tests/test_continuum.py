@@ -1,0 +1,187 @@
+"""The depth-averaged erosion-deposition solver: conservation, invariants, convergence, analytic limits."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granflow.angles import critical_angles
+from granflow.continuum.analytic import open_heap_steady, uphill_wave
+from granflow.continuum.closures import (
+    Closure, arrest_cycles, deposition_rate_cycles, exchange_rate, rolling_flux, steady_thickness,
+)
+from granflow.continuum.scenarios import fed_heap, released_mass
+from granflow.continuum.solver import simulate
+from granflow.dynamics import grain_cycles
+from granflow.energy import collision_ratio, fixed_point_energy, kinetic_gain
+from granflow.cooperativity import n_flu
+from granflow.parameters import DEFAULT_PARAMETERS
+
+BRDG = dict(angles="single", theta_star=25.0, deposition="linear", deposition_rate=0.2, erosion_rate=0.2)
+
+
+def test_arrest_cycles_agree_with_the_grain_recursion():
+    # closed form of Eq. (5) iterated against granflow.dynamics.grain_cycles, cycle by cycle
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        r = rng.uniform(1.0, 30.0)
+        sed, ero = critical_angles(r)
+        theta = sed - rng.uniform(0.02, 10.0)
+        alpha = collision_ratio(n_flu(r, DEFAULT_PARAMETERS))
+        e0 = fixed_point_energy(alpha, kinetic_gain(ero, r))
+        n_c = float(arrest_cycles(theta, r))
+        assert math.ceil(n_c) == grain_cycles(theta, r, e0, max_cycles=5000).stop_cycle
+
+
+def test_cycles_deposition_vanishes_at_theta_sed_and_grows_below():
+    sed, _ = critical_angles(5.0)
+    rates = deposition_rate_cycles(sed - np.array([1e-12, 1e-6, 0.1, 1.0, 5.0]), 5.0)
+    assert np.all(np.diff(rates) > 0)
+    assert rates[0] < 0.5 * rates[2]  # 1 / ln(1 / delta): a slow, logarithmic approach to 0
+    assert float(deposition_rate_cycles(sed + 0.1, 5.0)) == 0.0
+
+
+def test_exchange_is_zero_in_the_band_and_signed_outside():
+    sed, ero = critical_angles(5.0)
+    g = exchange_rate([sed - 1.0, 0.5 * (sed + ero), ero + 1.0], 5.0, Closure())
+    assert g[0] < 0 and g[1] == 0 and g[2] > 0
+
+
+def test_mass_is_conserved_to_round_off_and_r_stays_non_negative():
+    # a released mass on an erodible slope: erosion, transport, deposition and outflow all happen
+    res = released_mass(closure=Closure(), slope=23.0, length=150.0, dx=0.5, t_end=400.0, saves=21)
+    assert res.outflow[-1] > 0
+    assert res.mass_error() < 1e-12
+    assert res.R.min() >= 0.0
+
+
+def test_mass_is_conserved_in_a_closed_silo():
+    res = fed_heap(1.0, length=60.0, closure=Closure(), bottom="wall", start_angle=30.0, t_end=300.0, dx=0.5)
+    assert res.outflow[-1] == 0.0
+    assert res.mass_error() < 1e-12
+
+
+def test_uniform_layer_inside_the_band_stays_unchanged():
+    r0 = 5.0
+    sed, ero = critical_angles(r0)
+    closure = Closure()
+    n, dx = 200, 0.5
+    x = (np.arange(n) + 0.5) * dx
+    h0 = math.tan(math.radians(0.5 * (sed + ero))) * (n * dx - x)
+    res = simulate(h0, np.full(n, r0), dx, 500.0, closure, inflow=float(rolling_flux(r0, closure.velocity, closure.exponent)),
+                   bottom="open", saves=5)
+    assert np.max(np.abs(res.R[-1] - r0)) < 1e-12
+    assert np.max(np.abs(res.h[-1] - h0)) < 1e-12
+
+
+@pytest.mark.parametrize("start", [32.0, 18.0])
+def test_open_heap_single_angle_steady_profile(start):
+    # BCRE/BRdG: steady open heap at theta* with uniform flux Q, R = (Q/u0)^(1/(n+1)), from either side
+    closure = Closure(**BRDG)
+    q = 1.0
+    theta_star, r_q = open_heap_steady(q, closure)
+    res = fed_heap(q, length=60.0, closure=closure, bottom="edge", start_angle=start, t_end=1500.0, dx=0.5)
+    inner = slice(10, -10)
+    assert np.max(np.abs(res.bed_angle()[inner] - theta_star)) < 1e-6  # deg
+    assert np.max(np.abs(res.R[-1][inner] / r_q - 1.0)) < 1e-6
+
+
+def test_closed_silo_uphill_wave_speed_and_step():
+    # BRdG: the deposition front climbs at exactly v_up, leaving a step R_Q + Q / v_up
+    closure = Closure(**BRDG)
+    q, length, dx = 1.0, 100.0, 0.25
+    v_up, step = uphill_wave(q, closure)
+    res = fed_heap(q, length=length, closure=closure, bottom="wall", start_angle=25.0, start_flow=True,
+                   t_end=300.0, dx=dx, saves=7)
+    h0 = res.h[0]
+    fronts, steps = [], []
+    for k in range(2, len(res.times)):
+        eta = res.h[k] - h0
+        i = np.nonzero(eta > 0.5 * step)[0][0]
+        fronts.append(res.x[i])
+        # the conserved h + R well behind the smeared front (the first-order scheme leaves a thin
+        # rolling tail there, R ~ 0.1 d, that the exact solution deposits at the front)
+        behind = (res.x > res.x[i] + 15.0) & (res.x < length - 5.0)
+        if behind.sum() > 40:
+            steps.append(np.median(eta[behind] + res.R[k][behind]))
+    speed = -np.polyfit(res.times[2:], fronts, 1)[0]
+    assert abs(speed / v_up - 1.0) < 0.01  # measured 1e-4 at dx = 0.25 d
+    assert len(steps) >= 3 and np.max(np.abs(np.array(steps) / step - 1.0)) < 0.01  # measured 4e-3 to 6e-3
+
+
+def _convergence_errors(cells):
+    closure = Closure(**BRDG)
+    length, t_end = 40.0, 20.0
+    ts = math.tan(math.radians(25.0))
+
+    def run(n):
+        dx = length / n
+        edges = np.linspace(0.0, length, n + 1)
+        # exact cell averages of smooth initial data
+        def avg(f_int):
+            return (f_int(edges[1:]) - f_int(edges[:-1])) / dx
+        k = 2 * math.pi / length
+        h0 = avg(lambda x: ts * (length * x - 0.5 * x ** 2) - 0.3 * np.cos(k * x) / k)
+        r0 = avg(lambda x: 3.0 * x - 0.5 * np.cos(2 * k * x) / (2 * k))
+        inflow = float(rolling_flux(3.0, closure.velocity, closure.exponent))
+        res = simulate(h0, r0, dx, t_end, closure, inflow=inflow, bottom="open", bottom_slope=ts, saves=2, cfl=0.5)
+        return res.h[-1], res.R[-1]
+
+    ref_h, ref_r = run(cells[-1] * 8)
+    errors = []
+    for n in cells:
+        f = ref_h.size // n
+        eh = np.mean(np.abs(run(n)[0] - ref_h.reshape(n, f).mean(axis=1)))
+        er = np.mean(np.abs(run(n)[1] - ref_r.reshape(n, f).mean(axis=1)))
+        errors.append(eh + er)
+    return np.array(errors)
+
+
+def test_grid_convergence_is_first_order():
+    cells = [40, 80, 160, 320]
+    errors = _convergence_errors(cells)
+    order = np.log2(errors[:-1] / errors[1:])
+    # Godunov (first-order upwind, forward Euler): expected order 1 on smooth data
+    assert np.all((order > 0.85) & (order < 1.2)), order
+
+
+def test_two_angle_heap_keeps_its_history_single_angle_does_not():
+    q = 1.0
+    two = Closure()
+    r_q = float(steady_thickness(q, two.velocity, two.exponent))
+    sed, ero = critical_angles(r_q)
+    angles = {}
+    for start in (34.0, 16.0):
+        res = fed_heap(q, length=60.0, closure=two, bottom="edge", start_angle=start, t_end=1500.0, dx=0.5)
+        angles[start] = res.slope_angle((15.0, 45.0), surface=False)
+    assert sed - 1e-6 <= angles[16.0] < angles[34.0] <= ero + 1e-6
+    assert angles[34.0] - angles[16.0] > 1.0
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(angles="three"), "angles"),
+    (dict(angles="single"), "theta_star"),
+    (dict(angles="single", theta_star=25.0), "cycles"),
+    (dict(erosion_rate=-1.0), "erosion_rate"),
+    (dict(exponent=-0.5), "exponent"),
+    (dict(deposition="fast"), "deposition"),
+])
+def test_bad_closure_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Closure(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(dx=0.0), "dx"),
+    (dict(t_end=-1.0), "t_end"),
+    (dict(bottom="sink"), "bottom"),
+    (dict(inflow=-1.0), "inflow"),
+    (dict(cfl=1.5), "cfl"),
+])
+def test_bad_solver_input_is_refused(kwargs, match):
+    args = dict(dx=1.0, t_end=1.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        simulate(np.zeros(5), np.zeros(5), args.pop("dx"), args.pop("t_end"), **args)
+    with pytest.raises(ValueError, match="negative"):
+        simulate(np.zeros(5), -np.ones(5), 1.0, 1.0)
