@@ -1,39 +1,111 @@
-"""The confrontation report on small hand-made tables."""
+"""The confrontation of the model with data: adapters, the result object, and its Markdown."""
 
 import math
 
+import numpy as np
 import pytest
 
 from granflow import ModelParameters, measurements, theta_ero, theta_sed
-from granflow.report import confront, heap_measurements, plane_measurements
+from granflow.fitting import FitError, fit, model_angles
+from granflow.report import (JOINT, Confrontation, confront, heap_measurements, paper_differences,
+                             plane_measurements, render_markdown)
 
 
-def heap_row(length, rate, seed, theta, r, theta_std=0.2, r_std=0.1, steady="True", intermittent="False"):
+def heap_row(length, rate, seed, theta, r, theta_std=0.2, r_std=0.1, steady=True, intermittent=False):
     return {"length": length, "rate": rate, "seed": seed, "theta_heap": theta, "R": r, "theta_heap_std": theta_std,
             "R_std": r_std, "steady": steady, "intermittent": intermittent}
 
 
+def model_made(p, plane_r=(1.5, 3.0, 5.0, 8.0, 12.0, 20.0), heap_r=(4.0, 6.0, 9.0)):
+    summary = [{"R_nominal": r, "R_measured": r, "theta_stop": theta_sed(r, p), "error": 0.2, "seed_std": 0.0,
+                "low": 0, "high": 0} for r in plane_r]
+    heap = measurements.make([theta_ero(r, p) for r in heap_r], list(heap_r), "heap", 0.2)
+    return {"DEM plane": plane_measurements(summary), "DEM heap": heap}
+
+
 def test_heap_points_average_seeds_and_drop_unsteady_or_intermittent_runs():
     rows = [heap_row(45, 2000, 1, 24.0, 5.0), heap_row(45, 2000, 2, 25.0, 6.0),
-            heap_row(45, 4000, 1, 23.0, 8.0, theta_std="nan"),
-            heap_row(45, 1000, 1, 26.0, 3.0, intermittent="True"), heap_row(45, 500, 1, 27.0, 2.0, steady="False")]
+            heap_row(45, 4000, 1, 23.0, 8.0, theta_std=math.nan),
+            heap_row(45, 1000, 1, 26.0, 3.0, intermittent=True), heap_row(45, 500, 1, 27.0, 2.0, steady=False)]
     data = heap_measurements(rows)
     assert len(data) == 2
     assert data.theta[0] == pytest.approx(24.5) and data.R[0] == pytest.approx(5.5)
     assert data.theta_err[0] == pytest.approx(math.hypot(0.2, math.sqrt(0.5)))  # blocks with seeds
     assert data.theta_err[1] == pytest.approx(0.5)  # the stated floor where no block spread exists
-    assert heap_measurements([heap_row(45, 500, 1, 27.0, 2.0, steady="False")]) is None
+    assert heap_measurements([heap_row(45, 500, 1, 27.0, 2.0, steady=False)]) is None
+
+
+def test_heap_adapter_takes_typed_rows_and_refuses_a_flag_it_cannot_read():
+    typed = heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, steady=True, intermittent=False)])
+    as_text = heap_measurements([heap_row("45.0", "2000.0", "1", "24.0", "5.0", "0.2", "0.1", "True", "False")])
+    assert typed.theta.tolist() == as_text.theta.tolist() == [24.0]
+    # an unknown intermittency (None: too few frames to tell) gives no point
+    assert heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, intermittent=None)]) is None
+    with pytest.raises(ValueError, match="not a boolean: 'yes'"):
+        heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, steady="yes")])
+
+
+def test_confront_returns_a_result_that_holds_fits_residuals_and_parameters():
+    p = ModelParameters()
+    data = model_made(p)
+    res = confront(data, p, bootstrap=0)
+    assert isinstance(res, Confrontation) and res.params is p and res.uses_paper_parameters
+    # the joint fit recovers the parameters the data were made with (noise-free data: to 1e-4)
+    assert res.joint.values["xi"] == pytest.approx(4.7, rel=1e-4) and res.joint.values["D"] == pytest.approx(0.94, rel=1e-4)
+    assert len(res.fit_data[JOINT]) == 9 and res.fit_free[JOINT] == ("xi", "D")
+    # residuals at the parameters used are model - data, exactly
+    np.testing.assert_allclose(res.at_params["DEM plane"].residuals,
+                               model_angles(data["DEM plane"], p) - data["DEM plane"].theta, atol=0)
+    assert res.at_params["DEM plane"].rms < 1e-9
+    # heap points alone cannot fix xi and D: the refusal is kept as the fit's result
+    assert isinstance(res.fits["DEM heap"], FitError)
+    assert set(res.ansatz) == {"exponential", "tanh", "rational", "algebraic"}
+    assert [c.supported for c in res.claims] == [True] * 6
+    # the rendering is a function of the result alone
+    assert res.markdown() == render_markdown(res)
 
 
 def test_report_on_model_made_data_supports_the_claims():
     p = ModelParameters()
-    summary = [{"R_nominal": r, "R_measured": r, "theta_stop": theta_sed(r, p), "error": 0.2, "seed_std": 0.0,
-                "low": 0, "high": 0} for r in (1.5, 3.0, 5.0, 8.0, 12.0, 20.0)]
-    heap = measurements.make([theta_ero(r, p) for r in (4.0, 6.0, 9.0)], [4.0, 6.0, 9.0], "heap", 0.2)
-    out = confront({"DEM plane": plane_measurements(summary), "DEM heap": heap}, p, bootstrap=0)
-    text = out["markdown"]
-    joint = out["fits"]["DEM plane + heap (joint)"]
-    assert joint.values["xi"] == pytest.approx(4.7, rel=1e-4) and joint.values["D"] == pytest.approx(0.94, rel=1e-4)
-    assert "θ_stop decreases with R** (θ_sed does): 5 of 5" in text
-    assert "RMS residual 0.00° on the DEM plane. Supported." in text
+    text = confront(model_made(p), p, bootstrap=0).markdown()
+    assert "**θ_stop decreases with R (θ_sed does)**: 5 of 5" in text
+    assert "**θ_stop ≃ θ_sed with the paper's ξ = 4.7, D = 0.94**: RMS residual 0.00° on the DEM plane. Supported." in text
     assert "yes, two angles are clearly preferred" in text
+    assert "## The paper's parameters on this data" in text
+
+
+def test_report_states_the_parameters_it_used_and_calls_them_the_paper_s_only_when_they_are():
+    paper = ModelParameters()
+    data = model_made(paper)
+    other = paper.replace(xi=1e6)
+    assert paper_differences(other) == ("xi",) and paper_differences(paper) == ()
+    res = confront(data, other, bootstrap=0)
+    text = res.markdown()
+    assert not res.uses_paper_parameters
+    assert "the paper's ξ" not in text and "The paper's best fit: xi = 4.7" not in text
+    assert "## The paper's parameters on this data" not in text
+    assert "Model parameters used: mu_eff = 0.364 (tan 20°), a = 0.5, phi_sol = 23.4°, xi = 1e+06, D = 0.94" in text
+    assert "Not the paper's parameters: the paper has xi = 4.7" in text
+    # the claim's number is the model at xi = 1e6, computed here independently of the report
+    r = model_angles(data["DEM plane"], other) - data["DEM plane"].theta
+    rms = float(np.sqrt(np.mean(r**2)))
+    assert rms > 0.5  # xi = 1e6 is far from the data's 4.7: the number must differ from the paper's 0.00
+    assert (f"**θ_stop ≃ θ_sed with ξ = 1e+06, D = 0.94 (not the paper's parameters)**: "
+            f"RMS residual {rms:.2f}° on the DEM plane.") in text
+    # another parameter changed: named in the claim
+    phrase = confront(data, paper.replace(phi_sol=30.0), bootstrap=0).parameters_phrase()
+    assert phrase == "ξ = 4.7, D = 0.94 with phi_sol = 30 (not the paper's parameters)"
+
+
+def test_report_fit_numbers_equal_a_fit_run_here():
+    p = ModelParameters()
+    rng = np.random.default_rng(3)
+    data = model_made(p)
+    plane = data["DEM plane"]
+    noisy = measurements.make(plane.theta + rng.normal(0.0, 0.3, len(plane)), plane.R, "stop", 0.3)
+    res = confront({"DEM plane": noisy}, p, bootstrap=0)
+    mine = fit(noisy, ("xi", "D"), p)
+    text = res.markdown()
+    row = next(line for line in text.splitlines() if line.startswith("| DEM plane | xi, D |"))
+    assert f"xi = {mine.values['xi']:.3g}, D = {mine.values['D']:.3g}" in row
+    assert f"| {mine.reduced_chi2:.2f} | {mine.rms:.2f} |" in row

@@ -101,11 +101,9 @@ def _thicknesses(args):
 
 
 def _cmd_reproduce(args):
-    from granflow.reproduce import reproduce
+    from granflow.reproduce import collect, reproduce
 
-    from granflow.reproduce import DATA_DIR
-
-    written = reproduce(args.out, _params(args), data_dir=args.data or DATA_DIR)
+    written = reproduce(args.out, collect(args.data, _params(args)))
     print(f"wrote {len(written)} files into {args.out}/")
 
 

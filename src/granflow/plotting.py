@@ -17,6 +17,10 @@ from granflow.parameters import DEFAULT_PARAMETERS
 
 SED_COLOUR = "#7b3294"  # purple, as the paper's theta_sed band
 ERO_COLOUR = "#e66101"  # orange, as the paper's theta_ero band
+FIT_SED_COLOUR = "#40004b"  # dark purple: a fitted theta_sed curve
+FIT_ERO_COLOUR = "#7f3b08"  # dark orange: a fitted theta_ero curve
+#: Legend entry of the vertical guide at R = 1 (the paper's Fig. 3 and Fig. S1 draw it: one grain diameter).
+R_ONE_LABEL = r"$\mathcal{R}=1$ (one grain diameter)"
 REGIME_SHADES = {"sedimentation": "#c2a5cf", "stationary": "#f7f7f7", "erosion": "#fdb863"}
 
 
@@ -81,7 +85,7 @@ def plot_phase_diagram(
     ax.fill_between(r, ero_lo, ero_hi, color=ERO_COLOUR, alpha=0.45, lw=0,
                     label=rf"$\theta_{{ero}}$, $\varphi_{{sol}}\in[{band[0]:g}^\circ,{band[1]:g}^\circ]$")
     ax.axhline(params.friction_angle, color="k", ls="--", lw=0.8, label=r"$\arctan\mu_{eff}$")
-    ax.axvline(1.0, color="k", ls=":", lw=0.8)
+    ax.axvline(1.0, color="k", ls=":", lw=0.8, label=R_ONE_LABEL)
     x_text = 0.62 * r_max
     ax.text(x_text, 0.5 * (bottom + params.friction_angle), "sedimentation", ha="center", va="center")
     mid = 0.5 * (env["sed"][1][-1] + env["ero"][0][-1])
@@ -156,7 +160,7 @@ def plot_ansatz_forms(params=DEFAULT_PARAMETERS, *, r_max=30.0, forms=None, ax_n
     ax_nflu.set_ylabel(r"$\mathcal{N}_{flu}$ [grains]")
     ax_nflu.legend(fontsize="small")
     for ax in (ax_nflu, ax_angles):
-        ax.axvline(1.0, color="k", ls=":", lw=0.8)
+        ax.axvline(1.0, color="k", ls=":", lw=0.8, label=R_ONE_LABEL if ax is ax_angles else None)
         ax.set_xlim(0.0, r_max)
     ax_angles.axhline(params.friction_angle, color="k", ls="--", lw=0.8)
     ax_angles.set_ylim(math.floor(params.friction_angle) - 1.0, 45.0)
@@ -166,25 +170,48 @@ def plot_ansatz_forms(params=DEFAULT_PARAMETERS, *, r_max=30.0, forms=None, ax_n
     return ax_nflu, ax_angles
 
 
+#: Marker of each final state of a layer history.
+STATE_MARKERS = {"stopped": "X", "stationary": "o", "eroding": ">"}
+
+
 def plot_layer_histories(histories, *, ax=None, colour="k"):
     """Draw layer histories on a phase diagram: a staircase at fixed theta from R0 to where each ends.
+
+    Each history ends in the marker of its final state (:data:`STATE_MARKERS`), drawn over the arrow and
+    not clipped by the axes (a stopped layer ends at R = 0, on the left spine); the legend gets one entry
+    per state that occurs.
 
     Parameters
     ----------
     histories : iterable of LayerHistory
     ax : matplotlib Axes, optional
         Typically the one returned by :func:`plot_phase_diagram`.
+
+    Returns
+    -------
+    matplotlib Axes
+        The end markers are the Line2D artists with gid ``"layer end: <state>"``.
     """
+    from matplotlib.lines import Line2D
+
     ax = _axes(ax)
-    markers = {"stopped": "x", "stationary": "o", "eroding": ">"}
+    seen = []
     for h in histories:
         r = h.thicknesses.astype(float)
         y = np.full_like(r, h.theta)
         ax.plot(r, y, color=colour, lw=0.8, marker="|", ms=4)
-        if len(r) > 1:
+        if len(r) > 1:  # the arrow stops short of the end marker so that the marker stays visible
             ax.annotate("", xy=(r[-1], h.theta), xytext=(r[0], h.theta),
-                        arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.2})
-        ax.plot(r[-1], h.theta, marker=markers[h.state], color=colour, ms=6, ls="none")
+                        arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.2, "shrinkA": 0, "shrinkB": 5})
+        ax.plot(r[-1], h.theta, marker=STATE_MARKERS[h.state], color=colour, mfc="white", mew=1.2, ms=7, ls="none",
+                clip_on=False, zorder=5, gid=f"layer end: {h.state}")
+        if h.state not in seen:
+            seen.append(h.state)
+    handles, labels = ax.get_legend_handles_labels()
+    for state in seen:
+        handles.append(Line2D([], [], marker=STATE_MARKERS[state], color=colour, mfc="white", mew=1.2, ms=7, ls="none"))
+        labels.append(f"layer ends {'still eroding' if state == 'eroding' else state}")
+    ax.legend(handles, labels, loc="upper right", fontsize="x-small", ncol=2)
     return ax
 
 
@@ -202,11 +229,43 @@ def plot_grain_energies(trajectories, *, ax=None):
         n = np.arange(len(tr.energies))
         fate = f"stops at cycle {tr.stop_cycle}" if tr.stopped else "flows"
         ax.plot(n, tr.energies, marker=".", color=colour, label=rf"$\theta={tr.theta:.2f}^\circ$: {fate}")
-        ax.axhline(tr.barrier, color=colour, ls=":", lw=0.8)
+        ax.axhline(tr.barrier, color=colour, ls=":", lw=0.8,
+                   label=r"dotted: the barrier $\Delta E_B$ at each $\theta$" if i == 0 else None)
     ax.set_xlabel("cycle n")
     ax.set_ylabel(r"kinetic energy at cycle start [$m g d$]")
     ax.legend(fontsize="small")
     return ax
+
+
+def fit_label(result, curve):
+    """Legend text of one fitted curve: the fitted values, each marked where it sits on its bound."""
+    vals = ", ".join(
+        (rf"$\xi$={v:.2f}" if n == "xi" else f"{n}={v:.2f}") + (" (at its bound)" if n in result.at_bound else "")
+        for n, v in result.values.items())
+    return rf"fit $\theta_{{{curve}}}$: {vals}"
+
+
+def plot_fit_curves(result, thickness, *, ax=None):
+    """theta_sed and theta_ero of a fit's parameters, each its own line and legend entry.
+
+    Parameters
+    ----------
+    result : FitResult
+        Its ``params`` give the curves, its ``values`` and ``at_bound`` the labels (:func:`fit_label`).
+    thickness : array-like
+        Thicknesses to draw at. [grain diameters]
+
+    Returns
+    -------
+    (Line2D, Line2D)
+        The theta_sed and theta_ero lines (x = R, y = angle).
+    """
+    ax = _axes(ax)
+    r = np.asarray(thickness, dtype=float)
+    sed, ero = critical_angles(r, result.params)
+    sed_line, = ax.plot(r, sed, color=FIT_SED_COLOUR, lw=1.3, label=fit_label(result, "sed"))
+    ero_line, = ax.plot(r, ero, color=FIT_ERO_COLOUR, lw=1.3, label=fit_label(result, "ero"))
+    return sed_line, ero_line
 
 
 def plot_stop_angles(summary, *, ax=None, label=r"DEM $\theta_{stop}$ (this project)", **style):
@@ -227,6 +286,21 @@ def plot_stop_angles(summary, *, ax=None, label=r"DEM $\theta_{stop}$ (this proj
     return ax
 
 
+def snapshot_figsize(columns, *, diameter=1e-3, width=8.0, colorbar=1.1, margins=(0.6, 1.05)):
+    """Figure size that fits a side view of `columns` without blank canvas. [inch]
+
+    The axes keep equal scales in x and z, so their height follows from the grains' extent in x and z;
+    `colorbar` is the width the colour bar and its label take, `margins` the room for the axis labels
+    (horizontal, vertical; the vertical one includes the title).
+    """
+    x = np.asarray(columns["x"]) / diameter
+    z = np.asarray(columns["z"]) / diameter
+    x_span = float(x.max() - x.min()) + 1.0
+    z_span = float(z.max()) + 1.0
+    axes_width = width - colorbar - margins[0]
+    return width, axes_width * z_span / x_span + margins[1]
+
+
 def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
     """Side view of a DEM layer (flow along x, height z) with grains coloured by speed.
 
@@ -236,6 +310,15 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
         A dump frame's columns: x, z, vx, vy, vz (SI units).
     diameter : float
         Grain diameter, the length unit of the axes. [m]
+    vmax : float, optional
+        Top of the colour scale [m/s]; default the fastest grain. Faster grains are drawn in the top
+        colour and the colour bar gets an arrow (``extend="max"``) saying so.
+
+    Returns
+    -------
+    matplotlib Axes
+        The discs are ``ax.collections[0]``, its colour bar ``ax.collections[0].colorbar``. Give the
+        figure :func:`snapshot_figsize` so that the equal-aspect axes fill it.
     """
     from matplotlib.collections import EllipseCollection
 
@@ -247,14 +330,16 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
                               offsets=np.column_stack([x, z])[order], offset_transform=ax.transData,
                               cmap="viridis", edgecolors="k", linewidths=0.2)
     discs.set_array(speed[order])
-    discs.set_clim(0.0, vmax if vmax is not None else float(np.max(speed)))
+    top = float(np.max(speed)) if vmax is None else float(vmax)
+    discs.set_clim(0.0, top)
     ax.add_collection(discs)
     ax.set_xlim(x.min() - 0.5, x.max() + 0.5)
     ax.set_ylim(0.0, z.max() + 1.0)
     ax.set_aspect("equal")
     ax.set_xlabel("x [d] (downslope)")
     ax.set_ylabel("z [d]")
-    ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", shrink=0.8)
+    extend = "max" if float(np.max(speed)) > top else "neither"
+    ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", extend=extend, fraction=0.05, pad=0.02)
     return ax
 
 
@@ -282,13 +367,57 @@ def plot_heap_angles(rows, *, ax=None, label=r"DEM $\theta_{heap}$ (this project
     return ax
 
 
-def plot_velocity_profile(depth, velocity, inflection, *, ax=None):
-    """Downslope velocity against depth below the free surface, the inflection point marked."""
+def crossover_rule(crossover):
+    """In words, the rule that gave the flowing thickness of one profile (see
+    :func:`granflow.dem.analysis.flowing_thickness`): which point the tangent was drawn at."""
+    steepest, inflection = crossover["steepest"], crossover["inflection"]
+    if not np.isfinite(inflection):
+        return f"tangent at the steepest point (depth {steepest:.2f} d); the profile has no inflection point"
+    if abs(steepest - inflection) <= 0.5:
+        return f"tangent at the steepest point, the inflection point (depth {steepest:.2f} d)"
+    return f"tangent at the steepest point (depth {steepest:.2f} d); inflection point at {inflection:.2f} d"
+
+
+def plot_velocity_profile(depth, velocity, crossover, *, ax=None):
+    """Downslope velocity against depth below the free surface, with the crossover construction.
+
+    Parameters
+    ----------
+    depth, velocity : array-like
+        The profile's bins. [d], [m/s]
+    crossover : dict
+        How the thickness was found: "thickness" R, "steepest" (depth of the tangent point),
+        "steepest_velocity" (the smoothed velocity there) and "inflection" (NaN when there is none),
+        in d and m/s; optionally "used", a mask of the bins the construction used (the others are
+        drawn hollow). The tangent is drawn from the steepest point down to zero velocity, where it
+        gives R; R is labelled by the rule used (:func:`crossover_rule`).
+
+    Returns
+    -------
+    matplotlib Axes
+        The tangent is the Line2D with gid ``"crossover tangent"`` (x = velocity, y = depth), R the one
+        with gid ``"thickness"``.
+    """
     ax = _axes(ax)
-    ax.plot(velocity, depth, marker=".", color="k")
-    if np.isfinite(inflection):
-        ax.axhline(inflection, color=ERO_COLOUR, ls="--", label=rf"inflection: $\mathcal{{R}}={inflection:.2f}$ d")
-        ax.legend(fontsize="small")
+    depth, velocity = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
+    used = np.asarray(crossover.get("used", np.ones(len(depth), bool)), dtype=bool)
+    ax.plot(velocity, depth, color="k", lw=0.8)
+    ax.plot(velocity[used], depth[used], marker="o", ms=3.5, color="k", ls="none", label="time-averaged profile")
+    if not used.all():
+        ax.plot(velocity[~used], depth[~used], marker="o", ms=3.5, color="k", mfc="white", ls="none",
+                label="partly filled bins, not used")
+    r = crossover["thickness"]
+    if np.isfinite(r):
+        d_s, v_s = crossover["steepest"], crossover["steepest_velocity"]
+        ax.plot([v_s, 0.0], [d_s, r], color=SED_COLOUR, lw=1.2, gid="crossover tangent",
+                label="tangent at the steepest point")
+        ax.plot([v_s], [d_s], marker="o", color=SED_COLOUR, ms=5, ls="none")
+        ax.axhline(r, color=ERO_COLOUR, ls="--", gid="thickness",
+                   label=rf"$\mathcal{{R}}={r:.2f}$ d: where the tangent reaches $v=0$")
+        if np.isfinite(crossover["inflection"]):
+            ax.axhline(crossover["inflection"], color="0.5", ls=":", label="inflection point")
+        ax.set_title(crossover_rule(crossover), fontsize="x-small", wrap=True)
+        ax.legend(fontsize="x-small", loc="lower right")
     ax.invert_yaxis()
     ax.set_xlabel("downslope velocity [m/s]")
     ax.set_ylabel("depth below the surface [d]")

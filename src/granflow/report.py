@@ -1,9 +1,17 @@
-"""The confrontation of the model with data: datasets from the project's DEM and the published law,
-fits of xi and D, comparisons of models, and a Markdown report of what the data support.
+"""The confrontation of the model with data, in three layers.
+
+(a) Adapters turn the DEM campaigns' tables into :class:`~granflow.measurements.Measurements`
+    (:func:`plane_measurements`, :func:`heap_measurements`).
+(b) :func:`confront` fits xi and D to each dataset and their joint set, compares models and weighs the
+    paper's claims; it returns a :class:`Confrontation`, which holds the parameters it used, the fits,
+    the residuals, the comparisons and the claims (as lmfit's ``ModelResult`` holds a fit).
+(c) :func:`render_markdown` (also ``Confrontation.markdown()``) writes the report from a
+    Confrontation alone; it computes nothing new.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,181 +24,417 @@ from granflow.parameters import DEFAULT_PARAMETERS
 #: Thicknesses at which the published stop law is sampled for fitting. [d]
 LAW_THICKNESSES = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0])
 
+#: The paper's parameter set (Soulard et al., Fig. 3 caption: mu_eff = tan 20 deg, a = 0.5,
+#: phi_sol = 23.4 deg at the lower edge of its band, xi = 4.7, D = 0.94, exponential N_flu).
+PAPER_PARAMETERS = DEFAULT_PARAMETERS
+
+#: Name of the joint fit of the DEM plane and heap points.
+JOINT = "DEM plane + heap (joint)"
+#: Forms of N_flu compared on the same data.
+ANSATZ_COMPARED = ("exponential", "tanh", "rational", "algebraic")
+#: Floor of theta_heap's error where a heap run has too few time blocks for a spread (this project's
+#: choice, not a measurement). [deg]
+HEAP_THETA_FLOOR = 0.5
+
+
+# --------------------------------------------------------------------------------------------------
+# (a) adapters: DEM tables -> Measurements
+
 
 def plane_measurements(summary, source="granflow DEM, inclined plane"):
-    """Stop-angle points from a plane campaign's summary (error = half the union of the brackets,
-    combined with the spread over seeds)."""
-    theta = [row["theta_stop"] for row in summary]
-    err = [math.hypot(row["error"], row["seed_std"]) for row in summary]
-    return measurements.make(theta, [row["R_measured"] for row in summary], "stop", err,
+    """Stop-angle points from a plane campaign's summary (:func:`granflow.dem.campaign.summarize`).
+
+    theta_err combines half the width of the union of the brackets with the spread over seeds. [deg]
+    """
+    theta = [float(row["theta_stop"]) for row in summary]
+    err = [math.hypot(float(row["error"]), float(row["seed_std"])) for row in summary]
+    return measurements.make(theta, [float(row["R_measured"]) for row in summary], "stop", err,
                              material="d = 1 mm spheres (DEM)", source=source)
 
 
-def heap_measurements(rows, source="granflow DEM, heap"):
-    """Heap points from a heap campaign's rows: steady, not intermittent, with a finite R; one point per
-    (box length, rate), averaged over seeds.
+def _flag(value):
+    """A table's boolean: True, False or None (unknown). Accepts the typed value or its text."""
+    if value is None or isinstance(value, bool):
+        return value
+    text = str(value).strip()
+    if text in ("True", "true", "1"):
+        return True
+    if text in ("False", "false", "0"):
+        return False
+    if text in ("", "None", "nan"):
+        return None
+    raise ValueError(f"not a boolean: {value!r}")
 
-    theta_err combines the spread of theta_heap over time blocks (mean over seeds) with the spread over
-    seeds (sample standard deviation, when there are several); R_err likewise. Where a run has too few
-    blocks for a spread, a floor of 0.5 deg stands in (this project's choice, not a measurement). Neither
-    catches systematic errors such as the fit range (about 1 deg in short boxes).
+
+def _number(value, default=math.nan):
+    """A table's number as a float; `default` where it is empty, not a number, or not finite."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) else default
+
+
+def usable_heap_rows(rows):
+    """The heap runs that give a point: steady, not intermittent, with a finite R and theta_heap."""
+    return [r for r in rows if _flag(r["steady"]) is True and _flag(r["intermittent"]) is False
+            and math.isfinite(_number(r["R"])) and math.isfinite(_number(r["theta_heap"]))]
+
+
+def heap_measurements(rows, source="granflow DEM, heap"):
+    """Heap points from a heap campaign's rows: one point per (box length, rate), averaged over seeds.
+
+    Only :func:`usable_heap_rows` count. theta_err combines the spread of theta_heap over time blocks
+    (mean over seeds) with the spread over seeds (sample standard deviation, when there are several);
+    R_err likewise. Where a run has too few blocks for a spread, :data:`HEAP_THETA_FLOOR` stands in.
+    Neither catches systematic errors such as the fit range (about 1 deg in short boxes).
+
+    Returns
+    -------
+    Measurements or None
+        None when no run is usable.
     """
-    keep = [r for r in rows if str(r["steady"]) == "True" and str(r["intermittent"]) == "False"
-            and math.isfinite(float(r["R"])) and math.isfinite(float(r["theta_heap"]))]
+    keep = usable_heap_rows(rows)
     if not keep:
         return None
     groups = {}
     for r in keep:
-        groups.setdefault((float(r["length"]), float(r["rate"])), []).append(r)
-
-    def number(value, default):
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            return default
-        return v if math.isfinite(v) else default
-
+        groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
     theta, radius, theta_err, radius_err = [], [], [], []
     for group in groups.values():
-        t = np.array([float(r["theta_heap"]) for r in group])
-        h = np.array([float(r["R"]) for r in group])
+        t = np.array([_number(r["theta_heap"]) for r in group])
+        h = np.array([_number(r["R"]) for r in group])
         seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
         seeds_h = float(np.std(h, ddof=1)) if len(h) > 1 else 0.0
         theta.append(float(t.mean()))
         radius.append(float(h.mean()))
-        theta_err.append(math.hypot(np.mean([number(r["theta_heap_std"], 0.5) for r in group]), seeds_t))
-        radius_err.append(math.hypot(np.mean([number(r["R_std"], 0.0) for r in group]), seeds_h))
+        blocks_t = np.mean([_number(r["theta_heap_std"], HEAP_THETA_FLOOR) for r in group])
+        blocks_h = np.mean([_number(r["R_std"], 0.0) for r in group])
+        theta_err.append(math.hypot(blocks_t, seeds_t))
+        radius_err.append(math.hypot(blocks_h, seeds_h))
     return measurements.make(theta, radius, "heap", theta_err, radius_err,
                              material="d = 1 mm spheres (DEM)", source=source)
 
 
-def _rms(data, params):
+# --------------------------------------------------------------------------------------------------
+# (b) the result of a confrontation
+
+
+def paper_differences(params):
+    """Names of the parameters of `params` that differ from the paper's (:data:`PAPER_PARAMETERS`)."""
+    return tuple(f.name for f in dataclasses.fields(params)
+                 if getattr(params, f.name) != getattr(PAPER_PARAMETERS, f.name))
+
+
+def describe_parameters(params):
+    """The parameter set in one line, e.g. ``mu_eff = 0.364 (tan 20°), a = 0.5, ..., ansatz `exponential```."""
+    ansatz = params.to_dict()["ansatz"]
+    return (f"mu_eff = {params.mu_eff:.4g} (tan {params.friction_angle:.3g}°), a = {params.a:g}, "
+            f"phi_sol = {params.phi_sol:g}°, xi = {params.xi:g}, D = {params.D:g}, ansatz `{ansatz}`")
+
+
+@dataclasses.dataclass(frozen=True)
+class AtParameters:
+    """The model at fixed parameters against one dataset: residuals (model - data) and their summary."""
+
+    residuals: np.ndarray  # [deg], NaN where the model has no angle
+    rms: float  # [deg]
+    largest: float  # largest |residual| [deg]
+    mean: float  # [deg]
+    unsolved: int  # points where the model has no angle
+
+
+def at_parameters(data, params):
+    """Residuals of the model at `params` on `data` (no fit)."""
     r = model_angles(data, params) - data.theta
-    return float(np.sqrt(np.nanmean(r**2))), float(np.nanmax(np.abs(r)))
+    ok = np.isfinite(r)
+    if not ok.any():
+        return AtParameters(r, math.nan, math.nan, math.nan, int(len(r)))
+    return AtParameters(r, float(np.sqrt(np.mean(r[ok] ** 2))), float(np.max(np.abs(r[ok]))),
+                        float(np.mean(r[ok])), int(np.sum(~ok)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims, the evidence on this data, and whether the data support it."""
+
+    statement: str
+    evidence: str
+    supported: bool
+    verdict: str  # the conclusion in words, e.g. "Supported."
+
+
+@dataclasses.dataclass(frozen=True)
+class Confrontation:
+    """Everything a confrontation of the model with data found, and the parameters it used.
+
+    Attributes
+    ----------
+    params : ModelParameters
+        The parameters used: the model "at the parameters" is evaluated with them, and every fit starts
+        from them and holds fixed those it does not free.
+    datasets : dict
+        Name -> Measurements, as given.
+    at_params : dict
+        Name -> :class:`AtParameters`, the model at `params` on each dataset.
+    fits : dict
+        Name -> FitResult, or the FitError that refused it.
+    fit_data : dict
+        Name -> Measurements each fit was run on.
+    fit_free : dict
+        Name -> tuple of the free parameters of each fit.
+    ansatz : dict
+        Form -> FitResult of (xi, D) with that N_flu form on `comparison_label`'s data; empty if refused.
+    ansatz_error : FitError or None
+    bcre, two_constants : ConstantAngles
+        One neutral angle; one constant angle per kind.
+    comparison_label : str
+        The dataset the model comparisons were made on.
+    claims : list of Claim
+    bootstrap : int
+        Bootstrap refits per fit.
+    """
+
+    params: object
+    datasets: dict
+    at_params: dict
+    fits: dict
+    fit_data: dict
+    fit_free: dict
+    ansatz: dict
+    ansatz_error: object
+    bcre: object
+    two_constants: object
+    comparison_label: str
+    claims: list
+    bootstrap: int
+
+    @property
+    def uses_paper_parameters(self):
+        """True when every parameter used is the paper's."""
+        return not paper_differences(self.params)
+
+    @property
+    def joint(self):
+        """The joint (xi, D) fit of the DEM plane and heap, or None where it was not made or refused."""
+        res = self.fits.get(JOINT)
+        return None if res is None or isinstance(res, Exception) else res
+
+    def parameters_phrase(self):
+        """'the paper's ξ = 4.7, D = 0.94' only when every parameter is the paper's; otherwise the values
+        used and what differs from the paper."""
+        xi_d = f"ξ = {self.params.xi:g}, D = {self.params.D:g}"
+        differ = paper_differences(self.params)
+        if not differ:
+            return f"the paper's {xi_d}"
+        changed = ", ".join(f"{n} = {getattr(self.params, n) if n == 'ansatz' else format(getattr(self.params, n), 'g')}"
+                            for n in differ if n not in ("xi", "D"))
+        return xi_d + (f" with {changed}" if changed else "") + " (not the paper's parameters)"
+
+    def markdown(self):
+        """The report, as Markdown."""
+        return render_markdown(self)
+
+
+def _fit_plans(datasets):
+    """(name, data, free parameters) of every fit a confrontation makes."""
+    plans = [(name, data, ("xi", "D")) for name, data in datasets.items()]
+    plane, heap = datasets.get("DEM plane"), datasets.get("DEM heap")
+    if plane is not None and heap is not None:
+        plans.append((JOINT, plane + heap, ("xi", "D")))
+    plans += [(f"{name}, mu_eff free too", data, ("xi", "D", "mu_eff")) for name, data in datasets.items()
+              if set(data.kind) == {"stop"}]
+    return plans
 
 
 def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200):
-    """Fit each dataset and their joint set; returns a dict of results and the report's Markdown."""
-    lines = ["# granflow: the model against the data", ""]
-    lines += [f"Model parameters held fixed: mu_eff = {params.mu_eff:.4f} (tan {params.friction_angle:.1f}°), "
-              f"a = {params.a:g}, phi_sol = {params.phi_sol:g}°, ansatz `{params.ansatz}`. "
-              "The paper's best fit: xi = 4.7, D = 0.94.", ""]
-    lines += ["## Data", "", "| dataset | kind | points | R range [d] | theta range [deg] | errors |", "|---|---|---|---|---|---|"]
-    for name, data in datasets.items():
+    """Confront the model with `datasets`: the model at `params`, fits, model comparisons and claims.
+
+    Parameters
+    ----------
+    datasets : dict
+        Name -> Measurements. "DEM plane" (stop points) and "DEM heap" (heap points) are also fitted
+        jointly and weighed against the paper's claims.
+    params : ModelParameters
+        The parameters used: compared as they are, and the start and fixed values of every fit.
+    bootstrap : int
+        Bootstrap refits per fit (0 for none).
+
+    Returns
+    -------
+    Confrontation
+    """
+    if not datasets:
+        raise ValueError("datasets is empty: give at least one set of measurements")
+    at = {name: at_parameters(data, params) for name, data in datasets.items()}
+    fits, fit_data, fit_free = {}, {}, {}
+    for name, data, names in _fit_plans(datasets):
+        fit_data[name], fit_free[name] = data, names
+        try:
+            fits[name] = fit(data, names, params, bootstrap=bootstrap)
+        except FitError as exc:
+            fits[name] = exc
+    plane, heap = datasets.get("DEM plane"), datasets.get("DEM heap")
+    if plane is not None and heap is not None:
+        label, comparison_data = "DEM plane + heap", plane + heap
+    else:
+        label, comparison_data = next(iter(datasets.items()))
+    try:
+        forms, forms_error = compare_ansatz(comparison_data, list(ANSATZ_COMPARED), params=params), None
+    except FitError as exc:
+        forms, forms_error = {}, exc
+    one = fit_constant_angles(comparison_data)
+    two = fit_constant_angles(comparison_data, per_kind=True)
+    partial = Confrontation(params=params, datasets=dict(datasets), at_params=at, fits=fits, fit_data=fit_data,
+                            fit_free=fit_free, ansatz=forms, ansatz_error=forms_error, bcre=one, two_constants=two,
+                            comparison_label=label, claims=[], bootstrap=bootstrap)
+    return dataclasses.replace(partial, claims=claims(partial))
+
+
+def _claim(statement, evidence, supported, yes="Supported.", no="Not supported as such."):
+    return Claim(statement, evidence, bool(supported), yes if supported else no)
+
+
+def claims(result):
+    """Each of the paper's claims that the data of `result` bear on, with the evidence in numbers."""
+    out = []
+    params = result.params
+    plane = result.datasets.get("DEM plane")
+    heap = result.datasets.get("DEM heap")
+    sed_inf, ero_inf = large_thickness_limits(params)
+    if plane is not None:
+        order = np.argsort(plane.R)
+        theta, radius = plane.theta[order], plane.R[order]
+        steps = np.diff(theta)
+        falls = int(np.sum(steps < 0))
+        out.append(_claim("θ_stop decreases with R (θ_sed does)",
+                          f"{falls} of {len(steps)} steps between successive thicknesses go down; θ_stop from "
+                          f"{theta[0]:.2f}° at R = {radius[0]:.2f} to {theta[-1]:.2f}° at R = {radius[-1]:.2f}.",
+                          falls >= len(steps) - 1, no="Not clearly supported."))
+        gap = theta[-1] - params.friction_angle
+        out.append(_claim(f"Thick layers stop near arctan μ_eff = {params.friction_angle:.1f}°",
+                          f"(model: θ_sed(∞) = {sed_inf:.2f}°) the thickest DEM layer stops at {theta[-1]:.2f}° ± "
+                          f"{plane.theta_err[order][-1]:.2f}°, {gap:+.2f}° from arctan μ_eff.", abs(gap) < 1.5,
+                          no="Not supported at this precision: this DEM material's large-R stop angle differs "
+                             f"from {params.friction_angle:.1f}°."))
+        rms = result.at_params["DEM plane"].rms
+        out.append(_claim(f"θ_stop ≃ θ_sed with {result.parameters_phrase()}",
+                          f"RMS residual {rms:.2f}° on the DEM plane.", rms < 1.0,
+                          no=f"Not supported as such: the DEM points sit off the curve by {rms:.1f}° RMS."))
+    if heap is not None:
+        rms = result.at_params["DEM heap"].rms
+        out.append(_claim(f"θ_heap ≃ θ_ero with {result.parameters_phrase()}",
+                          f"RMS residual {rms:.2f}° on {len(heap)} heap point(s) (model θ_ero(∞) = {ero_inf:.2f}°).",
+                          rms < 1.0))
+    if plane is not None and heap is not None:
+        order = np.argsort(plane.R)
+        above = [t - float(np.interp(r, plane.R[order], plane.theta[order])) for r, t in zip(heap.R, heap.theta)]
+        out.append(_claim("Two distinct angles, θ_sed < θ_ero",
+                          "heap angles exceed the stop angle at the same R by "
+                          f"{', '.join(f'{a:+.2f}°' for a in above)}.", all(a > 0 for a in above),
+                          no="Not supported on every point."))
+        one, two = result.bcre, result.two_constants
+        out.append(_claim("Does the data need two angles?",
+                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f}:",
+                          two.aic + 4 < one.aic, yes="yes, two angles are clearly preferred.",
+                          no="the difference is not decisive on this data."))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# (c) Markdown rendering
+
+
+def _parameters_section(result):
+    p = result.params
+    lines = [f"Model parameters used: {describe_parameters(p)}."]
+    differ = paper_differences(p)
+    if not differ:
+        lines.append("These are the paper's (Fig. 3: xi = 4.7, D = 0.94, phi_sol at the lower edge of its band).")
+    else:
+        paper = PAPER_PARAMETERS
+        was = ", ".join(f"{n} = {getattr(paper, n) if n == 'ansatz' else format(getattr(paper, n), 'g')}"
+                        for n in differ)
+        lines.append(f"Not the paper's parameters: the paper has {was} "
+                     f"(its best fit: xi = {paper.xi:g}, D = {paper.D:g}).")
+    lines.append("Every fit starts from these values and holds fixed the parameters it does not free.")
+    return [" ".join(lines), ""]
+
+
+def _data_section(result):
+    lines = ["## Data", "", "| dataset | kind | points | R range [d] | theta range [deg] | errors |",
+             "|---|---|---|---|---|---|"]
+    for name, data in result.datasets.items():
         errs = "given" if np.isfinite(data.theta_err).all() else "none (scatter sets the weights)"
         lines.append(f"| {name} | {', '.join(sorted(set(data.kind)))} | {len(data)} | {data.R.min():.2g}–{data.R.max():.3g} "
                      f"| {data.theta.min():.2f}–{data.theta.max():.2f} | {errs} |")
-    lines.append("")
+    return lines + [""]
 
-    # At the paper's parameters
-    lines += ["## The paper's parameters on this data", "", "| dataset | RMS residual [deg] | largest [deg] | mean residual [deg] |", "|---|---|---|---|"]
-    at_paper = {}
-    for name, data in datasets.items():
-        rms, worst = _rms(data, params)
-        mean = float(np.nanmean(model_angles(data, params) - data.theta))
-        at_paper[name] = (rms, worst, mean)
-        lines.append(f"| {name} | {rms:.2f} | {worst:.2f} | {mean:+.2f} |")
-    lines += ["", "(residual = model − data: negative means the data lie above the model curve)", ""]
 
-    # Fits
-    fits = {}
-    plans = [(name, data, ("xi", "D")) for name, data in datasets.items()]
-    dem = [d for n, d in datasets.items() if n.startswith("DEM")]
-    if len(dem) == 2:
-        plans.append(("DEM plane + heap (joint)", dem[0] + dem[1], ("xi", "D")))
-    plans += [(f"{name}, mu_eff free too", data, ("xi", "D", "mu_eff")) for name, data in datasets.items()
-              if set(data.kind) == {"stop"}]
-    lines += ["## Fits", "", "| data | free | values | standard errors | 95 % bootstrap | corr(xi, D) | χ²/dof | RMS [deg] |",
-              "|---|---|---|---|---|---|---|---|"]
-    for name, data, names in plans:
-        try:
-            res = fit(data, names, params, bootstrap=bootstrap)
-        except FitError as exc:
-            lines.append(f"| {name} | {', '.join(names)} | refused: {exc} | | | | | |")
-            fits[name] = exc
+def _at_params_section(result):
+    title = ("## The paper's parameters on this data" if result.uses_paper_parameters
+             else f"## The model at the parameters used (xi = {result.params.xi:g}, D = {result.params.D:g}) on this data")
+    lines = [title, "", "| dataset | RMS residual [deg] | largest [deg] | mean residual [deg] | no model angle |",
+             "|---|---|---|---|---|"]
+    for name, a in result.at_params.items():
+        lines.append(f"| {name} | {a.rms:.2f} | {a.largest:.2f} | {a.mean:+.2f} | {a.unsolved} |")
+    return lines + ["", "(residual = model − data: negative means the data lie above the model curve)", ""]
+
+
+def _fits_section(result):
+    lines = ["## Fits", "", "| data | free | values | standard errors | 95 % bootstrap | corr(xi, D) | χ²/dof | RMS [deg] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, res in result.fits.items():
+        names = result.fit_free[name]
+        if isinstance(res, Exception):
+            lines.append(f"| {name} | {', '.join(names)} | refused: {res} | | | | | |")
             continue
-        fits[name] = res
         vals = ", ".join(f"{n} = {res.values[n]:.3g}" + (" (at its bound)" if n in res.at_bound else "") for n in names)
         errs = ", ".join(f"{res.errors[n]:.2g}" for n in names)
         boot = ", ".join(f"[{res.bootstrap[n][0]:.3g}, {res.bootstrap[n][1]:.3g}]" for n in names) if res.bootstrap else "–"
         corr = f"{res.correlation[0, 1]:+.2f}" if len(names) > 1 else "–"
         lines.append(f"| {name} | {', '.join(names)} | {vals} | {errs} | {boot} | {corr} | {res.reduced_chi2:.2f} | {res.rms:.2f} |")
-    lines.append("")
+    return lines + [""]
 
-    # Residuals of every (xi, D) fit
-    data_for = {name: data for name, data, _ in plans}
-    lines += ["## Residuals of each (xi, D) fit", ""]
-    for name, res in fits.items():
+
+def _residuals_section(result):
+    lines = ["## Residuals of each (xi, D) fit", ""]
+    for name, res in result.fits.items():
         if isinstance(res, Exception) or res.names != ("xi", "D"):
             continue
-        data = data_for[name]
+        data = result.fit_data[name]
         cells = ", ".join(f"R={r:.3g} ({k}): {e:+.2f}" for r, k, e in zip(data.R, data.kind, res.residuals))
         lines.append(f"- {name}: {cells}")
-    lines.append("")
+    return lines + [""]
 
-    # Model comparisons
-    lines += ["## Model comparisons (AIC, lower is better; differences above ~4 matter)", ""]
-    comparison_data = dem[0] + dem[1] if len(dem) == 2 else next(iter(datasets.values()))
-    label = "DEM plane + heap" if len(dem) == 2 else next(iter(datasets))
-    try:
-        forms = compare_ansatz(comparison_data, ["exponential", "tanh", "rational", "algebraic"], params=params)
+
+def _comparisons_section(result):
+    label = result.comparison_label
+    lines = ["## Model comparisons (AIC, lower is better; differences above ~4 matter)", ""]
+    if result.ansatz_error is not None:
+        lines.append(f"Ansatz comparison refused: {result.ansatz_error}")
+    else:
         lines.append(f"Ansatz forms on {label}: " + ", ".join(
-            f"{k} AIC {v.aic:.1f} (xi {v.values['xi']:.3g}, D {v.values['D']:.3g})" for k, v in forms.items()))
-    except FitError as exc:
-        forms = {}
-        lines.append(f"Ansatz comparison refused: {exc}")
-    one = fit_constant_angles(comparison_data)
-    two = fit_constant_angles(comparison_data, per_kind=True)
-    model_fit = fits.get("DEM plane + heap (joint)") if len(dem) == 2 else None
+            f"{k} AIC {v.aic:.1f} (xi {v.values['xi']:.3g}, D {v.values['D']:.3g})" for k, v in result.ansatz.items()))
+    one, two, joint = result.bcre, result.two_constants, result.joint
     lines += ["", f"On {label}: one neutral angle (BCRE) theta* = {one.values['all']:.2f}°, AIC {one.aic:.1f}; "
               f"one constant angle per process {', '.join(f'{k} {v:.2f}°' for k, v in two.values.items())}, AIC {two.aic:.1f}"
-              + (f"; the model (xi, D), AIC {model_fit.aic:.1f}." if model_fit and not isinstance(model_fit, Exception) else "."), ""]
-
-    # Claims
-    lines += ["## The paper's claims, on this data", ""]
-    lines += claims(datasets, params, one, two, model_fit)
-    return {"fits": fits, "at_paper": at_paper, "ansatz": forms, "bcre": one, "two_constants": two,
-            "markdown": "\n".join(lines) + "\n"}
+              + (f"; the model (xi, D), AIC {joint.aic:.1f}." if joint is not None else "."), ""]
+    return lines
 
 
-def claims(datasets, params, one, two, model_fit):
-    """Each claim with the evidence for or against it, in words and numbers."""
-    out = []
-    plane = datasets.get("DEM plane")
-    heap = datasets.get("DEM heap")
-    sed_inf, ero_inf = large_thickness_limits(params)
-    if plane is not None:
-        order = np.argsort(plane.R)
-        steps = np.diff(plane.theta[order])
-        falls = int(np.sum(steps < 0))
-        out.append(f"- **θ_stop decreases with R** (θ_sed does): {falls} of {len(steps)} steps between successive "
-                   f"thicknesses go down; θ_stop from {plane.theta[order][0]:.2f}° at R = {plane.R[order][0]:.2f} to "
-                   f"{plane.theta[order][-1]:.2f}° at R = {plane.R[order][-1]:.2f}. "
-                   + ("Supported." if falls >= len(steps) - 1 else "Not clearly supported."))
-        thick = plane.theta[order][-1]
-        out.append(f"- **Thick layers stop near arctan μ_eff = {params.friction_angle:.1f}°** (model: θ_sed(∞) = "
-                   f"{sed_inf:.2f}°): the thickest DEM layer stops at {thick:.2f}° ± {plane.theta_err[order][-1]:.2f}°, "
-                   f"{thick - params.friction_angle:+.2f}° from arctan μ_eff. "
-                   + ("Supported." if abs(thick - params.friction_angle) < 1.5 else
-                      "Not supported at this precision: this DEM material's large-R stop angle differs from 20°."))
-        rms = _rms(plane, params)[0]
-        out.append(f"- **θ_stop ≃ θ_sed with the paper's ξ = 4.7, D = 0.94**: RMS residual {rms:.2f}° on the DEM plane. "
-                   + ("Supported." if rms < 1.0 else f"Not supported as such: the DEM points sit off the curve by {rms:.1f}° RMS."))
-    if heap is not None:
-        rms = _rms(heap, params)[0]
-        out.append(f"- **θ_heap ≃ θ_ero with the paper's parameters**: RMS residual {rms:.2f}° on {len(heap)} heap point(s) "
-                   f"(model θ_ero(∞) = {ero_inf:.2f}°). " + ("Supported." if rms < 1.0 else "Not supported as such."))
-    if plane is not None and heap is not None:
-        above = []
-        for r, t in zip(heap.R, heap.theta):
-            stop_here = float(np.interp(r, np.sort(plane.R), plane.theta[np.argsort(plane.R)]))
-            above.append(t - stop_here)
-        out.append(f"- **Two distinct angles, θ_sed < θ_ero**: heap angles exceed the stop angle at the same R by "
-                   f"{', '.join(f'{a:+.2f}°' for a in above)}. "
-                   + ("Supported." if all(a > 0 for a in above) else "Not supported on every point."))
-        out.append(f"- **Does the data need two angles?** One neutral angle (BCRE) AIC {one.aic:.1f} against one per "
-                   f"process {two.aic:.1f}: " + ("yes, two angles are clearly preferred." if two.aic + 4 < one.aic
-                                                  else "the difference is not decisive on this data."))
-    if not out:
-        out.append("- No DEM data were found; only the model and the published law are compared.")
-    return out
+def _claims_section(result):
+    lines = ["## The paper's claims, on this data", ""]
+    if not result.claims:
+        return lines + ["- No DEM data were found; only the model and the published law are compared."]
+    return lines + [f"- **{c.statement}**: {c.evidence} {c.verdict}" for c in result.claims]
+
+
+def render_markdown(result):
+    """The report of a :class:`Confrontation`, as Markdown (data, the model at the parameters used,
+    fits, residuals, model comparisons, claims)."""
+    lines = ["# granflow: the model against the data", ""]
+    for section in (_parameters_section, _data_section, _at_params_section, _fits_section, _residuals_section,
+                    _comparisons_section, _claims_section):
+        lines += section(result)
+    return "\n".join(lines) + "\n"

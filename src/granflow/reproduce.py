@@ -1,14 +1,22 @@
-"""The main job: regenerate the paper's model figures and tables into one folder.
+"""The main job: regenerate the paper's model figures, tables and the report into one folder.
 
-Each product is a function ``make_x(out_dir, params) -> list of written paths`` registered in
-PRODUCTS, so adding a figure is adding one function.
+Two steps. :func:`collect` reads the committed DEM results and builds everything that needs
+computing, the confrontation's fits included, into one :class:`PaperResults`. :func:`reproduce`
+receives those results and only draws and writes them: each product is a function
+``build(results) -> {file name: Figure or text}`` in PRODUCTS (an empty dict: skipped, for want of
+DEM data), so adding a figure is adding one function, and a test can read a figure's data before it
+is written.
 """
 
 from __future__ import annotations
 
-import functools
+import dataclasses
+import io
 import json
+import math
+import os
 import pathlib
+import tempfile
 import time
 
 import numpy as np
@@ -20,8 +28,6 @@ from granflow.constants import PHI_SOL_BAND
 from granflow.parameters import DEFAULT_PARAMETERS
 from granflow.tables import angle_table, to_text
 
-#: The repository's data folder (DEM results with their provenance), found beside src/ in a checkout.
-DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
 #: The inclined-plane campaign drawn on Fig. 3 and the run whose flowing state is Fig. 2 (bottom).
 PLANE_CAMPAIGN = "dem/plane-20x10"
 PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
@@ -29,167 +35,274 @@ PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
 #: Heap campaigns: flow rates at one box length, and the box-length study at one rate.
 HEAP_RATES = "dem/heap-rates"
 HEAP_LENGTHS = "dem/heap-lengths"
+HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
+#: Top of the heap snapshot's colour scale: the surface flow, not the refill grains falling onto it. [m/s]
+HEAP_SNAPSHOT_VMAX = 0.25
 
 #: Thickness grid of the shipped angle table. [grain diameters]
 TABLE_THICKNESSES = np.concatenate([np.arange(0.5, 10.0, 0.5), np.arange(10.0, 31.0, 2.0), [50.0, 100.0]])
+#: Thicknesses at which fitted curves are drawn on Fig. 3. [grain diameters]
+FIT_CURVE_THICKNESSES = np.linspace(0.3, 30.0, 300)
 
 
-def _save(fig, path):
-    fig.savefig(path, dpi=150)
-    return path
+# --------------------------------------------------------------------------------------------------
+# Step 1: the results
 
 
-def _plane_summary(data_dir):
-    from granflow.dem.campaign import CSV_NAME, read_table, summarize
+@dataclasses.dataclass(frozen=True)
+class PaperResults:
+    """Everything the products draw: the parameters, the DEM results read back, and the confrontation.
 
-    table = data_dir / PLANE_CAMPAIGN / CSV_NAME
-    return summarize(read_table(table)) if table.exists() else None
+    Attributes
+    ----------
+    params : ModelParameters
+        The parameters every model curve and the report use.
+    data_dir : pathlib.Path
+    plane_summary : list of dict or None
+        The plane campaign, one row per thickness (:func:`granflow.dem.campaign.summarize`).
+    heap_rates, heap_lengths : list of dict
+        Rows of the two heap campaigns' tables (empty where absent).
+    heap_profile : dict or None
+        Velocity profile (depth, velocity, counts) of the study heap run, its recorded R, and the
+        crossover construction that gives R (:func:`heap_crossover`); None where absent or unsteady.
+    plane_frame, heap_frame : dict or None
+        The last frame of each snapshot dump (columns by name).
+    confrontation : granflow.report.Confrontation
+    """
+
+    params: object
+    data_dir: pathlib.Path
+    plane_summary: list | None
+    heap_rates: list
+    heap_lengths: list
+    heap_profile: dict | None
+    plane_frame: dict | None
+    heap_frame: dict | None
+    confrontation: object
 
 
-def _heap_rows(data_dir, campaign):
-    from granflow.dem.campaign import HEAP_CSV_NAME, read_table
+def _read_table(path):
+    from granflow.dem.campaign import read_table
 
-    table = data_dir / campaign / HEAP_CSV_NAME
-    return read_table(table) if table.exists() else []
+    return read_table(path) if path.exists() else []
 
 
-def datasets(data_dir):
+def datasets(plane_summary, heap_rows):
     """The data the paper's Fig. 3 confronts: this project's DEM and the published stop law."""
     from granflow import measurements, report
 
     out = {}
-    summary = _plane_summary(data_dir)
-    if summary:
-        out["DEM plane"] = report.plane_measurements(summary)
-    heap = report.heap_measurements(_heap_rows(data_dir, HEAP_RATES))
+    if plane_summary:
+        out["DEM plane"] = report.plane_measurements(plane_summary)
+    heap = report.heap_measurements(heap_rows)
     if heap is not None:
         out["DEM heap"] = heap
     out["Forterre & Pouliquen 2003 law"] = measurements.sample_stop_law(report.LAW_THICKNESSES)
     return out
 
 
-@functools.lru_cache(maxsize=4)
-def confrontation(data_dir, params):
+def _used_bins(counts, min_share=0.25):
+    """The bins flowing_thickness keeps: at least `min_share` of the median count (not the partly
+    filled surface bins)."""
+    c = np.asarray(counts, dtype=float)
+    return c >= min_share * np.median(c[c > 0]) if np.any(c > 0) else np.zeros(len(c), bool)
+
+
+def heap_crossover(profile):
+    """The crossover construction of one heap velocity profile: the flowing thickness R, the depth and
+    velocity of the steepest point the tangent is drawn at, the inflection point (NaN if none), and
+    which bins were used.
+
+    R is recomputed from the recorded profile by :func:`granflow.dem.analysis.flowing_thickness`.
+    """
+    from granflow.dem import analysis
+
+    d, v, c = (np.asarray(profile[k], dtype=float) for k in ("depth", "velocity", "counts"))
+    layer = dict(analysis.flowing_thickness(d, v, c))
+    used = _used_bins(c) & np.isfinite(d) & np.isfinite(v)
+    layer["used"] = used
+    if "steepest_velocity" not in layer and math.isfinite(layer["thickness"]):
+        # flowing_thickness does not return the tangent point's velocity: the same smoothing of the
+        # same bins gives it
+        order = np.argsort(d[used])
+        spline = analysis._smoothing_spline(d[used][order], v[used][order])
+        layer["steepest_velocity"] = float(spline(layer["steepest"]))
+    return layer
+
+
+def _heap_profile(data_dir):
+    path = data_dir / HEAP_RATES / "results" / f"L{HEAP_STUDY_LENGTH:g}-Q{HEAP_STUDY_RATE:g}-s1.json"
+    if not path.exists():
+        return None
+    result = json.loads(path.read_text())
+    if result.get("steady") is not True:
+        return None
+    prof = result["profile"]
+    return {"depth": np.array(prof["depth"], float), "velocity": np.array(prof["velocity"], float),
+            "counts": np.array(prof["counts"], float), "R": float(result["R"]), "key": result.get("key", path.stem),
+            "crossover": heap_crossover(prof)}
+
+
+def _last_frame(path):
+    from granflow.dem.parsers import parse_dump
+
+    return parse_dump(path)[-1]["columns"] if path.exists() else None
+
+
+def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200):
+    """Read the DEM results under `data_dir` and compute what the products need, fits included.
+
+    Parameters
+    ----------
+    data_dir : path, optional
+        Folder holding ``dem/`` (the committed campaigns); campaigns missing there are simply absent.
+        Default: :func:`granflow.datapath.data_dir` (``$GRANFLOW_DATA``, else the source checkout's
+        ``data/``), which raises DataNotFoundError rather than let every DEM product be skipped.
+    params : ModelParameters
+        The parameters used for every model curve and by the report.
+    bootstrap : int
+        Bootstrap refits per fit in the confrontation.
+
+    Returns
+    -------
+    PaperResults
+    """
     from granflow import report
+    from granflow.dem.campaign import CSV_NAME, HEAP_CSV_NAME, summarize
 
-    return report.confront(datasets(pathlib.Path(data_dir)), params)
+    if data_dir is None:
+        from granflow.datapath import data_dir as default_data_dir
+
+        data_dir = default_data_dir()
+    data_dir = pathlib.Path(data_dir)
+    plane_rows = _read_table(data_dir / PLANE_CAMPAIGN / CSV_NAME)
+    plane_summary = summarize(plane_rows) if plane_rows else None
+    heap_rates = _read_table(data_dir / HEAP_RATES / HEAP_CSV_NAME)
+    heap_lengths = _read_table(data_dir / HEAP_LENGTHS / HEAP_CSV_NAME)
+    confrontation = report.confront(datasets(plane_summary, heap_rates), params, bootstrap=bootstrap)
+    return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
+                        heap_lengths=heap_lengths, heap_profile=_heap_profile(data_dir),
+                        plane_frame=_last_frame(data_dir / PLANE_SNAPSHOT),
+                        heap_frame=_last_frame(data_dir / HEAP_SNAPSHOT), confrontation=confrontation)
 
 
-def make_phase_diagram(out_dir, params, data_dir):
+# --------------------------------------------------------------------------------------------------
+# Step 2: the products, each drawn from the results alone
+
+
+def _steady(rows):
+    return [r for r in rows if str(r["steady"]) == "True"]
+
+
+def build_phase_diagram(results):
+    """Fig. 3: the phase diagram with the DEM stop and heap angles, the published law and the joint fit."""
     from granflow import measurements
 
-    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
-    ax = plotting.plot_phase_diagram(params, ax=fig.add_subplot())
-    r = np.linspace(0.3, 30.0, 300)
-    ax.plot(r, measurements.stop_angle_law(r), color="0.3", ls="-.", lw=1,
-            label="stop law, Forterre & Pouliquen 2003")
-    summary = _plane_summary(data_dir)
-    if summary:
-        plotting.plot_stop_angles(summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
-    heap = [r for r in _heap_rows(data_dir, HEAP_RATES) if r["steady"] == "True"]
+    fig = Figure(figsize=(6.4, 5.2), layout="constrained")
+    ax = plotting.plot_phase_diagram(results.params, ax=fig.add_subplot())
+    r = FIT_CURVE_THICKNESSES
+    ax.plot(r, measurements.stop_angle_law(r), color="0.3", ls="-.", lw=1, label="stop law, Forterre & Pouliquen 2003")
+    if results.plane_summary:
+        plotting.plot_stop_angles(results.plane_summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
+    heap = _steady(results.heap_rates)
     if heap:
         plotting.plot_heap_angles(heap, ax=ax, label=r"DEM $\theta_{heap}$, heap 45d x 5d")
-    joint = confrontation(str(data_dir), params)["fits"].get("DEM plane + heap (joint)")
-    if joint is not None and not isinstance(joint, Exception):
-        from granflow.angles import critical_angles
-
-        sed, ero = critical_angles(r, joint.params)
-        fitted = rf"fit: $\xi$={joint.values['xi']:.2f}, D={joint.values['D']:.2f}"
-        ax.plot(r, sed, color="k", lw=1, label=fitted)
-        ax.plot(r, ero, color="k", lw=1)
+    joint = results.confrontation.joint
+    if joint is not None:
+        plotting.plot_fit_curves(joint, r, ax=ax)
     ax.legend(loc="upper right", fontsize="x-small")
-    return [_save(fig, out_dir / "fig3_phase_diagram.png")]
+    return {"fig3_phase_diagram.png": fig}
 
 
-def make_report(out_dir, params, data_dir):
-    path = out_dir / "report.md"
-    path.write_text(confrontation(str(data_dir), params)["markdown"])
-    return [path]
+def build_report(results):
+    return {"report.md": results.confrontation.markdown()}
 
 
-def make_heap_figures(out_dir, params, data_dir):
-    import json
-
-    from granflow.dem.parsers import parse_dump
-
-    written = []
-    snapshot = data_dir / HEAP_SNAPSHOT
-    if snapshot.exists():
-        fig = Figure(figsize=(8.0, 4.0), layout="constrained")
-        # colour scale set by the heap's surface flow, not by the refill grains falling onto it
-        ax = plotting.plot_grain_snapshot(parse_dump(snapshot)[-1]["columns"], ax=fig.add_subplot(), vmax=0.25)
-        ax.set_title(f"heap, L = 45 d, Q = {HEAP_STUDY_RATE:g} grains/s, steady state (Fig. 2, top)", fontsize="small")
-        written.append(_save(fig, out_dir / "fig2_heap_snapshot.png"))
-    result_path = data_dir / HEAP_RATES / "results" / f"L45-Q{HEAP_STUDY_RATE:g}-s1.json"
-    if result_path.exists():
-        result = json.loads(result_path.read_text())
-        if result.get("steady"):
-            fig = Figure(figsize=(4.5, 4.5), layout="constrained")
-            prof = result["profile"]
-            plotting.plot_velocity_profile(np.array(prof["depth"]), np.array(prof["velocity"]), result["R"],
-                                           ax=fig.add_subplot())
-            written.append(_save(fig, out_dir / "heap_velocity_profile.png"))
-    rows = [r for r in _heap_rows(data_dir, HEAP_LENGTHS) + _heap_rows(data_dir, HEAP_RATES)
-            if float(r["rate"]) == HEAP_STUDY_RATE and r["steady"] == "True"]
-    if len(rows) >= 2:
-        rows.sort(key=lambda r: float(r["length"]))
-        fig = Figure(figsize=(5.0, 3.8), layout="constrained")
-        ax = plotting.plot_box_length_study(rows, ax=fig.add_subplot())
-        ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2)", fontsize="small")
-        written.append(_save(fig, out_dir / "figS2_heap_box_length.png"))
-    return written
+def build_heap_snapshot(results):
+    """Fig. 2 (top): the study heap in steady state."""
+    if results.heap_frame is None:
+        return {}
+    fig = Figure(figsize=plotting.snapshot_figsize(results.heap_frame, width=7.0), layout="constrained")
+    ax = plotting.plot_grain_snapshot(results.heap_frame, ax=fig.add_subplot(), vmax=HEAP_SNAPSHOT_VMAX)
+    ax.set_title(f"heap, L = {HEAP_STUDY_LENGTH:g} d, Q = {HEAP_STUDY_RATE:g} grains/s, steady state (Fig. 2, top)",
+                 fontsize="small")
+    return {"fig2_heap_snapshot.png": fig}
 
 
-def make_dem_snapshots(out_dir, params, data_dir):
-    from granflow.dem.parsers import parse_dump
+def build_velocity_profile(results):
+    """The study heap's velocity profile with the crossover construction that gives its R."""
+    prof = results.heap_profile
+    if prof is None:
+        return {}
+    fig = Figure(figsize=(4.8, 4.8), layout="constrained")
+    plotting.plot_velocity_profile(prof["depth"], prof["velocity"], prof["crossover"], ax=fig.add_subplot())
+    return {"heap_velocity_profile.png": fig}
 
-    path = data_dir / PLANE_SNAPSHOT
-    if not path.exists():
-        return []
-    frame = parse_dump(path)[-1]
-    fig = Figure(figsize=(8.0, 3.2), layout="constrained")
-    ax = plotting.plot_grain_snapshot(frame["columns"], ax=fig.add_subplot())
+
+def build_box_length_study(results):
+    """Fig. S2: theta_heap against box length at the study rate."""
+    rows = [r for r in _steady(results.heap_lengths + results.heap_rates) if float(r["rate"]) == HEAP_STUDY_RATE]
+    if len(rows) < 2:
+        return {}
+    rows.sort(key=lambda r: float(r["length"]))
+    fig = Figure(figsize=(5.0, 3.8), layout="constrained")
+    ax = plotting.plot_box_length_study(rows, ax=fig.add_subplot())
+    ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2)", fontsize="small")
+    return {"figS2_heap_box_length.png": fig}
+
+
+def build_plane_snapshot(results):
+    """Fig. 2 (bottom): the R = 10 plane layer flowing."""
+    if results.plane_frame is None:
+        return {}
+    fig = Figure(figsize=plotting.snapshot_figsize(results.plane_frame, width=8.0), layout="constrained")
+    ax = plotting.plot_grain_snapshot(results.plane_frame, ax=fig.add_subplot())
     ax.set_title("inclined plane, R = 10 nominal, flowing at 30 deg (Fig. 2, bottom)", fontsize="small")
-    return [_save(fig, out_dir / "fig2_plane_snapshot.png")]
+    return {"fig2_plane_snapshot.png": fig}
 
 
-def make_potential_profile(out_dir, params, data_dir):
+def build_potential_profile(results):
     fig = Figure(figsize=(5.0, 3.6), layout="constrained")
-    plotting.plot_potential_profile(25.0, 1.0, params, ax=fig.add_subplot())
-    return [_save(fig, out_dir / "fig1_potential_profile.png")]
+    plotting.plot_potential_profile(25.0, 1.0, results.params, ax=fig.add_subplot())
+    return {"fig1_potential_profile.png": fig}
 
 
-def make_ansatz_forms(out_dir, params, data_dir):
+def build_ansatz_forms(results):
     fig = Figure(figsize=(10.0, 4.2), layout="constrained")
     left, right = fig.subplots(1, 2)
-    plotting.plot_ansatz_forms(params, ax_nflu=left, ax_angles=right)
-    return [_save(fig, out_dir / "figS1_ansatz_forms.png")]
+    plotting.plot_ansatz_forms(results.params, ax_nflu=left, ax_angles=right)
+    return {"figS1_ansatz_forms.png": fig}
 
 
-def make_dynamics(out_dir, params, data_dir):
+#: The layer histories on an erodible bed drawn on dynamics.png: (theta [deg], R0 [layers]).
+DYNAMICS_HISTORIES = ((22.0, 5), (25.0, 4), (27.0, 5), (30.0, 8), (21.0, 12))
+
+
+def build_dynamics(results):
     """Layer histories on the phase diagram, and a grain's energy per cycle around theta_sed(5)."""
     from granflow.angles import theta_sed
     from granflow.dynamics import grain_cycles, layer_evolution
 
+    params = results.params
     fig = Figure(figsize=(11.0, 4.4), layout="constrained")
     left, right = fig.subplots(1, 2)
     plotting.plot_phase_diagram(params, ax=left, r_max=20.0)
-    histories = [layer_evolution(theta, r0, params, erodible=True, max_thickness=18)
-                 for theta, r0 in ((22.0, 5), (25.0, 4), (27.0, 5), (30.0, 8), (21.0, 12))]
+    histories = [layer_evolution(theta, r0, params, erodible=True, max_thickness=18) for theta, r0 in DYNAMICS_HISTORIES]
     histories.append(layer_evolution(theta_sed(10.0, params) - 0.05, 10, params, erodible=False))
     plotting.plot_layer_histories(histories, ax=left)
-    left.set_title("layer rules: x stopped, o stationary, > still eroding", fontsize="small")
+    left.set_title("layer rules at fixed θ: from R0 (left end of a run of ticks) to the final state", fontsize="small")
     sed5 = theta_sed(5.0, params)
     start = 2.0 * grain_cycles(sed5 + 1.0, 5.0, params=params).limit
     trajectories = grain_cycles([sed5 - 0.5, sed5 - 0.1, sed5 + 0.1, sed5 + 1.0], 5.0, start, params, max_cycles=40)
     plotting.plot_grain_energies(trajectories, ax=right)
     right.set_title(rf"a grain at $\mathcal{{R}}=5$, $\theta_{{sed}}={sed5:.2f}^\circ$", fontsize="small")
-    return [_save(fig, out_dir / "dynamics.png")]
+    return {"dynamics.png": fig}
 
 
-def make_angle_table(out_dir, params, data_dir):
+def build_angle_table(results):
+    params = results.params
     columns = angle_table(TABLE_THICKNESSES, params, phi_sols=PHI_SOL_BAND)
     sed_inf, ero_inf = large_thickness_limits(params)
     meta = {
@@ -199,42 +312,62 @@ def make_angle_table(out_dir, params, data_dir):
         "units": {"R": "grain diameters", "theta": "degrees"},
         "large_R_limits_at_phi_sol": {"theta_sed": sed_inf, "theta_ero": ero_inf},
     }
-    csv_path = out_dir / "critical_angles.csv"
-    json_path = out_dir / "critical_angles.json"
-    csv_path.write_text(to_text(columns, "csv"))
-    json_path.write_text(to_text(columns, "json", meta))
-    return [csv_path, json_path]
+    return {"critical_angles.csv": to_text(columns, "csv"), "critical_angles.json": to_text(columns, "json", meta)}
 
 
 PRODUCTS = {
-    "Fig. 1 inset: potential over one cycle": make_potential_profile,
-    "Fig. 2 (bottom): inclined-plane snapshot": make_dem_snapshots,
-    "Fig. 2 (top), heap profile, Fig. S2: heap": make_heap_figures,
-    "Fig. 3: phase diagram with DEM stop and heap angles": make_phase_diagram,
-    "Fig. S1: ansatz forms": make_ansatz_forms,
-    "dynamics: layer histories and a grain's cycles": make_dynamics,
-    "table of critical angles": make_angle_table,
-    "report: fits and the paper's claims": make_report,
+    "Fig. 1 inset: potential over one cycle": build_potential_profile,
+    "Fig. 2 (bottom): inclined-plane snapshot": build_plane_snapshot,
+    "Fig. 2 (top): heap snapshot": build_heap_snapshot,
+    "heap velocity profile and its flowing thickness": build_velocity_profile,
+    "Fig. S2: heap angle against box length": build_box_length_study,
+    "Fig. 3: phase diagram with DEM stop and heap angles": build_phase_diagram,
+    "Fig. S1: ansatz forms": build_ansatz_forms,
+    "dynamics: layer histories and a grain's cycles": build_dynamics,
+    "table of critical angles": build_angle_table,
+    "report: fits and the paper's claims": build_report,
 }
 
 
-def reproduce(out_dir="paper-output", params=DEFAULT_PARAMETERS, *, data_dir=DATA_DIR, log=print):
-    """Write every product into `out_dir`; returns the paths written, in order.
+def _write_atomic(path, data):
+    """Write bytes to `path` through a temporary file in the same folder (fsync, then rename)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
-    Products that need DEM results read them from `data_dir`; where they are missing the product is
-    skipped with a message, never drawn from anything else.
+
+def _encode(content):
+    if isinstance(content, Figure):
+        buffer = io.BytesIO()
+        content.savefig(buffer, format="png", dpi=150)
+        return buffer.getvalue()
+    return content.encode("utf-8")
+
+
+def reproduce(out_dir, results, *, log=print):
+    """Draw and write every product of `results` into `out_dir`; returns the paths written, in order.
+
+    Products that need DEM results the `results` lack are skipped with a message, never drawn from
+    anything else. Every file is written atomically.
     """
     out_dir = pathlib.Path(out_dir)
-    data_dir = pathlib.Path(data_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for i, (title, make) in enumerate(PRODUCTS.items(), start=1):
+    for i, (title, build) in enumerate(PRODUCTS.items(), start=1):
         start = time.perf_counter()
-        paths = make(out_dir, params, data_dir)
-        written += paths
-        names = ", ".join(p.name for p in paths) or f"skipped (no DEM data under {data_dir})"
+        files = build(results)
+        for name, content in files.items():
+            written.append(_write_atomic(out_dir / name, _encode(content)))
+        names = ", ".join(files) or f"skipped (no DEM data under {results.data_dir})"
         log(f"[{i}/{len(PRODUCTS)}] {title}: {names} ({time.perf_counter() - start:.1f} s)")
-    (out_dir / "manifest.json").write_text(
-        json.dumps({"granflow": __version__, "files": [p.name for p in written]}, indent=2) + "\n"
-    )
+    manifest = {"granflow": __version__, "parameters": results.params.to_dict(), "files": [p.name for p in written]}
+    _write_atomic(out_dir / "manifest.json", (json.dumps(manifest, indent=2) + "\n").encode("utf-8"))
     return written

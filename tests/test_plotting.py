@@ -1,0 +1,87 @@
+"""Figures read back: each plot function's artists hold the model's numbers and say what they show."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granflow import ModelParameters, critical_angles, measurements, plotting, theta_sed
+from granflow.dynamics import layer_evolution
+from granflow.fitting import fit
+
+
+def grains(n=200, top=10.0, fastest=0.3, seed=1):
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(0.5, top, n) * 1e-3
+    return {"x": rng.uniform(0.0, 20.0, n) * 1e-3, "y": rng.uniform(0.0, 5.0, n) * 1e-3, "z": z,
+            "vx": fastest * z / z.max(), "vy": np.zeros(n), "vz": np.zeros(n)}
+
+
+def test_snapshot_colour_bar_gets_an_arrow_only_when_grains_are_faster_than_its_top():
+    cols = grains(fastest=0.3)
+    assert plotting.plot_grain_snapshot(cols, vmax=0.25).collections[0].colorbar.extend == "max"
+    assert plotting.plot_grain_snapshot(cols, vmax=0.5).collections[0].colorbar.extend == "neither"
+    assert plotting.plot_grain_snapshot(cols).collections[0].colorbar.extend == "neither"
+
+
+def test_snapshot_figsize_follows_the_grains_aspect():
+    wide, tall = plotting.snapshot_figsize(grains(top=5.0)), plotting.snapshot_figsize(grains(top=40.0))
+    assert wide[0] == tall[0] == 8.0 and tall[1] > 2.5 * wide[1]
+
+
+def test_phase_diagram_labels_the_r_equals_one_guide():
+    ax = plotting.plot_phase_diagram()
+    guide = [line for line in ax.get_lines() if list(line.get_xdata()) == [1.0, 1.0]]
+    assert len(guide) == 1 and guide[0].get_label() == plotting.R_ONE_LABEL
+    assert plotting.R_ONE_LABEL in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_fit_curves_are_the_fit_s_critical_angles_and_mark_a_bound():
+    p = ModelParameters()
+    r = np.array([1.5, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0])
+    data = measurements.make(theta_sed(r, p) + 0.01 * np.sin(r), r, "stop", 0.1)
+    res = fit(data, ("xi", "D"), p)
+    grid = np.linspace(0.5, 30.0, 50)
+    sed_line, ero_line = plotting.plot_fit_curves(res, grid)
+    sed, ero = critical_angles(grid, res.params)
+    np.testing.assert_array_equal(sed_line.get_ydata(), sed)
+    np.testing.assert_array_equal(ero_line.get_ydata(), ero)
+    assert "at its bound" not in sed_line.get_label() and sed_line.get_label() != ero_line.get_label()
+    bounded = type(res)(**{**res.__dict__, "at_bound": ("D",)})
+    assert plotting.fit_label(bounded, "sed").endswith(f"D={res.values['D']:.2f} (at its bound)")
+
+
+def test_velocity_profile_tangent_and_rule_label():
+    depth = np.arange(0.25, 12.0, 0.5)
+    velocity = 0.2 * np.exp(-depth / 2.0)
+    crossover = {"thickness": 2.25, "steepest": 0.25, "steepest_velocity": 0.18, "inflection": math.nan}
+    ax = plotting.plot_velocity_profile(depth, velocity, crossover)
+    tangent = next(line for line in ax.get_lines() if line.get_gid() == "crossover tangent")
+    assert list(tangent.get_xdata()) == [0.18, 0.0] and list(tangent.get_ydata()) == [0.25, 2.25]
+    assert "no inflection point" in ax.get_title()
+    assert not any("inflection" in line.get_label() for line in ax.get_lines())
+    # with an inflection point at the steepest point, the rule says so and the point is drawn
+    ax = plotting.plot_velocity_profile(depth, velocity, {**crossover, "steepest": 3.0, "inflection": 3.1})
+    assert ax.get_title() == "tangent at the steepest point, the inflection point (depth 3.00 d)"
+    assert "inflection point" in [line.get_label() for line in ax.get_lines()]
+    assert plotting.crossover_rule({"steepest": 1.0, "inflection": 4.0}) == \
+        "tangent at the steepest point (depth 1.00 d); inflection point at 4.00 d"
+
+
+def test_layer_history_end_markers_are_drawn_and_explained():
+    p = ModelParameters()
+    stopped = layer_evolution(theta_sed(6.0, p) - 0.1, 6, p, erodible=False)
+    assert stopped.state == "stopped"
+    ax = plotting.plot_layer_histories([stopped, layer_evolution(25.0, 4, p)])
+    ends = [line for line in ax.get_lines() if line.get_gid() == "layer end: stopped"]
+    assert len(ends) == 1 and list(ends[0].get_xdata()) == [0.0] and not ends[0].get_clip_on()
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["layer ends stopped", "layer ends stationary"]
+    arrow = ax.texts[0]
+    assert arrow.arrow_patch.shrinkB > 0 and ends[0].get_zorder() > arrow.get_zorder()
+
+
+@pytest.mark.parametrize("flag", [False, "False"])
+def test_heap_angles_accept_typed_and_text_flags(flag):
+    row = {"R": 5.0, "R_std": 0.1, "theta_heap": 24.0, "theta_heap_std": 0.2, "intermittent": flag}
+    ax = plotting.plot_heap_angles([row])
+    assert len(ax.containers) == 1 and ax.containers[0].lines[0].get_ydata()[0] == 24.0

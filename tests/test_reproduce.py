@@ -1,0 +1,136 @@
+"""The main job on the committed DEM results: what each product says and draws, checked against the model
+and against fits run here (no engine runs; the DEM results are read from data/dem/)."""
+
+import json
+import pathlib
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from granflow import ModelParameters, critical_angles, plotting
+from granflow.fitting import fit
+from granflow.report import JOINT
+from granflow.reproduce import (PRODUCTS, build_box_length_study, build_dynamics, build_heap_snapshot,
+                                build_phase_diagram, build_plane_snapshot, build_report, build_velocity_profile,
+                                collect, datasets, reproduce)
+
+#: The checkout's committed DEM results.
+DATA_DIR = pathlib.Path(__file__).resolve().parents[1] / "data"
+pytestmark = pytest.mark.skipif(not (DATA_DIR / "dem" / "plane-20x10").is_dir(), reason="no DEM results in this copy")
+
+
+@pytest.fixture(scope="module")
+def results():
+    return collect(DATA_DIR, ModelParameters(), bootstrap=0)
+
+
+def _lines(ax):
+    return {line.get_label(): line for line in ax.get_lines()}
+
+
+def test_phase_diagram_draws_the_joint_fit_it_reports(results):
+    data = datasets(results.plane_summary, results.heap_rates)
+    joint = fit(data["DEM plane"] + data["DEM heap"], ("xi", "D"), results.params)  # run here, not taken from results
+    ax = build_phase_diagram(results)["fig3_phase_diagram.png"].axes[0]
+    fitted = [line for line in ax.get_lines() if line.get_label().startswith("fit ")]
+    assert len(fitted) == 2  # one legend entry per curve
+    sed_line, ero_line = fitted
+    r = sed_line.get_xdata()
+    sed, ero = critical_angles(r, joint.params)
+    np.testing.assert_allclose(sed_line.get_ydata(), sed, rtol=1e-6)  # the optimizer's own tolerance, 1e-12 in xi, D
+    np.testing.assert_allclose(ero_line.get_ydata(), ero, rtol=1e-6)
+    assert r"\theta_{sed}" in sed_line.get_label() and r"\theta_{ero}" in ero_line.get_label()
+    # a parameter on its bound is said to be so in the legend (D = 10 on these data)
+    shown = {"xi": r"$\xi$", "D": "D"}
+    for name in joint.names:
+        marked = f"{shown[name]}={joint.values[name]:.2f} (at its bound)" in sed_line.get_label()
+        assert marked == (name in joint.at_bound)
+    assert "D" in joint.at_bound
+    # every legend entry is one artist: no label shared by two curves, the R = 1 guide labelled
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(texts) == len(set(texts))
+    guide = [line for line in ax.get_lines() if list(line.get_xdata()) == [1.0, 1.0]]
+    assert [g.get_label() for g in guide] == [plotting.R_ONE_LABEL] and plotting.R_ONE_LABEL in texts
+
+
+def test_report_numbers_are_those_of_a_fit_run_here(results):
+    data = datasets(results.plane_summary, results.heap_rates)
+    plane = fit(data["DEM plane"], ("xi", "D"), results.params)
+    text = build_report(results)["report.md"]
+    row = next(line for line in text.splitlines() if line.startswith("| DEM plane | xi, D |"))
+    assert f"xi = {plane.values['xi']:.3g}, D = {plane.values['D']:.3g}" in row
+    assert f"| {plane.reduced_chi2:.2f} | {plane.rms:.2f} |" in row
+    assert "Model parameters used: mu_eff = 0.364 (tan 20°), a = 0.5, phi_sol = 23.4°, xi = 4.7, D = 0.94" in text
+    assert "These are the paper's" in text
+
+
+def test_snapshots_fill_the_canvas_and_say_when_the_colour_scale_clips(results):
+    for build, clipped in ((build_plane_snapshot, False), (build_heap_snapshot, True)):
+        fig = next(iter(build(results).values()))
+        fig.canvas.draw()
+        ax, bar = fig.axes
+        box = ax.get_position()  # after drawing: the box the equal aspect left, in figure fractions
+        # the axes and colour bar span the canvas but for the labels' room (before: 0.65 and 0.51 of
+        # the width; 0.78 and 0.76 are the most the labels leave)
+        assert bar.get_position().x1 - box.x0 > 0.72, build.__name__
+        assert box.height > 0.7, build.__name__
+        discs = ax.collections[0]
+        speeds = discs.get_array()
+        assert (speeds.max() > discs.norm.vmax) == clipped
+        assert discs.colorbar.extend == ("max" if clipped else "neither")
+
+
+def test_velocity_profile_draws_the_tangent_that_gives_the_recorded_thickness(results):
+    prof = results.heap_profile
+    ax = build_velocity_profile(results)["heap_velocity_profile.png"].axes[0]
+    tangent = next(line for line in ax.get_lines() if line.get_gid() == "crossover tangent")
+    (v_s, v_0), (d_s, d_0) = tangent.get_xdata(), tangent.get_ydata()
+    assert v_0 == 0.0 and d_0 == pytest.approx(prof["R"], abs=1e-9)  # R as recorded in the run's result
+    assert d_s == prof["crossover"]["steepest"] and v_s > 0
+    # the tangent's slope is the smoothed profile's at the steepest point: it passes near the data there
+    i = int(np.argmin(np.abs(prof["depth"] - d_s)))
+    assert v_s == pytest.approx(prof["velocity"][i], rel=0.1)
+    # this run has no inflection point: nothing is labelled so, and the rule used is named
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert not any("inflection" in label for label in labels)
+    assert ax.get_title() == "tangent at the steepest point (depth 0.25 d); the profile has no inflection point"
+
+
+def test_dynamics_draws_the_stopped_marker_it_promises(results):
+    ax = build_dynamics(results)["dynamics.png"].axes[0]
+    ends = {line.get_gid(): line for line in ax.get_lines() if (line.get_gid() or "").startswith("layer end")}
+    assert set(ends) == {"layer end: stopped", "layer end: stationary", "layer end: eroding"}
+    stopped = ends["layer end: stopped"]
+    assert list(stopped.get_xdata()) == [0.0] and stopped.get_marker() == "X" and not stopped.get_clip_on()
+    assert stopped.get_zorder() > max(t.get_zorder() for t in ax.texts)  # above the arrows (annotations)
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert {"layer ends stopped", "layer ends stationary", "layer ends still eroding"} <= set(legend)
+
+
+def test_box_length_study_plots_the_table_s_steady_runs(results):
+    ax = build_box_length_study(results)["figS2_heap_box_length.png"].axes[0]
+    rows = [r for r in results.heap_lengths + results.heap_rates if r["rate"] == 2000.0 and r["steady"] is True]
+    line = ax.get_lines()[0]
+    assert sorted(line.get_xdata()) == sorted(r["length"] for r in rows)
+    assert sorted(line.get_ydata()) == sorted(r["theta_heap"] for r in rows)
+
+
+def test_reproduce_writes_what_the_results_hold(results, tmp_path):
+    written = reproduce(tmp_path, results, log=lambda line: None)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["files"] == [p.name for p in written] and manifest["parameters"]["xi"] == 4.7
+    assert len(written) == 11 and len(PRODUCTS) == 10
+    assert (tmp_path / "report.md").read_text() == results.confrontation.markdown()
+    image = matplotlib.image.imread(tmp_path / "fig3_phase_diagram.png")
+    assert image.shape[0] > 500 and image.std() > 0.05  # a drawn figure, not a blank canvas
+    assert not list(tmp_path.glob(".tmp-*"))  # atomic writes leave no temporary file
+
+
+def test_collect_uses_the_parameters_given(tmp_path):
+    other = ModelParameters(xi=1e6)
+    res = collect(tmp_path / "no-data", other, bootstrap=0)  # no DEM data: only the published law
+    assert res.params is other and res.confrontation.params is other and res.plane_summary is None
+    text = res.confrontation.markdown()
+    assert "xi = 1e+06" in text and "the paper's ξ" not in text and "These are the paper's" not in text
+    assert JOINT not in res.confrontation.fits
