@@ -60,10 +60,7 @@ def engine_binary(request):
 
 
 def _variables(engine):
-    values = MATERIAL.variables()
-    if engine == "lammps":
-        values |= lammps.contact_variables(MATERIAL)
-    return values
+    return MATERIAL.variables()
 
 
 def run_contact(engine, binary, body, tmp_path, box=10.0, gravity=False):
@@ -154,3 +151,17 @@ def test_rolling_grain_deceleration(engine_binary, tmp_path):
     np.testing.assert_allclose(wy * RADIUS, vx, rtol=1e-3)  # rolling, not sliding
     slope = np.polyfit(t[window], vx, 1)[0]
     assert -slope == pytest.approx(lammps.rolling_deceleration(MATERIAL.rolling, MATERIAL.gravity), rel=0.03)
+
+
+@pytest.mark.parametrize("engine_binary", [ENGINES[1]], indirect=True)
+def test_lammps_deck_derives_the_mapped_parameters(engine_binary, tmp_path):
+    """The LAMMPS material deck computes x_gamma_t and k_roll itself; they equal granflow.dem.lammps's."""
+    engine, binary = engine_binary
+    body = _grain(5e-3, 5e-3, 5e-3) + _GRAINS + (
+        'print "MAPPED xgammat=${xgammat} k_roll=${k_roll} gamma_roll=${gamma_roll}"\n'
+        "thermo_style custom step\nrun 0\n")
+    run_contact(engine, binary, body, tmp_path)
+    line = next(l for l in (tmp_path / "log.txt").read_text().splitlines() if l.startswith("MAPPED"))
+    printed = {k: float(v) for k, v in (word.split("=") for word in line.split()[1:])}
+    expected = lammps.contact_variables(MATERIAL)
+    assert printed == pytest.approx(expected, rel=1e-6)

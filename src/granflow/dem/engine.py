@@ -22,6 +22,7 @@ import signal
 import subprocess
 import time
 
+from granflow.dem import lammps as _lammps
 from granflow.dem.errors import ConfigError, LostGrains, RunFailed, RunIncomplete, SetupError, TimestepWarning
 from granflow.dem.parsers import parse_thermo
 
@@ -71,6 +72,11 @@ ENGINES = {
             re.compile(r"time-step is [\d.]+ % of (rayleigh|hertz) time", re.IGNORECASE),
             re.compile(r"time step too large or skin too small", re.IGNORECASE),
         ),
+    ),
+    # LAMMPS from the `lammps[mpi]` wheel (granflow.dem.lammps: binary, decks/lammps, contact mapping).
+    "lammps": EngineFamily(
+        name="lammps", binary=_lammps.default_binary(), deck_dir=_lammps.DECK_DIR, log_name=_lammps.LOG_NAME,
+        version=_lammps.VERSION_PATTERN,
     ),
 }
 
