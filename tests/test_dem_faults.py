@@ -1,0 +1,176 @@
+"""Faults in campaigns that need no engine run: atomic writes, unreadable results, the folder's lock,
+options refused before anything runs, a rolling model the decks cannot run, the exit status of a
+campaign with failed runs, typed tables, the engine configuration."""
+
+import json
+import os
+import pathlib
+import stat
+
+import pytest
+
+from granflow.cli import main
+from granflow.dem.campaign import (CSV_NAME, HEAP_CSV_NAME, TABLES, Campaign, CampaignLock, HeapCampaign,
+                                   gather, read_table)
+from granflow.dem.engine import EngineProfile
+from granflow.dem.errors import CampaignBusy, ConfigError
+from granflow.dem.files import TMP_PREFIX, read_result, remove_stale_tmp, write_atomic
+from granflow.dem.heap import HEAP, HeapSetup
+from granflow.dem.material import ROLLING_MODELS
+from granflow.dem.plane import PREPARE, PROBE, PlaneSetup
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data" / "dem"
+NEVER_RUN = EngineProfile(binary="true")  # found on PATH, so the checks before the lock pass; never started
+
+
+def test_atomic_write_replaces_whole_and_leaves_no_temporary(tmp_path):
+    path = tmp_path / "r.json"
+    write_atomic(path, "old\n")
+    write_atomic(path, "new\n")
+    assert path.read_text() == "new\n" and os.listdir(tmp_path) == ["r.json"]
+    (tmp_path / f"{TMP_PREFIX}r.json.abc").write_text("{\"half")  # what a kill mid-write leaves
+    assert remove_stale_tmp(tmp_path) == 1 and os.listdir(tmp_path) == ["r.json"]
+
+
+@pytest.mark.parametrize("text", ["", "{", "{}", "[1, 2]", '{"theta_stop": 25.0}'])
+def test_unreadable_result_is_redone_with_a_warning_naming_it(tmp_path, text):
+    campaign = Campaign(tmp_path, (2.0,), (1, 2), profile=NEVER_RUN)
+    bad = tmp_path / "results" / "R2-s1.json"
+    bad.parent.mkdir(parents=True)
+    bad.write_text(text)
+    warnings = []
+    todo = campaign.pending(warn=warnings.append)
+    assert [s["key"] for s in todo] == ["R2-s1", "R2-s2"]
+    assert len(warnings) == 1 and str(bad) in warnings[0]
+    assert not bad.exists() and bad.with_name("R2-s1.json.unreadable").read_text() == text
+    assert read_result(bad) is None
+
+
+def test_gather_leaves_out_an_unreadable_result_and_writes_atomically(tmp_path):
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "R2-s1.json").write_text("")
+    warnings = []
+    assert gather(tmp_path, "plane", warn=warnings.append) == []
+    assert "R2-s1.json" in warnings[0]
+    assert (tmp_path / CSV_NAME).read_text().startswith("R_nominal,seed,")
+    assert not list(tmp_path.glob(f"{TMP_PREFIX}*"))
+
+
+def test_a_second_runner_is_refused_naming_the_folder(tmp_path):
+    with CampaignLock(tmp_path):
+        assert (tmp_path / "campaign.lock").read_text().strip() == str(os.getpid())
+        with pytest.raises(CampaignBusy, match=f"campaign folder {tmp_path} is in use .*pid {os.getpid()}"):
+            Campaign(tmp_path, (2.0,), (1,), profile=NEVER_RUN).run()
+        assert not (tmp_path / "results").exists()  # refused before anything was written
+    with CampaignLock(tmp_path):  # released at the end of the block: free again
+        pass
+
+
+def test_a_second_runner_from_the_command_line_gets_one_line_and_status_2(tmp_path, capsys):
+    with CampaignLock(tmp_path):
+        assert main(["dem", "plane", "--R", "2", "--out", str(tmp_path), "--binary", "true"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(tmp_path) in err[0] and "in use by another runner" in err[0]
+
+
+@pytest.mark.parametrize("option", [
+    ["--precision", "0"], ["--precision", "-1"], ["--precision", "nan"], ["--precision", "1e-9"],
+    ["--workers", "0"], ["--workers", "-1"], ["--ranks", "0"], ["--ranks", "2.5"], ["--dwell", "0"],
+    ["--dwell", "inf"], ["--max-dwell", "0.5", "--dwell", "1"], ["--low", "35"], ["--low", "-1"],
+    ["--flow-angle", "90"], ["--seeds", "0"], ["--seeds", "1", "1"], ["--R", "2", "2"], ["--R", "0"],
+    ["--base-coverage", "0.6"], ["--ke-stop", "-1e-4"], ["--length", "2"], ["--rolling-model", "epsd"],
+    ["--rolling-model", "rm -rf"], ["--engine", "nosuch"],
+])
+def test_every_plane_option_is_checked_before_anything_runs(tmp_path, capsys, option):
+    argv = ["dem", "plane", "--R", "2", "--out", str(tmp_path / "c"), "--binary", "true"]
+    if option[0] == "--R":
+        argv = argv[:2] + argv[4:]
+    assert main(argv + option) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("granflow: error:"), err
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("option", [["--rates", "0"], ["--rates", "2000", "--lengths", "-5"],
+                                    ["--rates", "2000", "--workers", "0"], ["--rates", "1e7"],
+                                    ["--rates", "2000", "--rolling-model", "epsd"]])
+def test_every_heap_option_is_checked_before_anything_runs(tmp_path, capsys, option):
+    assert main(["dem", "heap", "--out", str(tmp_path / "c"), "--binary", "true"] + option) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "c").exists()
+
+
+def test_a_campaign_with_a_failed_run_exits_non_zero_after_saving(tmp_path, capsys):
+    failing = tmp_path / "failing-engine"
+    failing.write_text("#!/bin/sh\necho 'ERROR: this engine always fails'\nexit 3\n")
+    failing.chmod(failing.stat().st_mode | stat.S_IXUSR)
+    out = tmp_path / "c"
+    assert main(["dem", "plane", "--R", "2", "--out", str(out), "--binary", str(failing)]) == 1
+    assert "1 runs failed (R2-s1)" in capsys.readouterr().err
+    assert "ERROR: this engine always fails" in (out / "results" / "R2-s1.error.txt").read_text()
+    assert not (out / "results" / "R2-s1.json").exists()
+    assert read_table(out / CSV_NAME) == []  # the table is written, with what succeeded: nothing
+    assert json.loads((out / "campaign.json").read_text())["kind"] == "plane"
+
+
+@pytest.mark.parametrize("model", ROLLING_MODELS)
+def test_every_rolling_model_is_run_or_refused_before_a_run(model):
+    """epsd2 and cdt are what the decks provide; any other model (epsd needs a rolling viscous damping
+    the decks do not set) is a ConfigError from the deck check, for every stage."""
+    plane, heap = PlaneSetup(rolling_model=model), HeapSetup(rolling_model=model)
+    if model in ("epsd2", "cdt"):
+        PREPARE.check(plane), PROBE.check(plane), HEAP.check(heap)
+        return
+    for template, setup in ((PREPARE, plane), (PROBE, plane), (HEAP, heap)):
+        with pytest.raises(ConfigError, match=f"rolling_model = '{model}' cannot be run .* provides"):
+            template.check(setup)
+    with pytest.raises(ConfigError, match="run R2-s1: rolling_model"):
+        Campaign("unused", (2.0,), (1,), plane, NEVER_RUN).check()
+
+
+def test_shipped_tables_read_back_typed():
+    plane = read_table(DATA / "plane-20x10" / CSV_NAME)
+    assert plane and all(isinstance(r["seed"], int) and isinstance(r["theta_stop"], float) for r in plane)
+    assert all(isinstance(r["engine_version"], str) and isinstance(r["n_probes"], int) for r in plane)
+    heap = read_table(DATA / "heap-rates" / HEAP_CSV_NAME)
+    assert heap and all(isinstance(r["steady"], bool) for r in heap)
+    assert all(r["intermittent"] is None or isinstance(r["intermittent"], bool) for r in heap)
+    assert not any(v in ("True", "False") for r in plane + heap for v in r.values())
+
+
+def test_shipped_results_still_gather(tmp_path):
+    for folder, kind in (("plane-20x10", "plane"), ("heap-rates", "heap")):
+        copy = tmp_path / folder / "results"
+        copy.mkdir(parents=True)
+        for path in (DATA / folder / "results").glob("*.json"):
+            (copy / path.name).write_text(path.read_text())
+        rows = gather(tmp_path / folder, kind, warn=pytest.fail)
+        assert len(rows) == len(list(copy.glob("*.json"))) > 0
+        assert rows == read_table(DATA / folder / TABLES[kind].name) or kind == "heap"
+
+
+def test_engine_profile_from_file_environment_and_overrides(tmp_path):
+    config = tmp_path / "granflow.toml"
+    config.write_text('[engine]\nbinary = "/opt/liggghts/bin/lmp"\nranks = 4\nlauncher = ["srun", "-n", "{ranks}"]\n')
+    profile = EngineProfile.from_config(environ={"GRANFLOW_CONFIG": str(config)})
+    assert (profile.binary, profile.ranks, profile.launcher, profile.engine) == (
+        "/opt/liggghts/bin/lmp", 4, ("srun", "-n", "{ranks}"), "liggghts")
+    assert profile.argv()[:3] == ["srun", "-n", "4"]
+    env = {"GRANFLOW_CONFIG": str(config), "GRANFLOW_RANKS": "2", "GRANFLOW_ENGINE_BINARY": "liggghts"}
+    assert EngineProfile.from_config(environ=env).ranks == 2
+    assert EngineProfile.from_config(environ=env, ranks=3).ranks == 3
+    assert EngineProfile.from_config(environ={}).binary == "liggghts"
+    config.write_text("[engine]\nbinray = 'x'\n")
+    with pytest.raises(ConfigError, match="unknown keys \\['binray'\\]"):
+        EngineProfile.from_config(config, environ={})
+    with pytest.raises(ConfigError, match="GRANFLOW_RANKS = 'two'"):
+        EngineProfile.from_config(environ={"GRANFLOW_RANKS": "two"})
+    with pytest.raises(ConfigError, match="engine = 'nosuch' is not one of the known engines"):
+        EngineProfile.from_config(environ={"GRANFLOW_ENGINE": "nosuch"})
+
+
+def test_heap_campaign_validates_its_axes():
+    with pytest.raises(ConfigError, match="rates: 0"):
+        HeapCampaign("unused", (45.0,), (0.0,))
+    with pytest.raises(ConfigError, match="lengths: \\[45.0, 45.0\\] has repeated values"):
+        HeapCampaign("unused", (45.0, 45.0), (2000.0,))
