@@ -165,15 +165,29 @@ def test_reproduce_without_dem_data_skips_only_the_dem_products(tmp_path, capsys
     assert "No DEM data were found" in (tmp_path / "out" / "report.md").read_text()
 
 
-def test_reproduce_writes_every_product(tmp_path, capsys):
-    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path))
+def test_reproduce_states_the_parameters_it_used_over_numbers_computed_with_them(tmp_path, capsys):
+    # Issue 9: at --xi 1e6 the report said "with the paper's xi = 4.7, D = 0.94" over numbers computed at 1e6.
+    from granflow.dem.campaign import read_table, summarize
+    from granflow.report import plane_measurements
+
+    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path), "--xi", "1e6")
     assert code == 0
     manifest = json.loads((tmp_path / "manifest.json").read_text())
-    for name in MODEL_PRODUCTS + DEM_PRODUCTS:
-        assert name in manifest["files"]
-        assert (tmp_path / name).stat().st_size > 0
+    assert set(MODEL_PRODUCTS + DEM_PRODUCTS) <= set(manifest["files"]) and manifest["parameters"]["xi"] == 1e6
+    report = (tmp_path / "report.md").read_text()
+    assert "the paper's ξ" not in report and "These are the paper's" not in report
+    assert "xi = 1e+06, D = 0.94, ansatz `exponential`. Not the paper's parameters: the paper has xi = 4.7" in report
+    # the claim's number is the model at xi = 1e6 on the committed stop angles, computed here
+    p = ModelParameters(xi=1e6)
+    data_dir = pathlib.Path(__file__).resolve().parents[1] / "data"
+    plane = plane_measurements(summarize(read_table(data_dir / "dem" / "plane-20x10" / "stop_angles.csv")))
+    rms = float(np.sqrt(np.mean((theta_sed(plane.R, p) - plane.theta) ** 2)))
+    assert (f"**θ_stop ≃ θ_sed with ξ = 1e+06, D = 0.94 (not the paper's parameters)**: RMS residual {rms:.2f}° "
+            "on the DEM plane.") in report
+    # the table is the model at xi = 1e6 (6 significant digits printed)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "critical_angles.csv").read_text())))
-    assert {"R", "theta_sed@phi_sol=23.4", "theta_ero@phi_sol=30"} <= set(rows[0])
+    r = np.array([float(row["R"]) for row in rows])
+    np.testing.assert_allclose([float(row["theta_ero@phi_sol=23.4"]) for row in rows], theta_ero(r, p), rtol=5e-6)
 
 
 def test_console_script():

@@ -35,14 +35,14 @@ def test_heap_points_average_seeds_and_drop_unsteady_or_intermittent_runs():
     assert heap_measurements([heap_row(45, 500, 1, 27.0, 2.0, steady=False)]) is None
 
 
-def test_heap_adapter_takes_typed_rows_and_refuses_a_flag_it_cannot_read():
-    typed = heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, steady=True, intermittent=False)])
-    as_text = heap_measurements([heap_row("45.0", "2000.0", "1", "24.0", "5.0", "0.2", "0.1", "True", "False")])
-    assert typed.theta.tolist() == as_text.theta.tolist() == [24.0]
+def test_heap_adapter_takes_typed_rows_and_refuses_text_flags():
+    # read_table types the table: a text "True" means an untyped table, refused by name
+    with pytest.raises(ValueError, match="steady = 'True' must be True, False or None"):
+        heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, steady="True")])
     # an unknown intermittency (None: too few frames to tell) gives no point
     assert heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, intermittent=None)]) is None
-    with pytest.raises(ValueError, match="not a boolean: 'yes'"):
-        heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, steady="yes")])
+    # an empty cell (None) of theta_heap_std takes the floor, like NaN
+    assert heap_measurements([heap_row(45, 2000, 1, 24.0, 5.0, theta_std=None)]).theta_err[0] == pytest.approx(0.5)
 
 
 def test_confront_returns_a_result_that_holds_fits_residuals_and_parameters():
@@ -108,4 +108,4 @@ def test_report_fit_numbers_equal_a_fit_run_here():
     text = res.markdown()
     row = next(line for line in text.splitlines() if line.startswith("| DEM plane | xi, D |"))
     assert f"xi = {mine.values['xi']:.3g}, D = {mine.values['D']:.3g}" in row
-    assert f"| {mine.reduced_chi2:.2f} | {mine.rms:.2f} |" in row
+    assert f"| {mine.reduced_chi2:.2f} | {mine.rms:.2f} | {mine.n_excluded} (left out) |" in row

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.skipif(not (DATA_DIR / "dem" / "plane-20x10").is_dir(),
 
 @pytest.fixture(scope="module")
 def results():
-    return collect(DATA_DIR, ModelParameters(), bootstrap=0)
+    return collect(DATA_DIR, ModelParameters(), bootstrap=0, log=lambda line: None)
 
 
 def _lines(ax):
@@ -60,7 +60,7 @@ def test_report_numbers_are_those_of_a_fit_run_here(results):
     text = build_report(results)["report.md"]
     row = next(line for line in text.splitlines() if line.startswith("| DEM plane | xi, D |"))
     assert f"xi = {plane.values['xi']:.3g}, D = {plane.values['D']:.3g}" in row
-    assert f"| {plane.reduced_chi2:.2f} | {plane.rms:.2f} |" in row
+    assert f"| {plane.reduced_chi2:.2f} | {plane.rms:.2f} | {plane.n_excluded} (left out) |" in row
     assert "Model parameters used: mu_eff = 0.364 (tan 20°), a = 0.5, phi_sol = 23.4°, xi = 4.7, D = 0.94" in text
     assert "These are the paper's" in text
 
@@ -129,7 +129,7 @@ def test_reproduce_writes_what_the_results_hold(results, tmp_path):
 
 def test_collect_uses_the_parameters_given(tmp_path):
     other = ModelParameters(xi=1e6)
-    res = collect(tmp_path / "no-data", other, bootstrap=0)  # no DEM data: only the published law
+    res = collect(tmp_path / "no-data", other, bootstrap=0, log=lambda line: None)  # no DEM data: only the published law
     assert res.params is other and res.confrontation.params is other and res.plane_summary is None
     text = res.confrontation.markdown()
     assert "xi = 1e+06" in text and "the paper's ξ" not in text and "These are the paper's" not in text

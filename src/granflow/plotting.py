@@ -349,12 +349,16 @@ def plot_heap_angles(rows, *, ax=None, label=r"DEM $\theta_{heap}$ (this project
     Parameters
     ----------
     rows : list of dict
-        Heap results with R, R_std, theta_heap, theta_heap_std and intermittent (True/False/None).
+        Heap results with R, R_std, theta_heap, theta_heap_std and intermittent (True/False/None), as
+        :func:`granflow.dem.campaign.read_table` types them; runs of unknown intermittency (None) are left out.
     """
     ax = _axes(ax)
     kw = {"fmt": "o", "color": ERO_COLOUR, "ms": 5, "capsize": 2, "lw": 1} | style
-    steady = [r for r in rows if str(r.get("intermittent")) == "False"]
-    flagged = [r for r in rows if str(r.get("intermittent")) == "True"]
+    for r in rows:
+        if r.get("intermittent") not in (True, False, None):
+            raise ValueError(f"intermittent = {r.get('intermittent')!r} must be True, False or None (a typed table row)")
+    steady = [r for r in rows if r.get("intermittent") is False]
+    flagged = [r for r in rows if r.get("intermittent") is True]
     for group, extra, text in ((steady, {}, label), (flagged, {"mfc": "white"}, label + ", intermittent")):
         if not group:
             continue

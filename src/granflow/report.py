@@ -52,18 +52,13 @@ def plane_measurements(summary, source="granflow DEM, inclined plane"):
                              material="d = 1 mm spheres (DEM)", source=source)
 
 
-def _flag(value):
-    """A table's boolean: True, False or None (unknown). Accepts the typed value or its text."""
+def _flag(name, value):
+    """A table's boolean as :func:`granflow.dem.campaign.read_table` types it: True, False or None
+    (unknown). Anything else (the text "True" of an untyped table) is refused by name."""
     if value is None or isinstance(value, bool):
         return value
-    text = str(value).strip()
-    if text in ("True", "true", "1"):
-        return True
-    if text in ("False", "false", "0"):
-        return False
-    if text in ("", "None", "nan"):
-        return None
-    raise ValueError(f"not a boolean: {value!r}")
+    raise ValueError(f"{name} = {value!r} must be True, False or None: read the table with "
+                     "granflow.dem.campaign.read_table")
 
 
 def _number(value, default=math.nan):
@@ -77,7 +72,7 @@ def _number(value, default=math.nan):
 
 def usable_heap_rows(rows):
     """The heap runs that give a point: steady, not intermittent, with a finite R and theta_heap."""
-    return [r for r in rows if _flag(r["steady"]) is True and _flag(r["intermittent"]) is False
+    return [r for r in rows if _flag("steady", r["steady"]) is True and _flag("intermittent", r["intermittent"]) is False
             and math.isfinite(_number(r["R"])) and math.isfinite(_number(r["theta_heap"]))]
 
 
@@ -382,18 +377,19 @@ def _at_params_section(result):
 
 
 def _fits_section(result):
-    lines = ["## Fits", "", "| data | free | values | standard errors | 95 % bootstrap | corr(xi, D) | χ²/dof | RMS [deg] |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["## Fits", "", "| data | free | values | standard errors | 95 % bootstrap | corr(xi, D) | χ²/dof | RMS [deg] "
+             "| points without a model angle |", "|---|---|---|---|---|---|---|---|---|"]
     for name, res in result.fits.items():
         names = result.fit_free[name]
         if isinstance(res, Exception):
-            lines.append(f"| {name} | {', '.join(names)} | refused: {res} | | | | | |")
+            lines.append(f"| {name} | {', '.join(names)} | refused: {res} | | | | | | |")
             continue
         vals = ", ".join(f"{n} = {res.values[n]:.3g}" + (" (at its bound)" if n in res.at_bound else "") for n in names)
         errs = ", ".join(f"{res.errors[n]:.2g}" for n in names)
         boot = ", ".join(f"[{res.bootstrap[n][0]:.3g}, {res.bootstrap[n][1]:.3g}]" for n in names) if res.bootstrap else "–"
         corr = f"{res.correlation[0, 1]:+.2f}" if len(names) > 1 else "–"
-        lines.append(f"| {name} | {', '.join(names)} | {vals} | {errs} | {boot} | {corr} | {res.reduced_chi2:.2f} | {res.rms:.2f} |")
+        lines.append(f"| {name} | {', '.join(names)} | {vals} | {errs} | {boot} | {corr} | {res.reduced_chi2:.2f} | {res.rms:.2f} "
+                     f"| {res.n_excluded} (left out) |")
     return lines + [""]
 
 

@@ -151,7 +151,7 @@ def _last_frame(path):
     return parse_dump(path)[-1]["columns"] if path.exists() else None
 
 
-def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200):
+def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=print):
     """Read the DEM results under `data_dir` and compute what the products need, fits included.
 
     Parameters
@@ -164,6 +164,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200):
         The parameters used for every model curve and by the report.
     bootstrap : int
         Bootstrap refits per fit in the confrontation.
+    log : callable
+        Gets one line saying what was read and how long the fits took.
 
     Returns
     -------
@@ -181,7 +183,11 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200):
     plane_summary = summarize(plane_rows) if plane_rows else None
     heap_rates = _read_table(data_dir / HEAP_RATES / HEAP_CSV_NAME)
     heap_lengths = _read_table(data_dir / HEAP_LENGTHS / HEAP_CSV_NAME)
-    confrontation = report.confront(datasets(plane_summary, heap_rates), params, bootstrap=bootstrap)
+    start = time.perf_counter()
+    data = datasets(plane_summary, heap_rates)
+    confrontation = report.confront(data, params, bootstrap=bootstrap)
+    log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
+        f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
                         heap_lengths=heap_lengths, heap_profile=_heap_profile(data_dir),
                         plane_frame=_last_frame(data_dir / PLANE_SNAPSHOT),
@@ -193,7 +199,7 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200):
 
 
 def _steady(rows):
-    return [r for r in rows if str(r["steady"]) == "True"]
+    return [r for r in rows if r["steady"] is True]
 
 
 def build_phase_diagram(results):
