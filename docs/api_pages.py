@@ -17,7 +17,7 @@ GROUPS = {
     "The model": ["granflow", "granflow.parameters", "granflow.constants", "granflow.cooperativity",
                   "granflow.energy", "granflow.angles", "granflow.dynamics"],
     "Continuum model": ["granflow.continuum", "granflow.continuum.solver", "granflow.continuum.closures",
-                        "granflow.continuum.analytic", "granflow.continuum.scenarios"],
+                        "granflow.continuum.analytic", "granflow.continuum.scenarios", "granflow.continuum.dem"],
     "Data and fitting": ["granflow.measurements", "granflow.fitting", "granflow.report", "granflow.datapath"],
     "Figures, tables and the command line": ["granflow.reproduce", "granflow.plotting", "granflow.tables",
                                              "granflow.cli", "granflow.__main__"],

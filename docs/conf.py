@@ -12,7 +12,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # The package is normally installed (editable) in the environment; the source tree comes first so a
 # build from a bare checkout documents the code beside it.
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
-sys.path.insert(0, os.path.join(HERE, "_ext"))  # the local extension that writes the command reference
+sys.path.insert(0, os.path.join(HERE, "_ext"))  # local directives: the command reference, the example pages
 
 import granflow  # noqa: E402
 
@@ -26,7 +26,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
     "numpydoc",
-    "cli_reference",
+    "granflow_docs",
 ]
 
 # MathJax is loaded by the reader's browser from the page, never at build time.

@@ -5,7 +5,8 @@ the DEM plane page for how it was made; its ``campaign.json`` holds the command)
 the seeds of each thickness, prints each stop angle beside the model's theta_sed at the measured
 thickness (the paper's parameters), and draws them on the phase diagram (dem_table.png).
 
-Run it as ``python dem_table.py [OUTPUT_FOLDER] [TABLE]``; TABLE defaults to the shipped table.
+Run it as ``python dem_table.py [OUTPUT_FOLDER] [TABLE]``; TABLE defaults to the shipped table, found
+through :func:`granflow.datapath.data_dir` (the source checkout's ``data/``, or ``$GRANFLOW_DATA``).
 """
 
 import pathlib
@@ -18,13 +19,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import granflow as gf  # noqa: E402
+from granflow.datapath import data_dir  # noqa: E402
 from granflow.dem.campaign import read_table, summarize  # noqa: E402
 from granflow.plotting import plot_phase_diagram, plot_stop_angles  # noqa: E402
 
 out = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 out.mkdir(parents=True, exist_ok=True)
-repository = pathlib.Path(__file__).resolve().parents[2]
-table = pathlib.Path(sys.argv[2]) if len(sys.argv) > 2 else repository / "data" / "dem" / "plane-20x10" / "stop_angles.csv"
+table = pathlib.Path(sys.argv[2]) if len(sys.argv) > 2 else data_dir() / "dem" / "plane-20x10" / "stop_angles.csv"
 
 rows = read_table(table)
 summary = summarize(rows)
