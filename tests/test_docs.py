@@ -7,6 +7,7 @@ import os
 import pathlib
 import pkgutil
 import re
+import shlex
 import subprocess
 import sys
 
@@ -246,3 +247,45 @@ def test_docstring_bars_are_escaped_only_in_plain_text():
     assert lines[5] == "   |F_n| \\le \\mu |F_t|"
     assert lines[7] == "After the block, \\|y\\| again."
     assert lines[8] == "A table rule | like this | is not a value."
+
+
+def _shell_lines(page):
+    """The lines of a page's shell blocks: rst ``.. code-block:: bash`` bodies, Markdown ```bash fences."""
+    lines, inside, fence = [], False, page.suffix == ".md"
+    for line in page.read_text().splitlines():
+        if fence:
+            if line.startswith("```"):
+                inside = line.strip() in ("```bash", "```sh", "```console")
+                continue
+        elif line.strip().startswith(".. code-block::"):
+            inside = line.split("::")[1].strip() in ("bash", "sh", "console")
+            continue
+        elif line.strip() and not line.startswith(" "):
+            inside = False
+        if inside:
+            lines.append(line)
+    return lines
+
+
+def _documented_commands():
+    """Every `granflow ...` command line in a shell block of the docs pages and the README."""
+    found = []
+    for page in sorted(DOCS.rglob("*.rst")) + [ROOT / "README.md"]:
+        for line in _shell_lines(page):
+            for part in line.split("&&"):
+                part = part.split(" #")[0].strip()
+                if part.startswith(("granflow ", ".venv/bin/granflow ")):
+                    found.append((page.name, shlex.split(part)[1:]))
+    return found
+
+
+def test_documented_commands_parse():
+    from granflow.cli import build_parser
+
+    commands = _documented_commands()
+    assert len(commands) >= 15  # the guide's command lines were found
+    for page, argv in commands:
+        try:
+            build_parser().parse_args(argv)
+        except Exception as exc:  # noqa: BLE001 - any refusal of a documented command is the failure
+            pytest.fail(f"{page}: 'granflow {' '.join(argv)}' is refused: {exc}")
