@@ -289,3 +289,36 @@ def test_documented_commands_parse():
             build_parser().parse_args(argv)
         except Exception as exc:  # noqa: BLE001 - any refusal of a documented command is the failure
             pytest.fail(f"{page}: 'granflow {' '.join(argv)}' is refused: {exc}")
+
+
+def _python_blocks(page):
+    """The bodies of a page's ``.. code-block:: python`` blocks, dedented."""
+    blocks, current = [], None
+    for line in page.read_text().splitlines() + ["end"]:
+        if current is not None:
+            if line.strip() and not line.startswith("   "):
+                blocks.append("\n".join(current))
+                current = None
+            else:
+                current.append(line[3:])
+                continue
+        if line.strip() == ".. code-block:: python":
+            current = []
+    return blocks
+
+
+@pytest.mark.parametrize("page", ["guide/model.rst", "guide/dynamics.rst"])
+def test_guide_python_blocks_run(page):
+    blocks = _python_blocks(DOCS / page)
+    assert blocks, f"{page} has no Python block"
+    namespace = {}
+    for code in blocks:
+        exec(compile(code, page, "exec"), namespace)  # noqa: S102 - our own documentation's code
+    if page == "guide/model.rst":
+        # what the comments of the block claim
+        assert np.isnan(gf.theta_sed(0.3)) and gf.no_solution_reason("sedimentation", 0.3)
+        assert f"{gf.minimum_thickness('sedimentation'):.4f}" == "0.5835"
+        assert namespace["theta_sed"].shape == (5,) and np.all(namespace["theta_sed"] < namespace["theta_ero"])
+    else:
+        # 21 deg is below theta_sed(5) = 21.12 deg: the grain stops; 22 deg is above it: the layer flows on
+        assert namespace["tr"].stopped and namespace["h"].state == "stationary"
