@@ -185,3 +185,28 @@ def test_bad_solver_input_is_refused(kwargs, match):
         simulate(np.zeros(5), np.zeros(5), args.pop("dx"), args.pop("t_end"), **args)
     with pytest.raises(ValueError, match="negative"):
         simulate(np.zeros(5), -np.ones(5), 1.0, 1.0)
+
+
+def test_cli_heap_writes_fields_and_figure(tmp_path):
+    from granflow.cli import main
+
+    out = tmp_path / "heap"
+    assert main(["continuum", "heap", "--Q", "1", "--length", "20", "--t-end", "50", "--saves", "3",
+                 "--out", str(out), "--quiet"]) == 0
+    assert {p.name for p in out.iterdir()} == {"fields.csv", "spacetime_profiles.png", "summary.json"}
+    lines = (out / "fields.csv").read_text().splitlines()
+    assert lines[1] == "t,x,h,R" and len(lines) == 2 + 3 * 40
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["continuum", "heap", "--Q", "-1"], "inflow"),
+    (["continuum", "release", "--angles", "single"], "theta_star"),
+    (["continuum", "release", "--slope", "95"], "slope"),
+    (["continuum", "heap", "--Q", "1", "--dx", "0"], "dx"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(argv, match, tmp_path, capsys):
+    from granflow.cli import main
+
+    assert main([*argv, "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0]

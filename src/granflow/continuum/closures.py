@@ -75,13 +75,14 @@ class Closure:
     Notes
     -----
     Defaults: the velocity law fitted to this project's DEM heaps (``granflow.continuum.dem``):
-    u0 = 0.18, n = 0.75; erosion_rate = 0.05 sqrt(g d), the order of the DEM heap transients' fit.
+    u0 = 0.18, n = 0.75 (R and Q of the four steady heaps at L = 45 d); erosion_rate = 2.0 sqrt(g d),
+    fitted to the DEM heap transients (2.06 +- 0.03, run-to-run spread 0.25; ``data/continuum/dem_fit.json``).
     """
 
     params: ModelParameters = DEFAULT_PARAMETERS
     angles: str = TWO_ANGLES
     theta_star: float | None = None
-    erosion_rate: float = 0.05
+    erosion_rate: float = 2.0
     deposition: str = "cycles"
     deposition_rate: float = 1.0
     scaling: str = "brdg"

@@ -146,7 +146,7 @@ class FlowResult:
         """Write t, x, h, R as long-format CSV, atomically."""
         from granflow.continuum.io import write_fields_csv
 
-        write_fields_csv(self, path)
+        return write_fields_csv(self, path)
 
 
 def _check_fields(h0, r0):

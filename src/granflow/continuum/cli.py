@@ -1,0 +1,173 @@
+"""`granflow continuum ...`: the depth-averaged solver from the command line.
+
+    granflow continuum heap --Q 1 --length 100 --start-angle 35 --out flow-heap
+    granflow continuum release --slope 22.5 --mass 100 --out flow-release
+    granflow continuum compare --out flow-compare        # hysteresis and release, two angles vs one
+    granflow continuum fit-dem --out data/continuum/dem_fit.json
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+from matplotlib.figure import Figure
+
+from granflow.continuum.closures import ANGLE_MODELS, DEPOSITION_LAWS, SCALINGS, Closure
+
+
+def _closure(args):
+    from granflow.cli import _params
+
+    return Closure(params=_params(args), angles=args.angles, theta_star=args.theta_star,
+                   erosion_rate=args.erosion_rate,
+                   deposition=args.deposition if args.angles == "two" else "linear",
+                   deposition_rate=(args.deposition_rate if args.deposition_rate is not None
+                                    else (1.0 if args.angles == "two" and args.deposition == "cycles" else args.erosion_rate)),
+                   scaling=args.scaling, velocity=args.velocity, exponent=args.exponent)
+
+
+def _write_outputs(result, out, title):
+    from granflow.continuum.figures import plot_profiles, plot_spacetime
+    from granflow.continuum.io import write_json
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [result.to_csv(out / "fields.csv") or out / "fields.csv"]
+    fig = Figure(figsize=(11, 4))
+    a1, a2 = fig.subplots(1, 2)
+    plot_spacetime(result, "R", ax=a1)
+    plot_profiles(result, ax=a2)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out / "spacetime_profiles.png", dpi=120)
+    written.append(out / "spacetime_profiles.png")
+    summary = {"closure": {k: v for k, v in result.closure.__dict__.items() if k != "params"},
+               "params": result.closure.params.to_dict(), "steps": result.steps, "mass_error": result.mass_error(),
+               "t_end": float(result.times[-1]), "outflow": float(result.outflow[-1])}
+    written.append(write_json(summary, out / "summary.json"))
+    return summary, written
+
+
+def _cmd_heap(args):
+    from granflow.continuum.scenarios import fed_heap
+
+    closure = _closure(args)
+    res = fed_heap(args.Q, length=args.length, closure=closure, bottom=args.bottom, start_angle=args.start_angle,
+                   t_end=args.t_end, dx=args.dx, saves=args.saves, progress=not args.quiet)
+    summary, written = _write_outputs(res, args.out, f"fed heap, Q = {args.Q:g}, {closure.label()}")
+    lo, hi = 0.25 * args.length, 0.75 * args.length
+    print(f"steps {res.steps}, mass error {summary['mass_error']:.1e}, bed angle over [{lo:g}, {hi:g}] d: "
+          f"{res.slope_angle((lo, hi), surface=False):.3f} deg, R mid-heap {res.R[-1][len(res.x) // 2]:.3f} d")
+    print(f"wrote {len(written)} files into {args.out}/")
+
+
+def _cmd_release(args):
+    from granflow.continuum.scenarios import front_position, released_mass, rolling_mass
+
+    closure = _closure(args)
+    res = released_mass(closure=closure, slope=args.slope, mass=args.mass, width=args.width, length=args.length,
+                        t_end=args.t_end, dx=args.dx, saves=args.saves, progress=not args.quiet)
+    _, written = _write_outputs(res, args.out, f"released mass on {args.slope:g} deg, {closure.label()}")
+    m = rolling_mass(res)
+    print(f"rolling mass {m[0]:.4g} -> {m[-1]:.4g} d^2 (+ {res.outflow[-1]:.4g} left), front at "
+          f"{front_position(res)[-1]:.4g} d")
+    print(f"wrote {len(written)} files into {args.out}/")
+
+
+def _cmd_compare(args):
+    from granflow.continuum.figures import heap_hysteresis, plot_hysteresis, release_comparison
+    from granflow.continuum.io import write_json
+
+    closure = _closure(args)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    hyst = heap_hysteresis(args.Q, closure)
+    ax = plot_hysteresis(hyst)
+    ax.figure.tight_layout()
+    ax.figure.savefig(out / "heap_hysteresis.png", dpi=120)
+    rel = release_comparison(closure, slope=args.slope)
+    fig = Figure(figsize=(6, 4))
+    ax = fig.add_subplot()
+    for name, case in rel["cases"].items():
+        ax.plot(case["result"].times, case["rolling_mass"], label=name)
+    ax.set_xlabel(r"t [$\sqrt{d/g}$]")
+    ax.set_ylabel(r"rolling mass $\int R\,dx$ [d$^2$]")
+    ax.set_title(f"mass released on a {rel['slope']:.2f} deg slope")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "release.png", dpi=120)
+    numbers = {"hysteresis": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in hyst.items()},
+               "release": {"slope": rel["slope"], **{n: {"final_over_initial": c["final_over_initial"],
+                                                        "front_final": float(c["front"][-1])}
+                                                    for n, c in rel["cases"].items()}}}
+    write_json(numbers, out / "compare.json")
+    for i, q in enumerate(hyst["flux"]):
+        print(f"Q = {q:.3g}: R_Q = {hyst['R'][i]:.2f}; two angles: from above {hyst['two_above'][i]:.2f}, from below "
+              f"{hyst['two_below'][i]:.2f} (band {hyst['theta_sed'][i]:.2f}-{hyst['theta_ero'][i]:.2f}); one angle "
+              f"{hyst['single_above'][i]:.2f} / {hyst['single_below'][i]:.2f}")
+    for name, c in rel["cases"].items():
+        print(f"release on {rel['slope']:.2f} deg, {name}: rolling mass (incl. outflow) x{c['final_over_initial']:.3g}")
+    print(f"wrote heap_hysteresis.png, release.png, compare.json into {out}/")
+
+
+def _cmd_fit_dem(args):
+    from granflow.continuum.dem import fit_dem
+    from granflow.continuum.io import write_json
+
+    result = fit_dem(args.data, _closure(args))
+    write_json(result, args.out)
+    v = result["velocity"]
+    print(f"u(R) = u0 R^n: u0 = {v['u0']:.3f} +- {v['u0_err']:.3f}, n = {v['exponent']:.3f} +- {v['exponent_err']:.3f}")
+    for r in result["runs"]:
+        print(f"{r['key']}: v_ero = {r['erosion_rate']:.3f} +- {r['erosion_rate_err']:.3f} (chi2/pt {r['chi2_per_point']:.2f})")
+    print(f"v_ero = {result['erosion_rate_weighted_mean']:.3f} +- {result['erosion_rate_weighted_err']:.3f} "
+          f"(spread {result['erosion_rate_spread']:.3f}) sqrt(g d); wrote {args.out}")
+
+
+def add_parser(subparsers, parents):
+    """Register `continuum` and its subcommands (heap, release, compare, fit-dem) on the granflow CLI."""
+    from granflow.cli import _Parser
+
+    closure = _Parser(add_help=False)
+    g = closure.add_argument_group("continuum closure")
+    g.add_argument("--angles", choices=ANGLE_MODELS, default="two", help="two angles or one (BCRE) [%(default)s]")
+    g.add_argument("--theta-star", type=float, help="neutral angle of the single-angle closure, deg")
+    g.add_argument("--erosion-rate", type=float, default=Closure.erosion_rate, help="v_ero, sqrt(g d) [%(default)s]")
+    g.add_argument("--deposition", choices=DEPOSITION_LAWS, default="cycles", help="deposition law [%(default)s]")
+    g.add_argument("--deposition-rate", type=float, help="k_dep (cycles, 1) or v_dep (linear, = v_ero)")
+    g.add_argument("--scaling", choices=SCALINGS, default="brdg", help="rate scaling with R [%(default)s]")
+    g.add_argument("--velocity", type=float, default=Closure.velocity, help="u0 in u = u0 R^n, sqrt(g d) [%(default)s]")
+    g.add_argument("--exponent", type=float, default=Closure.exponent, help="n in u = u0 R^n [%(default)s]")
+    run = _Parser(add_help=False)
+    g = run.add_argument_group("run")
+    g.add_argument("--out", required=True, help="output folder")
+    g.add_argument("--t-end", type=float, default=2000.0, help="final time, sqrt(d/g) [%(default)s]")
+    g.add_argument("--dx", type=float, default=0.5, help="cell width, d [%(default)s]")
+    g.add_argument("--saves", type=int, default=101, help="saved times [%(default)s]")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = subparsers.add_parser("continuum", help="depth-averaged erosion-deposition flows (two angles or one)")
+    sub = p.add_subparsers(dest="continuum_command", required=True, parser_class=_Parser)
+    both = [*parents, closure]
+    s = sub.add_parser("heap", parents=[*both, run], help="a heap fed at Q from a straight start")
+    s.add_argument("--Q", type=float, required=True, help="feed flux, d sqrt(g d) per unit width")
+    s.add_argument("--length", type=float, default=100.0, help="heap length, d [%(default)s]")
+    s.add_argument("--start-angle", type=float, default=35.0, help="initial bed angle, deg [%(default)s]")
+    s.add_argument("--bottom", choices=("edge", "open", "wall"), default="edge", help="bottom boundary [%(default)s]")
+    s.set_defaults(func=_cmd_heap)
+    s = sub.add_parser("release", parents=[*both, run], help="a mass released on an erodible slope")
+    s.add_argument("--slope", type=float, default=22.5, help="bed angle, deg [%(default)s]")
+    s.add_argument("--mass", type=float, default=100.0, help="released amount, d^2 [%(default)s]")
+    s.add_argument("--width", type=float, default=10.0, help="released length, d [%(default)s]")
+    s.add_argument("--length", type=float, default=200.0, help="slope length, d [%(default)s]")
+    s.set_defaults(func=_cmd_release)
+    s = sub.add_parser("compare", parents=both, help="hysteresis and released mass: two angles vs one")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--Q", type=float, nargs="+", default=[0.5, 1.0, 2.0, 4.0], help="feed fluxes")
+    s.add_argument("--slope", type=float, help="release slope, deg [mid-band at R = inf]")
+    s.set_defaults(func=_cmd_compare)
+    s = sub.add_parser("fit-dem", parents=both, help="fit u(R) and v_ero to the committed DEM heap runs")
+    s.add_argument("--data", default="data", help="data folder holding dem/heap-* [%(default)s]")
+    s.add_argument("--out", default="data/continuum/dem_fit.json", help="JSON written [%(default)s]")
+    s.set_defaults(func=_cmd_fit_dem)
+    return p
