@@ -141,8 +141,10 @@ def test_grid_convergence_is_first_order():
     cells = [40, 80, 160, 320]
     errors = _convergence_errors(cells)
     order = np.log2(errors[:-1] / errors[1:])
-    # Godunov (first-order upwind, forward Euler): expected order 1 on smooth data
-    assert np.all((order > 0.85) & (order < 1.2)), order
+    # Godunov (first-order upwind, forward Euler): expected order 1 on smooth data, reached from
+    # above the coarsest grid (measured 0.86, 0.95, 1.04)
+    assert np.all((order > 0.75) & (order < 1.2)), order
+    assert abs(order[-1] - 1.0) < 0.1, order
 
 
 def test_two_angle_heap_keeps_its_history_single_angle_does_not():
