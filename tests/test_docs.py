@@ -322,3 +322,10 @@ def test_guide_python_blocks_run(page):
     else:
         # 21 deg is below theta_sed(5) = 21.12 deg: the grain stops; 22 deg is above it: the layer flows on
         assert namespace["tr"].stopped and namespace["h"].state == "stationary"
+
+
+def test_docs_say_that_rank_counts_give_different_trajectories():
+    page = (DOCS / "guide" / "dem_plane.rst").read_text()
+    assert "different trajectory" in page
+    assert "At R = 2 on a 6 d × 6 d footprint, 1 and 2 ranks gave" in " ".join(page.split())
+    assert "26.0° and 20.9°" in " ".join(page.split())
