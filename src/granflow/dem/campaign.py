@@ -181,12 +181,14 @@ def _row(result):
 
 
 HEAP_CSV_NAME = "heap.csv"
-HEAP_SETUP_COLUMNS = ("pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
+HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height",
+                      "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
 HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "steady_start", "intermittent",
                 "theta_heap", "theta_heap_std", "theta_surface", "theta_surface_std", "theta_interface",
-                "theta_interface_err", "R", "R_std", "R_inflection",
+                "theta_interface_err", "parallel", "guard_distance", "guard_ok", "usable",
+                "R", "R_std", "R_inflection", "R_vertical", "R_inflection_vertical",
                 "inserted", "inserted_rate", "left_the_box", "simulated_time", "wall_time", "ranks",
                 "engine_version") + HEAP_SETUP_COLUMNS
 
@@ -194,7 +196,9 @@ HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "
 def _heap_row(result):
     row = {name: result.get(name) for name in HEAP_COLUMNS if name not in HEAP_SETUP_COLUMNS}
     row["ranks"] = result.get("ranks", 1)
-    row.update({name: result["setup"][name] for name in HEAP_SETUP_COLUMNS})
+    # Results from before the reduced heap carry no geometry: they are filled boxes.
+    defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None}
+    row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
     return row
 
 
@@ -209,9 +213,9 @@ TABLES = {
                                   "engine_version")),
 }
 
-_BOOL_COLUMNS = {"steady", "intermittent"}
+_BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable"}
 _INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
-_STR_COLUMNS = {"engine_version", "rolling_model", "key"}
+_STR_COLUMNS = {"engine_version", "rolling_model", "key", "geometry"}
 
 
 def _typed(name, text):
@@ -528,7 +532,9 @@ class Runner:
             futures = {}
             try:
                 start = time.perf_counter()
-                futures = {executor.submit(run_job, spec): spec for spec in todo}
+                # A fresh attempt id: executors that cache by argument (dask's pure tasks) run a rerun anew.
+                attempt = f"{os.getpid()}-{time.time_ns()}"
+                futures = {executor.submit(run_job, spec | {"attempt": attempt}): spec for spec in todo}
                 finished = 0
                 for future in completed(futures):
                     spec = futures[future]
