@@ -1,5 +1,6 @@
 """Figures read back: each plot function's artists hold the model's numbers and say what they show."""
 
+import io
 import math
 
 import numpy as np
@@ -24,9 +25,23 @@ def test_snapshot_colour_bar_gets_an_arrow_only_when_grains_are_faster_than_its_
     assert plotting.plot_grain_snapshot(cols).collections[0].colorbar.extend == "neither"
 
 
-def test_snapshot_figsize_follows_the_grains_aspect():
-    wide, tall = plotting.snapshot_figsize(grains(top=5.0)), plotting.snapshot_figsize(grains(top=40.0))
-    assert wide[0] == tall[0] == 8.0 and tall[1] > 2.5 * wide[1]
+def test_snapshot_figure_fits_the_grains_and_keeps_its_labels_on_the_canvas():
+    for top in (5.0, 40.0):
+        cols = grains(top=top)
+        fig, ax, cax = plotting.snapshot_figure(cols)
+        plotting.plot_grain_snapshot(cols, ax=ax, cax=cax)
+        fig.savefig(io.BytesIO(), format="png", dpi=150)
+        box, bar = ax.get_position(), cax.get_position()
+        # equal aspect with no box left over: the axes keep the place given (1 % for rounding)
+        placed = ax.get_position(original=True)
+        assert box.width == pytest.approx(placed.width, rel=0.02) and box.height == pytest.approx(placed.height, rel=0.02)
+        # the canvas outside the axes is the labels' room (default margins: 0.75 + 1.2 in, 0.6 + 0.35 in)
+        width, height = fig.get_size_inches()
+        assert box.width * width == pytest.approx(width - 1.95, rel=0.02)
+        assert box.height * height == pytest.approx(height - 0.95, rel=0.02)
+        # every label and tick stays on the canvas
+        tight = fig.get_tightbbox()
+        assert tight.x0 >= 0 and tight.y0 >= 0 and tight.x1 <= fig.get_figwidth() and tight.y1 <= fig.get_figheight()
 
 
 def test_phase_diagram_labels_the_r_equals_one_guide():

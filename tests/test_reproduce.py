@@ -1,6 +1,7 @@
 """The main job on the committed DEM results: what each product says and draws, checked against the model
 and against fits run here (no engine runs; the DEM results are read from data/dem/)."""
 
+import io
 import json
 import pathlib
 
@@ -68,13 +69,14 @@ def test_report_numbers_are_those_of_a_fit_run_here(results):
 def test_snapshots_fill_the_canvas_and_say_when_the_colour_scale_clips(results):
     for build, clipped in ((build_plane_snapshot, False), (build_heap_snapshot, True)):
         fig = next(iter(build(results).values()))
-        fig.canvas.draw()
+        fig.savefig(io.BytesIO(), format="png", dpi=150)
         ax, bar = fig.axes
         box = ax.get_position()  # after drawing: the box the equal aspect left, in figure fractions
-        # the axes and colour bar span the canvas but for the labels' room (before: 0.65 and 0.51 of
-        # the width; 0.78 and 0.76 are the most the labels leave)
-        assert bar.get_position().x1 - box.x0 > 0.72, build.__name__
-        assert box.height > 0.7, build.__name__
+        # the axes and colour bar span the canvas but for the labels' room (before: 0.65 and 0.51 of the width)
+        assert bar.get_position().x1 - box.x0 > 0.75, build.__name__
+        assert box.height > 0.75, build.__name__
+        tight = fig.get_tightbbox()  # no label off the canvas
+        assert tight.x0 >= 0 and tight.y0 >= 0 and tight.x1 <= fig.get_figwidth() and tight.y1 <= fig.get_figheight()
         discs = ax.collections[0]
         speeds = discs.get_array()
         assert (speeds.max() > discs.norm.vmax) == clipped

@@ -286,22 +286,44 @@ def plot_stop_angles(summary, *, ax=None, label=r"DEM $\theta_{stop}$ (this proj
     return ax
 
 
-def snapshot_figsize(columns, *, diameter=1e-3, width=8.0, colorbar=1.1, margins=(0.6, 1.05)):
-    """Figure size that fits a side view of `columns` without blank canvas. [inch]
+def snapshot_figure(columns, *, diameter=1e-3, width=8.0, margins=(0.75, 1.2, 0.6, 0.35)):
+    """A figure sized to a side view of `columns`, with the axes and a colour bar placed in it.
 
-    The axes keep equal scales in x and z, so their height follows from the grains' extent in x and z;
-    `colorbar` is the width the colour bar and its label take, `margins` the room for the axis labels
-    (horizontal, vertical; the vertical one includes the title).
+    The axes keep equal scales in x and z; the figure's height follows from the grains' extent so
+    that the axes fill it but for the room of the labels (constrained layout does not settle with a
+    fixed aspect: it moved the z label off the canvas).
+
+    Parameters
+    ----------
+    columns : dict
+        A dump frame's columns (x, z at least). [m]
+    diameter : float
+        Grain diameter, the length unit of the axes. [m]
+    width : float
+        Figure width. [inch]
+    margins : (float, float, float, float)
+        Room left (z label), right (colour bar with its label), bottom (x label) and top (title). [inch]
+
+    Returns
+    -------
+    (Figure, Axes, Axes)
+        The figure, the axes for :func:`plot_grain_snapshot` and the colour bar's axes (its ``cax``).
     """
+    from matplotlib.figure import Figure
+
     x = np.asarray(columns["x"]) / diameter
     z = np.asarray(columns["z"]) / diameter
-    x_span = float(x.max() - x.min()) + 1.0
-    z_span = float(z.max()) + 1.0
-    axes_width = width - colorbar - margins[0]
-    return width, axes_width * z_span / x_span + margins[1]
+    left, right, bottom, top = margins
+    axes_width = width - left - right
+    axes_height = axes_width * (float(z.max()) + 1.0) / (float(x.max() - x.min()) + 1.0)
+    height = axes_height + bottom + top
+    fig = Figure(figsize=(width, height))
+    ax = fig.add_axes((left / width, bottom / height, axes_width / width, axes_height / height))
+    cax = fig.add_axes(((left + axes_width + 0.12) / width, bottom / height, 0.18 / width, axes_height / height))
+    return fig, ax, cax
 
 
-def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
+def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None, cax=None):
     """Side view of a DEM layer (flow along x, height z) with grains coloured by speed.
 
     Parameters
@@ -313,12 +335,13 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
     vmax : float, optional
         Top of the colour scale [m/s]; default the fastest grain. Faster grains are drawn in the top
         colour and the colour bar gets an arrow (``extend="max"``) saying so.
+    cax : matplotlib Axes, optional
+        Axes for the colour bar (as :func:`snapshot_figure` places them); default: taken from `ax`.
 
     Returns
     -------
     matplotlib Axes
-        The discs are ``ax.collections[0]``, its colour bar ``ax.collections[0].colorbar``. Give the
-        figure :func:`snapshot_figsize` so that the equal-aspect axes fill it.
+        The discs are ``ax.collections[0]``, its colour bar ``ax.collections[0].colorbar``.
     """
     from matplotlib.collections import EllipseCollection
 
@@ -339,7 +362,10 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None):
     ax.set_xlabel("x [d] (downslope)")
     ax.set_ylabel("z [d]")
     extend = "max" if float(np.max(speed)) > top else "neither"
-    ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", extend=extend, fraction=0.05, pad=0.02)
+    if cax is None:
+        ax.figure.colorbar(discs, ax=ax, label="speed [m/s]", extend=extend, fraction=0.05, pad=0.02)
+    else:
+        ax.figure.colorbar(discs, cax=cax, label="speed [m/s]", extend=extend)
     return ax
 
 

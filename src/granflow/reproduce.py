@@ -230,8 +230,8 @@ def build_heap_snapshot(results):
     """Fig. 2 (top): the study heap in steady state."""
     if results.heap_frame is None:
         return {}
-    fig = Figure(figsize=plotting.snapshot_figsize(results.heap_frame, width=7.0), layout="constrained")
-    ax = plotting.plot_grain_snapshot(results.heap_frame, ax=fig.add_subplot(), vmax=HEAP_SNAPSHOT_VMAX)
+    fig, ax, cax = plotting.snapshot_figure(results.heap_frame, width=7.0)
+    plotting.plot_grain_snapshot(results.heap_frame, ax=ax, cax=cax, vmax=HEAP_SNAPSHOT_VMAX)
     ax.set_title(f"heap, L = {HEAP_STUDY_LENGTH:g} d, Q = {HEAP_STUDY_RATE:g} grains/s, steady state (Fig. 2, top)",
                  fontsize="small")
     return {"fig2_heap_snapshot.png": fig}
@@ -263,8 +263,8 @@ def build_plane_snapshot(results):
     """Fig. 2 (bottom): the R = 10 plane layer flowing."""
     if results.plane_frame is None:
         return {}
-    fig = Figure(figsize=plotting.snapshot_figsize(results.plane_frame, width=8.0), layout="constrained")
-    ax = plotting.plot_grain_snapshot(results.plane_frame, ax=fig.add_subplot())
+    fig, ax, cax = plotting.snapshot_figure(results.plane_frame, width=8.0)
+    plotting.plot_grain_snapshot(results.plane_frame, ax=ax, cax=cax)
     ax.set_title("inclined plane, R = 10 nominal, flowing at 30 deg (Fig. 2, bottom)", fontsize="small")
     return {"fig2_plane_snapshot.png": fig}
 
