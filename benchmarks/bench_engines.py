@@ -6,7 +6,8 @@ LIGGGHTS ratio at each rank count. Run on a quiet machine:
 
     .venv/bin/python benchmarks/bench_engines.py --ranks 1 2
 
-LAMMPS runs on more than one rank go through the wheel's own MPICH ``mpiexec``.
+Each engine is launched by its family's default launcher: LIGGGHTS by Open MPI's ``mpirun``, LAMMPS by
+the wheel's own MPICH ``mpiexec``.
 """
 
 from __future__ import annotations
@@ -14,14 +15,12 @@ from __future__ import annotations
 import argparse
 import tempfile
 
-from granflow.dem import lammps
 from granflow.dem.engine import EngineProfile
 from granflow.dem.plane import PlaneSetup, prepare
 
 
 def measure(engine, ranks, setup, folder):
-    launcher = lammps.default_launcher() if engine == "lammps" else ("mpirun", "-np", "{ranks}")
-    profile = EngineProfile(engine=engine, ranks=ranks, launcher=launcher)
+    profile = EngineProfile(engine=engine, ranks=ranks)  # each family's own launcher (engine.ENGINES)
     info = prepare(setup, f"{folder}/{engine}-{ranks}", profile)
     steps = setup.steps(setup.settle_time) + setup.steps(setup.kick_time) + setup.steps(setup.flow_time)
     return info["n_grains"] * steps / info["wall_time"], info["engine_version"]

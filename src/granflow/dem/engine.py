@@ -20,6 +20,7 @@ import shlex
 import shutil
 import signal
 import subprocess
+import sys
 import time
 
 from granflow.dem import lammps as _lammps
@@ -52,6 +53,11 @@ class EngineFamily:
         Log lines that say the time step is too large for the contact model.
     lost_marker : str
         Log text that says grains left the domain.
+    launcher : tuple of str
+        Default MPI launcher argv ("{ranks}": the rank count), its executable an absolute path where it
+        was found: each engine is launched by the MPI its binary links.
+    launcher_hint : str
+        How to install that launcher (for the error when it is missing).
     """
 
     name: str
@@ -61,6 +67,30 @@ class EngineFamily:
     version: re.Pattern
     timestep_patterns: tuple = ()
     lost_marker: str = "Lost atoms"
+    launcher: tuple = ("mpirun", "-np", "{ranks}")
+    launcher_hint: str = "install the MPI the engine was built with"
+
+
+def _which_outside_venv(name):
+    """`name` on PATH, skipping the running virtual environment's bin folder (None if not found).
+
+    The `lammps[mpi]` wheel installs MPICH's `mpirun` and `mpiexec` there, which shadow the system's
+    Open MPI ones once the environment is activated.
+    """
+    venv_bin = os.path.realpath(os.path.dirname(sys.executable))
+    path = os.pathsep.join(entry for entry in os.environ.get("PATH", "").split(os.pathsep)
+                           if entry and os.path.realpath(entry) != venv_bin)
+    return shutil.which(name, path=path)
+
+
+def openmpi_launcher():
+    """Launcher argv for LIGGGHTS (Debian's package links Open MPI): `mpirun.openmpi`, else an `mpirun`
+    outside the virtual environment, as an absolute path; the bare `mpirun` if neither is found."""
+    for name in ("mpirun.openmpi", "mpirun"):
+        found = _which_outside_venv(name)
+        if found:
+            return (found, "-np", "{ranks}")
+    return ("mpirun", "-np", "{ranks}")
 
 
 #: The engines granflow can drive: name -> family. A second engine is one more entry (and its decks).
@@ -72,11 +102,13 @@ ENGINES = {
             re.compile(r"time-step is [\d.]+ % of (rayleigh|hertz) time", re.IGNORECASE),
             re.compile(r"time step too large or skin too small", re.IGNORECASE),
         ),
+        launcher=openmpi_launcher(), launcher_hint="install openmpi-bin (Debian), the MPI the liggghts package links",
     ),
     # LAMMPS from the `lammps[mpi]` wheel (granflow.dem.lammps: binary, decks/lammps, contact mapping).
     "lammps": EngineFamily(
         name="lammps", binary=_lammps.default_binary(), deck_dir=_lammps.DECK_DIR, log_name=_lammps.LOG_NAME,
-        version=_lammps.VERSION_PATTERN,
+        version=_lammps.VERSION_PATTERN, launcher=_lammps.default_launcher(),
+        launcher_hint="install the lammps[mpi] wheel (bash scripts/setup.sh), which ships MPICH's mpiexec beside lmp",
     ),
 }
 
@@ -118,9 +150,10 @@ class EngineProfile:
         Engine executable, a name on PATH or a path; empty means the family's default (`liggghts`).
     ranks : int
         MPI ranks per run; 1 runs the binary directly, without a launcher.
-    launcher : tuple of str
-        MPI launcher argv; "{ranks}" is replaced by the rank count. On a cluster use e.g.
-        ("srun", "-n", "{ranks}") inside an allocation.
+    launcher : tuple of str or None
+        MPI launcher argv; "{ranks}" is replaced by the rank count. None (or empty) means the family's
+        (:attr:`EngineFamily.launcher`): Open MPI's `mpirun` for LIGGGHTS, the `lammps` wheel's MPICH
+        `mpiexec` for LAMMPS. On a cluster use e.g. ("srun", "-n", "{ranks}") inside an allocation.
     timeout : float or None
         Wall-clock limit for one engine call. [s]
     line_buffered : bool
@@ -131,7 +164,7 @@ class EngineProfile:
 
     binary: str = ""
     ranks: int = 1
-    launcher: tuple = ("mpirun", "-np", "{ranks}")
+    launcher: tuple | None = None
     timeout: float | None = None
     line_buffered: bool = True
     engine: str = "liggghts"
@@ -144,7 +177,8 @@ class EngineProfile:
             raise ConfigError(f"binary = {self.binary!r} must be a string")
         if not self.binary:
             object.__setattr__(self, "binary", family.binary)
-        launcher = (self.launcher.split() if isinstance(self.launcher, str) else tuple(self.launcher))
+        launcher = self.launcher or family.launcher
+        launcher = (launcher.split() if isinstance(launcher, str) else tuple(launcher))
         if not launcher or not all(isinstance(part, str) and part for part in launcher):
             raise ConfigError(f"launcher = {self.launcher!r} must be a non-empty list of words")
         object.__setattr__(self, "launcher", tuple(launcher))
@@ -250,8 +284,8 @@ class EngineProfile:
             )
         if self.ranks > 1 and shutil.which(self.launcher[0]) is None:
             raise SetupError(
-                f"MPI launcher {self.launcher[0]!r} not found for ranks = {self.ranks}; install openmpi-bin "
-                "or set the profile's launcher"
+                f"MPI launcher {self.launcher[0]!r} not found for ranks = {self.ranks}; "
+                f"{self.family.launcher_hint}, or set the profile's launcher"
             )
 
 

@@ -59,7 +59,16 @@ def default_binary():
 
 
 def default_launcher():
-    """MPI launcher argv for the wheel's MPICH build: its own `mpiexec` ("{ranks}" is the rank count)."""
+    """MPI launcher argv for the wheel's MPICH build: the `mpiexec` beside its `lmp` ("{ranks}" is the rank count).
+
+    The wheel installs MPICH's `mpiexec` (and an `mpirun`) into the same ``bin`` folder as `lmp`; an Open MPI
+    `mpirun` would start that many one-rank copies instead. The bare name is returned if none is found.
+    """
+    lmp = find_binary()
+    if lmp is not None:
+        beside = os.path.join(os.path.dirname(os.path.abspath(lmp)), "mpiexec")
+        if os.access(beside, os.X_OK):
+            return (beside, "-n", "{ranks}")
     return (_venv_tool("mpiexec"), "-n", "{ranks}")
 
 
