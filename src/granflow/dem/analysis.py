@@ -349,23 +349,70 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     per_block = [profile_block(frames, b, lines, setup, (x_lo, x_hi)) for b in blocks]
     all_frames = profile_block(frames, steady, lines, setup, (x_lo, x_hi))
     spread = {k: float(np.nanstd([p[k] for p in per_block], ddof=1)) if len(per_block) > 1 else math.nan
-              for k in ("theta_surface", "theta_heap", "R")}
+              for k in ("theta_surface", "theta_interface", "R", "R_inflection")}
+    # theta_heap is the angle of the solid-fluid interface (the paper's); its error combines the
+    # regression's standard error with the spread over time blocks. The surface angle is its check:
+    # a steady heap's interface runs parallel to its surface.
+    interface_err = float(np.sqrt(np.nansum([all_frames["theta_interface_err"] ** 2, spread["theta_interface"] ** 2])))
+    gap = abs(all_frames["theta_interface"] - all_frames["theta_surface"])
+    combined = math.hypot(interface_err, spread["theta_surface"] if math.isfinite(spread["theta_surface"]) else 0.0)
+    parallel = bool(math.isfinite(gap) and gap <= PARALLEL_SIGMAS * combined)
+    guard = min((p["guard_distance"] for p in per_block if math.isfinite(p["guard_distance"])), default=math.nan)
+    guard_ok = bool(math.isfinite(guard) and guard >= GUARD_MIN)
+    theta_s = all_frames["theta_surface"]
     result.update(
         steady=True, intermittent=flagged, intermittency=stats,
-        theta_surface=all_frames["theta_surface"], theta_heap=all_frames["theta_heap"], R=all_frames["R"],
-        R_inflection=all_frames["R_inflection"], theta_interface=all_frames["theta_interface"],
-        theta_interface_err=all_frames["theta_interface_err"],
-        theta_surface_std=spread["theta_surface"], theta_heap_std=spread["theta_heap"], R_std=spread["R"],
+        theta_surface=theta_s, theta_surface_std=spread["theta_surface"],
+        theta_interface=all_frames["theta_interface"], theta_interface_err=interface_err,
+        theta_heap=all_frames["theta_interface"], theta_heap_std=interface_err,
+        parallel=parallel, guard_distance=guard, guard_ok=guard_ok,
+        usable=bool(parallel and guard_ok and flagged is False),
+        R=all_frames["R"], R_std=spread["R"], R_inflection=all_frames["R_inflection"],
+        R_inflection_std=spread["R_inflection"],
+        R_vertical=float(vertical_thickness(all_frames["R"], theta_s)),
+        R_inflection_vertical=float(vertical_thickness(all_frames["R_inflection"], theta_s)),
+        interface_points=all_frames["interface_points"], guard_windows=all_frames["guard_windows"],
         blocks=per_block, profile=all_frames["profile"], steady_frames=len(steady),
     )
     return result
 
 
-def profile_block(frames, indices, lines, setup, x_range, n_windows=3):
-    """Time-averaged velocity profile over some frames, its inflection depth, and the interface angle."""
+#: A run is taken as steady and long enough only if its interface and surface angles agree within
+#: this many combined standard errors.
+PARALLEL_SIGMAS = 2.0
+#: Mean downslope speed above which a depth counts as flowing for the guard (about 0.1 sqrt(g d)). [m/s]
+GUARD_SPEED = 0.01
+#: The guard: the flowing region must stay this far above the glued base (the wedge, or the floor). [d]
+GUARD_MIN = 2.0
+#: Width of the x windows in which crossover depths are measured along the heap. [d]
+WINDOW_WIDTH = 6.0
+
+
+def vertical_thickness(normal, angle):
+    """A thickness measured normal to a surface inclined at `angle`, counted vertically. [d]
+
+    The model's R is counted vertically (the paper: "in number of grains and counted vertically"); DEM
+    profiles and the published plane law measure normal to the surface or plane. This is the one
+    conversion: R_vertical = h_normal / cos(angle).
+    """
+    return np.asarray(normal, dtype=float) / np.cos(np.radians(np.asarray(angle, dtype=float)))
+
+
+def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
+    """Time-averaged velocity profile over some frames, the crossover depths along x and the guard.
+
+    The profile is binned in depth normal to each frame's surface line (to 40 d, deep enough for a
+    creep tail over a deep bed). In x windows of about WINDOW_WIDTH d the crossover depth (the tangent
+    rule of :func:`flowing_thickness`) gives an interface point below the mean surface line; a straight
+    fit through them is the interface angle and its standard error. In each window the guard distance
+    is the depth of the glued base (``setup.base_height``) below the surface minus the deepest depth
+    whose mean downslope speed exceeds GUARD_SPEED.
+    """
     d = setup.diameter
-    edges = np.arange(-1.0, 20.0 + 1e-9, 0.5)
+    edges = np.arange(-1.0, 40.0 + 1e-9, 0.5)
     angle = float(np.nanmean([lines[i][0] for i in indices]))
+    if n_windows is None:
+        n_windows = max(3, int((x_range[1] - x_range[0]) // WINDOW_WIDTH))
     sub_edges = np.linspace(x_range[0], x_range[1], n_windows + 1)
     depth_all, vel_all, win_all = [], [], []
     for i in indices:
@@ -379,22 +426,29 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=3):
     depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
     centres, mean_v, counts = binned_profile(depth, vel, edges)
     layer = flowing_thickness(centres, mean_v, counts)
-    # Interface check: the crossover depth in each x window, placed below the mean surface line.
     intercept = float(np.nanmean([lines[i][1] for i in indices]))
-    xs, zs = [], []
+    tan_a, cos_a = math.tan(math.radians(angle)), math.cos(math.radians(angle))
+    xs, zs, rs, guard = [], [], [], []
     for w in range(n_windows):
         sel = win == w
         c_w, v_w, n_w = binned_profile(depth[sel], vel[sel], edges)
+        xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
+        filled = np.isfinite(v_w) & (n_w >= 0.25 * np.median(n_w[n_w > 0])) if np.any(n_w > 0) else np.zeros(len(n_w), bool)
+        moving = filled & (v_w > GUARD_SPEED)
+        base_depth = (intercept - tan_a * xm - float(setup.base_height(xm))) * cos_a
+        guard.append(base_depth - float(c_w[moving].max()) if moving.any() else math.nan)
         r_w = flowing_thickness(c_w, v_w, n_w)["thickness"]
         if math.isfinite(r_w):
-            xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
             xs.append(xm)
-            zs.append(intercept - math.tan(math.radians(angle)) * xm - r_w / math.cos(math.radians(angle)))
+            rs.append(r_w)
+            zs.append(intercept - tan_a * xm - r_w / cos_a)
     interface, interface_err = fit_slope_angle(xs, zs) if len(xs) >= 3 else (math.nan, math.nan)
+    finite_guard = [g for g in guard if math.isfinite(g)]
     return {
-        # In a steady heap the solid-fluid interface runs parallel to the free surface: theta_heap is the
-        # surface angle, which is measured far more precisely; the interface fit is kept as a check.
-        "theta_surface": angle, "theta_heap": angle, "theta_interface": interface,
-        "theta_interface_err": interface_err, "R": layer["thickness"], "R_inflection": layer["inflection"],
+        "theta_surface": angle, "theta_interface": interface, "theta_interface_err": interface_err,
+        "R": layer["thickness"], "R_inflection": layer["inflection"],
+        "guard_distance": min(finite_guard) if finite_guard else math.nan,
+        "interface_points": {"x": xs, "z": zs, "R": rs},
+        "guard_windows": {"x": [0.5 * (a + b) for a, b in zip(sub_edges[:-1], sub_edges[1:])], "distance": guard},
         "profile": {"depth": centres.tolist(), "velocity": mean_v.tolist(), "counts": counts.tolist()},
     }

@@ -25,6 +25,7 @@ import ctypes
 import dataclasses
 import fcntl
 import io
+import json
 import math
 import multiprocessing
 import os
@@ -107,6 +108,7 @@ def run_job(spec):
     result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log)
     result["key"] = key
     result["ranks"] = profile.ranks
+    result["engine"] = profile.engine
     result = relative_paths(result, run_dir.parent.parent)
     write_json(pathlib.Path(spec["result_path"]), result)
     return result
@@ -163,7 +165,7 @@ SETUP_COLUMNS = ("length", "width", "base_coverage", "dwell", "ke_stop", "check_
                  "youngs", "poisson", "density", "diameter", "dt")
 CSV_NAME = "stop_angles.csv"
 CSV_COLUMNS = ("R_nominal", "seed", "R_measured", "theta_stop", "bracket_low", "bracket_high", "precision",
-               "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks", "engine_version") + SETUP_COLUMNS
+               "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks", "engine", "engine_version") + SETUP_COLUMNS
 
 
 def _row(result):
@@ -174,7 +176,8 @@ def _row(result):
         "bracket_high": result["bracket_high"], "precision": result["precision"],
         "n_probes": len(result["probes"]), "n_grains": result["n_grains"], "n_base": result["n_base"],
         "simulated_time": result["simulated_time_probes"] + result["simulated_time_prepare"],
-        "wall_time": result["wall_time"], "ranks": result.get("ranks", 1), "engine_version": result["engine_version"],
+        "wall_time": result["wall_time"], "ranks": result.get("ranks", 1),
+        "engine": result.get("engine", "liggghts"), "engine_version": result["engine_version"],
     }
     row.update({name: setup[name] for name in SETUP_COLUMNS})
     return row
@@ -190,12 +193,13 @@ HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "
                 "theta_interface_err", "parallel", "guard_distance", "guard_ok", "usable",
                 "R", "R_std", "R_inflection", "R_vertical", "R_inflection_vertical",
                 "inserted", "inserted_rate", "left_the_box", "simulated_time", "wall_time", "ranks",
-                "engine_version") + HEAP_SETUP_COLUMNS
+                "engine", "engine_version") + HEAP_SETUP_COLUMNS
 
 
 def _heap_row(result):
     row = {name: result.get(name) for name in HEAP_COLUMNS if name not in HEAP_SETUP_COLUMNS}
     row["ranks"] = result.get("ranks", 1)
+    row["engine"] = result.get("engine", "liggghts")  # results from before the column: LIGGGHTS, the only engine then
     # Results from before the reduced heap carry no geometry: they are filled boxes.
     defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None}
     row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
@@ -215,7 +219,7 @@ TABLES = {
 
 _BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable"}
 _INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
-_STR_COLUMNS = {"engine_version", "rolling_model", "key", "geometry"}
+_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry"}
 
 
 def _typed(name, text):
@@ -476,6 +480,16 @@ class Runner:
             "run_dir": str(self.out_dir / "runs" / key), "result_path": str(self.out_dir / "results" / f"{key}.json"),
         } | self.options() for key, setup in self.setups.items()]
 
+    def _check_same_engine(self):
+        """ConfigError if this folder's campaign.json says it was run with another engine (one table, one engine)."""
+        try:
+            before = json.loads((self.out_dir / "campaign.json").read_text())["profile"]["engine"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return
+        if before != self.profile.engine:
+            raise ConfigError(f"campaign folder {self.out_dir} was run with engine = {before!r}, not "
+                              f"{self.profile.engine!r}: use another --out for another engine")
+
     def pending(self, warn=None):
         """Specs without a readable result. An unreadable result file is set aside (as
         `<key>.json.unreadable`) with a warning naming it, and its run is redone."""
@@ -511,6 +525,7 @@ class Runner:
         self.profile.check()
         self.failed = []
         with CampaignLock(self.out_dir), _Signals():
+            self._check_same_engine()
             results = self.out_dir / "results"
             results.mkdir(parents=True, exist_ok=True)
             remove_stale_tmp(results)
@@ -682,6 +697,7 @@ class HeapCampaign(Runner):
                 new = analyse_heap(setup, run_dir, engine_log=(run_dir / self.profile.log_name).read_text(errors="replace"))
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]
+                new["engine"] = old.get("engine", "liggghts")
                 write_json(path, new)
                 log(f"{key}: {self.headline(new)}")
             return gather(self.out_dir, self.kind)

@@ -115,7 +115,8 @@ def cmd_heap(args):
     from granflow.dem.heap import HeapSetup
 
     setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length,
-                      rolling_model=args.rolling_model)
+                      rolling_model=args.rolling_model, geometry=args.geometry, bed_depth=args.bed_depth,
+                      wedge_angle=args.wedge_angle, initial_angle=args.initial_angle, exit_height=args.exit_height)
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     try:
@@ -174,6 +175,18 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--width", type=positive, default=5.0, help="periodic width, in d [%(default)s]")
     p.add_argument("--flow-time", type=positive, default=4.0, help="simulated time after opening, s [%(default)s]")
     p.add_argument("--feed-length", type=positive, default=10.0, help="refill region length, in d [%(default)s]")
+    p.add_argument("--geometry", choices=("box", "wedge"), default="box",
+                   help="box: the paper's filled box; wedge: an erodible bed over a glued wedge, whose cost "
+                   "follows the flowing layer [%(default)s]")
+    p.add_argument("--bed-depth", type=positive, default=14.0,
+                   help="wedge: smallest vertical depth of the erodible bed, in d [%(default)s]")
+    p.add_argument("--wedge-angle", type=angle, default=20.0,
+                   help="wedge: inclination of the glued wedge, deg; keep it below theta_stop [%(default)s]")
+    p.add_argument("--initial-angle", type=angle, default=28.0,
+                   help="wedge: the bed's initial surface, deg; above theta_heap approaches from erosion, "
+                   "below it from deposition [%(default)s]")
+    p.add_argument("--exit-height", type=positive, default=5.0,
+                   help="wedge: initial surface height at the exit, in d [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
     return dem

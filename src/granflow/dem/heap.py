@@ -14,13 +14,19 @@ import dataclasses
 import math
 import pathlib
 
-from granflow.dem import analysis
+import numpy as np
+
+from granflow.dem import analysis, bed
 from granflow.dem.engine import LOG_NAME
 from granflow.dem.errors import ConfigError, OutputError
 from granflow.dem.files import write_json
-from granflow.dem.material import GrainMaterial, check_coverage, check_seed, require_positive
+from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive
 from granflow.dem.parsers import parse_dump
 from granflow.dem.templates import DeckTemplate, engine_seeds
+
+
+#: Heap geometries: the filled box, and the reduced heap (an erodible bed over a glued wedge).
+GEOMETRIES = ("box", "wedge")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,11 +46,24 @@ class HeapSetup(GrainMaterial):
     flow_time: float = 4.0
     dump_interval: float = 0.05
     thermo_interval: float = 0.01
+    #: "box": the paper's filled box; "wedge": a bed of finite depth over a glued wedge (dem/bed.py),
+    #: whose cost follows the flowing layer (the fields below apply to it only).
+    geometry: str = "box"
+    bed_depth: float = 14.0  # smallest vertical depth of the erodible bed above the wedge [d]
+    wedge_angle: float = 20.0  # inclination of the glued wedge; below theta_stop of thick layers [deg]
+    initial_angle: float = 28.0  # the bed's initial surface: above theta_heap approaches from erosion [deg]
+    exit_height: float = 5.0  # initial surface height above the floor at the exit [d]
+    relax_time: float = 0.05  # after the cut, before the front wall goes [s]
 
     def __post_init__(self):
         super().__post_init__()
         require_positive(self, ("length", "width", "pile_height", "rate", "feed_length", "feed_every",
-                                "settle_time", "flow_time", "dump_interval", "thermo_interval"))
+                                "settle_time", "flow_time", "dump_interval", "thermo_interval", "bed_depth",
+                                "wedge_angle", "initial_angle", "exit_height", "relax_time"))
+        if self.geometry not in GEOMETRIES:
+            raise ConfigError(f"geometry = {self.geometry!r} must be one of {GEOMETRIES}")
+        if self.geometry == "wedge":
+            bed.geometry_of(self)  # validates the wedge, the bed and the box together
         check_coverage(self.base_coverage)
         check_seed(self.seed)
         if self.feed_length >= self.length / 2:
@@ -64,8 +83,16 @@ class HeapSetup(GrainMaterial):
 
     @property
     def n_grains(self):
-        """Grains of the initial fill: the settled pile at volume fraction 0.6."""
+        """Grains of the initial fill: the settled pile at volume fraction 0.6 (box), the bed (wedge)."""
+        if self.geometry == "wedge":
+            return bed.geometry_of(self).bed_grains()
         return round(self.length * self.width * self.pile_height * 0.6 / (math.pi / 6.0))
+
+    def base_height(self, x):
+        """Height of the top of the glued grains under the heap at x (floor or wedge). [d]"""
+        if self.geometry == "wedge":
+            return bed.geometry_of(self).base_height(x) + 1.0
+        return np.ones_like(np.asarray(x, dtype=float))
 
 
 class HeapRun(DeckTemplate):
@@ -96,12 +123,53 @@ class HeapRun(DeckTemplate):
         return run
 
 
+class WedgeHeapRun(HeapRun):
+    """The reduced heap: pour a bed over the glued wedge and floor, settle, cut, open, refill."""
+
+    stage = "heap-wedge"
+    deck = "heap_bed.in"
+    title = "granflow reduced heap"
+    base_layer = False  # the wedge's and floor's glued grains are written by files()
+
+    def variables(self, setup, **context):
+        geometry = bed.geometry_of(setup)
+        return setup.variables() | engine_seeds(setup.seed, ("seed", "seed_feed")) | bed.bed_variables(setup, geometry) | {
+            "rate": setup.rate, "feed_every": setup.steps(setup.feed_every), "feed_velocity": -setup.feed_velocity,
+            "settle_steps": setup.steps(setup.settle_time), "relax_steps": setup.steps(setup.relax_time),
+            "flow_steps": setup.steps(setup.flow_time),
+            "dump_every": setup.steps(setup.dump_interval), "thermo_every": setup.steps(setup.thermo_interval),
+        }
+
+    def files(self, setup, **context):
+        geometry = bed.geometry_of(setup)
+        blocks = bed.pour_blocks(geometry)
+        seeds = [prime_seed(7919 * setup.seed + 1009 * (k + 1)) for k in range(len(blocks))]
+        glued = bed.glued_base(geometry, setup.base_coverage, setup.seed)
+        return {
+            "base.in": bed.glued_commands(glued, setup.diameter),
+            "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds),
+            "wedge.stl": bed.wedge_stl(geometry, setup.diameter),
+        }
+
+    def params(self, setup, **context):
+        g = bed.geometry_of(setup)
+        return {"geometry": {"wedge_foot": g.wedge_foot, "wedge_top": g.wedge_top, "top_height": g.top_height,
+                             "bed_grains": g.bed_grains()}}
+
+    def read_results(self, setup, run_dir, run, **context):
+        if len(run.thermo) < 4:
+            raise OutputError("the reduced-heap log has fewer than four runs (start, settle, relax, flow)", run_dir)
+        return run
+
+
 HEAP = HeapRun()
+WEDGE_HEAP = WedgeHeapRun()
 
 
 def run_heap(setup, run_dir, profile=None):
     """Run the heap deck in run_dir and return the raw series (no analysis). See :func:`analyse_heap`."""
-    return HEAP.execute(setup, run_dir, profile)
+    template = WEDGE_HEAP if setup.geometry == "wedge" else HEAP
+    return template.execute(setup, run_dir, profile)
 
 
 def insertions(log_text, fix_id="feeder"):

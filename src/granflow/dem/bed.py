@@ -1,0 +1,239 @@
+"""Geometry of the reduced heap: an erodible bed of finite depth over a glued rough wedge and floor.
+
+A filled box of length L holds about L^2/2 x W grains, nearly all of them static: its cost grows as
+L^2. Only the flowing layer and the bed just below it (the creep tail) take part in the heap's
+steady state, so the reduced heap keeps a bed of finite depth and replaces everything below it by a
+glued rough base: a wedge inclined at `wedge_angle` from the back wall down to the floor, then the
+flat floor under the toe to the exit. Both are covered by a glued random monolayer, as the inclined
+plane's base (a triangle mesh under the wedge's grains, the flat wall under the floor's), so free
+grains meet the same roughness everywhere.
+
+All lengths here are in grain diameters, with x along the box (0 at the back wall, L at the exit)
+and z vertical (0 on the floor). The wedge angle must stay below the stop angle of thick layers
+(about 20.9 deg for these grains, data/dem/plane-20x10) so that the bed itself cannot slide: the
+default 20 deg does. The bed's depth is counted vertically, as the model's R.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from granflow.dem.deck import random_monolayer
+from granflow.dem.errors import ConfigError
+
+#: Volume fraction assumed for a settled bed, and the one the pour blocks are filled at. [-]
+PACKED_FRACTION = 0.6
+POUR_FRACTION = 0.30
+#: insert/pack places only 80-96 % of what is asked in a tall block: ask this much more.
+POUR_SURPLUS = 1.3
+#: Length of one pour block along x. [d]
+POUR_BLOCK = 8.0
+#: Extra height poured above the initial surface before the cut. [d]
+CUT_MARGIN = 2.5
+
+
+@dataclasses.dataclass(frozen=True)
+class WedgeGeometry:
+    """The reduced heap's base and initial surface, all in grain diameters.
+
+    Attributes
+    ----------
+    length, width : float
+        Box length (the exit at x = length) and periodic span. [d]
+    wedge_angle : float
+        Inclination of the glued wedge. [deg]
+    initial_angle : float
+        Inclination of the initial (cut) surface. [deg]
+    bed_depth : float
+        Smallest vertical depth of the bed above the wedge. [d]
+    exit_height : float
+        Height of the initial surface above the floor at the exit. [d]
+    """
+
+    length: float
+    width: float
+    wedge_angle: float
+    initial_angle: float
+    bed_depth: float
+    exit_height: float
+
+    def __post_init__(self):
+        if not 0.0 < self.wedge_angle < 45.0:
+            raise ConfigError(f"wedge_angle = {self.wedge_angle:g} deg must be in (0, 45)")
+        if not 0.0 < self.initial_angle < 60.0:
+            raise ConfigError(f"initial_angle = {self.initial_angle:g} deg must be in (0, 60)")
+        if not 0.0 < self.exit_height < self.bed_depth:
+            raise ConfigError(f"exit_height = {self.exit_height:g} d must be positive and below "
+                              f"bed_depth = {self.bed_depth:g} d")
+        if not 0.0 < self.wedge_foot < self.length:
+            raise ConfigError(
+                f"a bed {self.bed_depth:g} d deep under a {self.initial_angle:g} deg surface does not fit a "
+                f"{self.length:g} d box above a {self.wedge_angle:g} deg wedge; lengthen the box or thin the bed")
+
+    @property
+    def _tan_wedge(self):
+        return math.tan(math.radians(self.wedge_angle))
+
+    @property
+    def _tan_surface(self):
+        return math.tan(math.radians(self.initial_angle))
+
+    @property
+    def top_height(self):
+        """Height of the initial surface at the back wall. [d]"""
+        return self.exit_height + self._tan_surface * self.length
+
+    @property
+    def wedge_foot(self):
+        """x where the wedge meets the floor. [d]
+
+        The bed's vertical depth varies linearly along the wedge; the foot is placed so that its
+        smallest value (at the foot when the surface is steeper than the wedge, at the back wall
+        otherwise) is `bed_depth`.
+        """
+        if self._tan_surface >= self._tan_wedge:
+            return self.length - (self.bed_depth - self.exit_height) / self._tan_surface
+        return (self.top_height - self.bed_depth) / self._tan_wedge
+
+    @property
+    def wedge_top(self):
+        """Height of the wedge at the back wall. [d]"""
+        return self._tan_wedge * self.wedge_foot
+
+    def base_height(self, x):
+        """Height of the glued surface (mesh or floor, under the glued grains) at x. [d]"""
+        x = np.asarray(x, dtype=float)
+        return np.maximum(self.wedge_top - self._tan_wedge * x, 0.0)
+
+    def surface_height(self, x):
+        """Height of the initial (cut) surface at x. [d]"""
+        return self.top_height - self._tan_surface * np.asarray(x, dtype=float)
+
+    def bed_grains(self):
+        """Grains of the settled bed at PACKED_FRACTION (an estimate, for planning). [-]"""
+        x = np.linspace(0.0, self.length, 2001)
+        h = self.surface_height(x) - self.base_height(x)
+        area = float(np.sum(0.5 * (h[1:] + h[:-1]) * np.diff(x)))
+        return round(area * self.width * PACKED_FRACTION / (math.pi / 6.0))
+
+
+def full_box_grains(length, width, pile_height):
+    """Grains of the filled box of the same length, for comparison. [-]"""
+    return round(length * width * pile_height * PACKED_FRACTION / (math.pi / 6.0))
+
+
+def glued_base(geometry, coverage, seed):
+    """Centres of the glued grains: a random monolayer on the wedge and on the floor beyond its foot.
+
+    On the wedge the monolayer is laid on the inclined strip and its centres lifted by half a
+    diameter along the wedge's normal; floor grains closer than one diameter to a wedge grain are
+    dropped. Returns an (n, 3) array of (x, y, z). [d]
+    """
+    beta = math.radians(geometry.wedge_angle)
+    width = geometry.width
+    strip = geometry.wedge_foot / math.cos(beta)
+    rng_seed = int(seed)
+    on_strip = random_monolayer(strip, width, coverage, rng_seed)
+    s, y = on_strip[:, 0], on_strip[:, 1]
+    x = s * math.cos(beta) + 0.5 * math.sin(beta)
+    z = geometry.wedge_top - s * math.sin(beta) + 0.5 * math.cos(beta)
+    keep = (x > 0.5) & (x < geometry.wedge_foot)
+    wedge = np.column_stack([x[keep], y[keep], z[keep]])
+    floor_length = geometry.length - geometry.wedge_foot
+    on_floor = random_monolayer(floor_length, width, coverage, rng_seed + 7919)
+    floor = np.column_stack([on_floor[:, 0] + geometry.wedge_foot, on_floor[:, 1], np.full(len(on_floor), 0.5)])
+    floor = floor[floor[:, 0] < geometry.length - 0.5]
+    if len(wedge) and len(floor):
+        near = wedge[wedge[:, 0] > geometry.wedge_foot - 2.0]
+        delta = floor[:, None, :] - near[None, :, :]
+        delta[..., 1] -= width * np.round(delta[..., 1] / width)
+        clear = np.min(np.einsum("ijk,ijk->ij", delta, delta), axis=1, initial=np.inf) >= 1.0
+        floor = floor[clear]
+    return np.vstack([wedge, floor])
+
+
+def wedge_stl(geometry, diameter, cell=1.0):
+    """ASCII STL of the wedge's surface, in ~`cell` d triangles (LIGGGHTS 3.8 needs fine ones). [SI]"""
+    beta = math.radians(geometry.wedge_angle)
+    n_s = max(1, math.ceil(geometry.wedge_foot / math.cos(beta) / cell))
+    n_y = max(1, math.ceil(geometry.width / cell))
+    xs = np.linspace(0.0, geometry.wedge_foot, n_s + 1) * diameter
+    zs = np.linspace(geometry.wedge_top, 0.0, n_s + 1) * diameter
+    ys = np.linspace(0.0, geometry.width, n_y + 1) * diameter
+    normal = f"{math.sin(beta):.9e} 0 {math.cos(beta):.9e}"
+    lines = ["solid wedge"]
+    for i in range(n_s):
+        for j in range(n_y):
+            a = (xs[i], ys[j], zs[i])
+            b = (xs[i + 1], ys[j], zs[i + 1])
+            c = (xs[i + 1], ys[j + 1], zs[i + 1])
+            d = (xs[i], ys[j + 1], zs[i])
+            for tri in ((a, b, c), (a, c, d)):
+                lines += [f" facet normal {normal}", "  outer loop"]
+                lines += [f"   vertex {p[0]:.9e} {p[1]:.9e} {p[2]:.9e}" for p in tri]
+                lines += ["  endloop", " endfacet"]
+    lines.append("endsolid wedge")
+    return "\n".join(lines) + "\n"
+
+
+def pour_blocks(geometry):
+    """The bed's pour: (x0, x1, z0, z1, grains) per block along x, in d.
+
+    Each block's floor sits just above the highest glued grain under it; it is filled loosely
+    (POUR_FRACTION) with enough grains to settle (PACKED_FRACTION) above the initial surface plus
+    CUT_MARGIN everywhere under it, asked POUR_SURPLUS times over for insert/pack's shortfall.
+    """
+    edges = np.linspace(0.5, geometry.length - 0.5, max(2, math.ceil((geometry.length - 1.0) / POUR_BLOCK) + 1))
+    blocks = []
+    for x0, x1 in zip(edges[:-1], edges[1:]):
+        xx = np.linspace(x0, x1, 51)
+        column = np.mean(geometry.surface_height(xx) + CUT_MARGIN - geometry.base_height(xx))
+        grains = round(column * (x1 - x0) * geometry.width * PACKED_FRACTION / (math.pi / 6.0) * POUR_SURPLUS)
+        z0 = float(geometry.base_height(x0)) + 1.2
+        z1 = z0 + grains * (math.pi / 6.0) / (POUR_FRACTION * (x1 - x0) * geometry.width)
+        blocks.append((float(x0), float(x1), z0, z1, int(grains)))
+    return blocks
+
+
+def pour_commands(blocks, width, diameter, seeds):
+    """LIGGGHTS commands for the pour: one block region and one insert/pack per block. [SI]"""
+    if len(seeds) < len(blocks):
+        raise ConfigError(f"{len(blocks)} pour blocks need as many seeds, got {len(seeds)}")
+    out = []
+    for k, ((x0, x1, z0, z1, n), seed) in enumerate(zip(blocks, seeds)):
+        out.append(f"region pour{k} block {x0 * diameter:.9e} {x1 * diameter:.9e} 0 {width * diameter:.9e} "
+                   f"{z0 * diameter:.9e} {z1 * diameter:.9e} units box\n")
+        out.append(f"fix pour{k} flow insert/pack seed {seed} distributiontemplate pdd insert_every once "
+                   f"overlapcheck yes all_in yes particles_in_region {n} region pour{k}\n")
+    return "".join(out)
+
+
+def geometry_of(setup):
+    """The WedgeGeometry of a heap set-up with `geometry == "wedge"`."""
+    return WedgeGeometry(length=setup.length, width=setup.width, wedge_angle=setup.wedge_angle,
+                         initial_angle=setup.initial_angle, bed_depth=setup.bed_depth,
+                         exit_height=setup.exit_height)
+
+
+def bed_variables(setup, geometry):
+    """Deck variables of heap_bed.in that depend on the geometry (SI units)."""
+    d = setup.diameter
+    top_of_pour = max(z1 for _, _, _, z1, _ in pour_blocks(geometry))
+    feed_z0 = geometry.top_height + 10.0
+    lz = max(top_of_pour, feed_z0 + 3.0) + 2.0
+    theta = math.radians(geometry.initial_angle)
+    return {
+        "lx": setup.length * d, "ly": setup.width * d, "lz": lz * d,
+        # The cut: everything above the initial surface line (a plane through (0, top) with normal n).
+        "cut_z0": geometry.top_height * d, "cut_nx": math.sin(theta), "cut_nz": math.cos(theta),
+        "feed_x0": 0.5 * d, "feed_x1": setup.feed_length * d, "feed_z0": feed_z0 * d, "feed_z1": (feed_z0 + 3.0) * d,
+    }
+
+
+def glued_commands(centres, diameter):
+    """LIGGGHTS commands creating the glued grains (type 2) at the given centres (in d). [SI]"""
+    return "".join(f"create_atoms 2 single {x * diameter:.9e} {y * diameter:.9e} {z * diameter:.9e} units box\n"
+                   for x, y, z in centres)
