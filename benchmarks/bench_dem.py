@@ -14,19 +14,19 @@ import subprocess
 import tempfile
 import time
 
-from granflow.dem.deck import resolve_deck
+from granflow.dem.deck import deck_includes, resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
-from granflow.dem.plane import PlaneSetup, descend, find_stop_angle, prepare
+from granflow.dem.plane import PROBE, PlaneSetup, descend, find_stop_angle, prepare
 
 
 def _probe_deck(setup, restart, theta, seconds):
-    """A probe deck that never ends early (ke_stop = 0): a fixed amount of work."""
-    chunk = setup.steps(setup.check_interval)
-    variables = setup.variables() | {
-        "restart_in": restart, "restart_out": "end.restart", "theta": theta, "chunk_steps": chunk,
+    """A probe deck that never ends early (ke_stop = 0): a fixed amount of work. Returns the deck, the
+    shared files it includes (name -> text) and the step count."""
+    variables = PROBE.variables(setup, theta=theta, restart_in=restart, dwell=seconds) | {
         "n_chunks": max(1, round(seconds / setup.check_interval)), "calm_chunks": 10**6, "ke_stop": 0.0,
     }
-    return resolve_deck("plane_probe.in", variables), setup.steps(seconds)
+    name = PROBE.deck_for("liggghts")
+    return resolve_deck(name, variables), deck_includes(name), setup.steps(seconds)
 
 
 def _grains(setup, run_dir):
@@ -37,16 +37,18 @@ def overhead(root, repeats):
     setup = PlaneSetup(thickness=10.0, settle_time=0.1, kick_time=0.02, flow_time=0.05)
     info = prepare(setup, root / "prepare")
     n = _grains(setup, root / "prepare")
-    deck, steps = _probe_deck(setup, info["restart"], 30.0, 0.3)
+    deck, includes, steps = _probe_deck(setup, info["restart"], 30.0, 0.3)
     profile = EngineProfile()
     driver, hand = [], []
     for i in range(repeats):
         start = time.perf_counter()
-        run_deck(profile, root / f"driver-{i}", deck)
+        run_deck(profile, root / f"driver-{i}", deck, files=includes)
         driver.append(time.perf_counter() - start)
         folder = root / f"hand-{i}"
         folder.mkdir()
         (folder / "in.deck").write_text(deck)
+        for name, text in includes.items():
+            (folder / name).write_text(text)
         start = time.perf_counter()
         subprocess.run(["liggghts", "-in", "in.deck"], cwd=folder, env=profile.environment(),
                        stdout=subprocess.DEVNULL, check=True)
@@ -62,11 +64,11 @@ def ranks(root):
     setup = PlaneSetup(thickness=10.0, length=40.0, width=25.0, settle_time=0.1, kick_time=0.02, flow_time=0.02)
     info = prepare(setup, root / "prepare")
     n = _grains(setup, root / "prepare")
-    deck, steps = _probe_deck(setup, info["restart"], 30.0, 0.1)
+    deck, includes, steps = _probe_deck(setup, info["restart"], 30.0, 0.1)
     times = {}
     for r in (1, 2):
         start = time.perf_counter()
-        run_deck(EngineProfile(ranks=r), root / f"ranks-{r}", deck)
+        run_deck(EngineProfile(ranks=r), root / f"ranks-{r}", deck, files=includes)
         times[r] = time.perf_counter() - start
     speedup = times[1] / times[2]
     print(f"ranks: {n} grains x {steps} steps")

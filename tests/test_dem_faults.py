@@ -174,3 +174,17 @@ def test_heap_campaign_validates_its_axes():
         HeapCampaign("unused", (45.0,), (0.0,))
     with pytest.raises(ConfigError, match="lengths: \\[45.0, 45.0\\] has repeated values"):
         HeapCampaign("unused", (45.0, 45.0), (2000.0,))
+
+
+def test_engine_free_tests_are_not_marked_as_engine_tests():
+    """A test that runs no engine must run where LIGGGHTS is absent: no module-wide `liggghts` mark."""
+    import importlib.util
+
+    path = pathlib.Path(__file__).with_name("test_dem_runs.py")
+    spec = importlib.util.spec_from_file_location("dem_runs_under_test", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert not any(m.name == "liggghts" for m in getattr(module, "pytestmark", []))
+    for name in ("test_missing_engine_is_a_setup_error", "test_bad_parameter_is_refused_before_running",
+                 "test_heap_refill_beyond_the_feed_region_is_refused"):
+        assert not any(m.name == "liggghts" for m in getattr(getattr(module, name), "pytestmark", [])), name

@@ -1,7 +1,10 @@
-"""Real LIGGGHTS runs on tiny inclined planes (about a hundred grains, a fraction of a simulated second)."""
+"""Real LIGGGHTS runs on tiny inclined planes (about a hundred grains, a fraction of a simulated second).
+
+The tests that need no engine (refusals before a run) carry no `liggghts` mark, so they run everywhere."""
 
 import csv
 import json
+import math
 
 import pytest
 
@@ -10,8 +13,6 @@ from granflow.dem.deck import resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
 from granflow.dem.errors import ConfigError, RunFailed, SetupError, TimestepWarning
 from granflow.dem.plane import PlaneSetup, find_stop_angle, prepare, probe
-
-pytestmark = pytest.mark.liggghts
 
 TINY = PlaneSetup(thickness=2.0, length=8.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
                   dwell=0.5, flow_angle=30.0)
@@ -23,6 +24,7 @@ def prepared(tmp_path_factory):
     return run_dir, prepare(TINY, run_dir)
 
 
+@pytest.mark.liggghts
 def test_prepare_builds_runs_and_parses(prepared):
     run_dir, info = prepared
     for name in ("in.deck", "params.json", "stdout.txt", "stderr.txt", "log.liggghts", "base.in",
@@ -35,6 +37,7 @@ def test_prepare_builds_runs_and_parses(prepared):
     assert params["setup"]["thickness"] == 2.0 and params["deck"]["n_grains"] == TINY.n_grains
 
 
+@pytest.mark.liggghts
 def test_stop_well_below_and_flow_well_above(prepared, tmp_path):
     _, info = prepared
     low = probe(TINY, tmp_path / "p10", 10.0, info["restart"], dwell=0.5)
@@ -44,6 +47,7 @@ def test_stop_well_below_and_flow_well_above(prepared, tmp_path):
     assert low.simulated_time < 0.4 and high.simulated_time == pytest.approx(0.5)  # calm ends a probe early
 
 
+@pytest.mark.liggghts
 def test_two_ranks_give_a_run_that_parses(prepared, tmp_path):
     _, info = prepared
     two = probe(TINY, tmp_path / "p10x2", 10.0, info["restart"], EngineProfile(ranks=2))
@@ -51,15 +55,31 @@ def test_two_ranks_give_a_run_that_parses(prepared, tmp_path):
     assert "2 by 1 by 1 MPI processor grid" in (tmp_path / "p10x2" / "log.liggghts").read_text()
 
 
+@pytest.mark.liggghts
 def test_bisection_brackets_the_stop_angle(tmp_path):
     result = find_stop_angle(TINY, tmp_path, low=15.0, precision=4.0)
-    assert result["bracket_high"] - result["bracket_low"] <= 4.0
-    assert 15.0 <= result["bracket_low"] < result["theta_stop"] < result["bracket_high"] <= 30.0
-    outcomes = {p["theta"]: p["stopped"] for p in result["probes"]}
-    assert outcomes[result["bracket_low"]] is True
+    lo, hi = result["bracket_low"], result["bracket_high"]
+    assert hi - lo <= 4.0
+    assert 15.0 <= lo < result["theta_stop"] == 0.5 * (lo + hi) < hi <= 30.0
+    probes = result["probes"]
+    # The first probe checks `low`; each later one is the centre of the bracket left by those before it,
+    # and the bracket moves to the side of the outcome: replaying the outcomes gives the same angles.
+    assert probes[0]["theta"] == 15.0 and probes[0]["stopped"] is True
+    a, b = 15.0, TINY.flow_angle
+    for p in probes[1:]:
+        assert p["theta"] == 0.5 * (a + b)
+        a, b = (p["theta"], b) if p["stopped"] else (a, p["theta"])
+    assert (a, b) == (lo, hi)
+    # Ordering: every angle that stopped lies below every angle that flowed, and the bracket is the
+    # highest stop and the lowest flow (or the flow angle, if no probe flowed).
+    stopped = [p["theta"] for p in probes if p["stopped"]]
+    flowing = [p["theta"] for p in probes if not p["stopped"]]
+    assert max(stopped) == lo and min(flowing, default=TINY.flow_angle) == hi
+    assert len(probes) == 1 + math.ceil(math.log2((TINY.flow_angle - 15.0) / 4.0))
     assert (tmp_path / "stop_angle.json").exists()
 
 
+@pytest.mark.liggghts
 def test_engine_error_is_raised_with_run_dir_and_tail(tmp_path):
     with pytest.raises(RunFailed, match="ERROR") as info:
         run_deck(EngineProfile(), tmp_path, "units si\nfix nonsense all no/such/style\n")
@@ -78,6 +98,7 @@ def test_bad_parameter_is_refused_before_running(tmp_path):
         resolve_deck("plane_prepare.in", {})
 
 
+@pytest.mark.liggghts
 def test_campaign_records_no_failed_run(tmp_path, capsys):
     bad = Campaign(tmp_path, (2.0,), (1,), TINY.__class__(**{**TINY.to_dict(), "dt": 1e-4}))
     rows = bad.run()
@@ -88,6 +109,7 @@ def test_campaign_records_no_failed_run(tmp_path, capsys):
         prepare(bad.setups["R2-s1"], tmp_path / "direct")
 
 
+@pytest.mark.liggghts
 def test_campaign_resumes_doing_only_the_rest(tmp_path):
     first = Campaign(tmp_path, (2.0,), (1,), TINY, precision=8.0)
     assert len(first.run(workers=1)) == 1
@@ -106,6 +128,7 @@ def test_campaign_resumes_doing_only_the_rest(tmp_path):
     assert not any(p["run_dir"].startswith("/") or p["end_state"].startswith("/") for p in probes)
 
 
+@pytest.mark.liggghts
 def test_tiny_heap_opens_refills_and_counts_what_leaves(tmp_path):
     from granflow.dem.heap import HeapSetup, heap_experiment
 

@@ -124,3 +124,24 @@ def write_last_frame(source, target, columns=("id", "x", "y", "z", "vx", "vy", "
     else:
         target.write_text(text)
     return target
+
+
+def echoed_commands(source, command=None):
+    """Commands as the engine ran them: the log's echoed input lines with every variable substituted.
+
+    LIGGGHTS and LAMMPS echo each input line to the log, then again after each `${name}` they
+    substitute; the last echo, without any `${`, is the command run. With `command` (e.g. "fix"),
+    only lines starting with that word.
+
+    Returns
+    -------
+    list of list of str
+        Each command split into words.
+    """
+    out = []
+    for line in _text(source).splitlines():
+        words = line.split()
+        if not words or "${" in line or (command is not None and words[0] != command):
+            continue
+        out.append(words)
+    return out
