@@ -13,6 +13,7 @@ import numpy as np
 from scipy.interpolate import UnivariateSpline
 from scipy.signal import savgol_filter
 
+from granflow.units import vertical_thickness
 from granflow.dem.errors import OutputError
 from granflow.dem.parsers import parse_thermo
 
@@ -307,8 +308,13 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     if len(blocks_of_log) < 2:
         raise OutputError("the heap log has fewer than two runs (settle, flow)", run_dir)
     settle, flow = blocks_of_log[-2:]
-    fed = insertions(log_text)
-    inserted = sum(n for _, n in fed)
+    if "inserted" in flow:
+        # LAMMPS: the flow run's thermo column `inserted` is fix deposit's running count, one grain a deposit.
+        inserted = int(flow["inserted"][-1])
+        fed = [None] * inserted
+    else:  # LIGGGHTS: one "Particle insertion" line per insertion event
+        fed = insertions(log_text)
+        inserted = sum(n for _, n in fed)
     n_start, n_end = int(flow["nflow"][0]), int(flow["nflow"][-1])
     left = inserted - (n_end - n_start)
     if not frames:
@@ -386,16 +392,6 @@ GUARD_SPEED = 0.01
 GUARD_MIN = 2.0
 #: Width of the x windows in which crossover depths are measured along the heap. [d]
 WINDOW_WIDTH = 6.0
-
-
-def vertical_thickness(normal, angle):
-    """A thickness measured normal to a surface inclined at `angle`, counted vertically. [d]
-
-    The model's R is counted vertically (the paper: "in number of grains and counted vertically"); DEM
-    profiles and the published plane law measure normal to the surface or plane. This is the one
-    conversion: R_vertical = h_normal / cos(angle).
-    """
-    return np.asarray(normal, dtype=float) / np.cos(np.radians(np.asarray(angle, dtype=float)))
 
 
 def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
