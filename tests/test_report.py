@@ -11,14 +11,20 @@ from granflow.report import (JOINT, Confrontation, confront, heap_measurements, 
                              plane_measurements, render_markdown)
 
 
-def heap_row(length, rate, seed, theta, r, theta_std=0.2, r_std=0.1, steady=True, intermittent=False):
-    return {"length": length, "rate": rate, "seed": seed, "theta_heap": theta, "R": r, "theta_heap_std": theta_std,
-            "R_std": r_std, "steady": steady, "intermittent": intermittent}
+def heap_row(length, rate, seed, theta, r, theta_std=0.2, r_std=0.1, steady=True, intermittent=False,
+             parallel=True, guard_ok=True):
+    """A row of a heap table as read_table gives it: theta_heap is the interface angle, R_vertical the
+    thickness in the model's convention."""
+    return {"length": length, "rate": rate, "seed": seed, "theta_heap": theta, "theta_interface": theta,
+            "theta_interface_err": theta_std, "theta_surface": theta, "theta_surface_std": 0.1, "R": r,
+            "R_vertical": r, "theta_heap_std": theta_std, "R_std": r_std, "steady": steady,
+            "intermittent": intermittent, "parallel": parallel, "guard_ok": guard_ok}
 
 
 def model_made(p, plane_r=(1.5, 3.0, 5.0, 8.0, 12.0, 20.0), heap_r=(4.0, 6.0, 9.0)):
-    summary = [{"R_nominal": r, "R_measured": r, "theta_stop": theta_sed(r, p), "error": 0.2, "seed_std": 0.0,
-                "low": 0, "high": 0} for r in plane_r]
+    # the plane's measured thickness is normal to the plane: r vertical is r cos(theta) normal
+    summary = [{"R_nominal": r, "R_measured": r * math.cos(math.radians(theta_sed(r, p))),
+                "theta_stop": theta_sed(r, p), "error": 0.2, "seed_std": 0.0, "low": 0, "high": 0} for r in plane_r]
     heap = measurements.make([theta_ero(r, p) for r in heap_r], list(heap_r), "heap", 0.2)
     return {"DEM plane": plane_measurements(summary), "DEM heap": heap}
 
@@ -33,6 +39,29 @@ def test_heap_points_average_seeds_and_drop_unsteady_or_intermittent_runs():
     assert data.theta_err[0] == pytest.approx(math.hypot(0.2, math.sqrt(0.5)))  # blocks with seeds
     assert data.theta_err[1] == pytest.approx(0.5)  # the stated floor where no block spread exists
     assert heap_measurements([heap_row(45, 500, 1, 27.0, 2.0, steady=False)]) is None
+
+
+def test_heap_points_need_a_parallel_interface_and_a_guarded_flow():
+    good = heap_row(240, 2000, 1, 23.5, 6.0)
+    assert len(heap_measurements([good])) == 1
+    assert heap_measurements([heap_row(240, 2000, 1, 23.5, 6.0, parallel=False)]) is None
+    assert heap_measurements([heap_row(240, 2000, 1, 23.5, 6.0, guard_ok=False)]) is None
+    # a table from before the interface became theta_heap: its theta_heap is the surface angle, its
+    # interface angle 29.4 +- 1.4 against a surface at 24.1: not parallel, no point
+    legacy = {"length": 45, "rate": 2000, "seed": 1, "theta_heap": 24.1, "theta_surface": 24.1,
+              "theta_surface_std": 0.07, "theta_interface": 29.4, "theta_interface_err": 1.4, "R": 5.2,
+              "R_std": 0.4, "steady": True, "intermittent": False}
+    assert heap_measurements([legacy]) is None
+    # where its interface is parallel, the point is the interface angle and R counted vertically
+    legacy |= {"theta_interface": 24.6, "theta_interface_err": 0.4}
+    data = heap_measurements([legacy])
+    assert data.theta[0] == pytest.approx(24.6)
+    assert data.R[0] == pytest.approx(5.2 / math.cos(math.radians(24.1)))
+
+
+def test_plane_points_are_counted_vertically():
+    summary = [{"R_nominal": 10, "R_measured": 9.6, "theta_stop": 22.0, "error": 0.25, "seed_std": 0.3}]
+    assert plane_measurements(summary).R[0] == pytest.approx(9.6 / math.cos(math.radians(22.0)))
 
 
 def test_heap_adapter_takes_typed_rows_and_refuses_text_flags():

@@ -42,12 +42,11 @@ def test_phase_diagram_draws_the_joint_fit_it_reports(results):
     np.testing.assert_allclose(sed_line.get_ydata(), sed, rtol=1e-6)  # the optimizer's own tolerance, 1e-12 in xi, D
     np.testing.assert_allclose(ero_line.get_ydata(), ero, rtol=1e-6)
     assert r"\theta_{sed}" in sed_line.get_label() and r"\theta_{ero}" in ero_line.get_label()
-    # a parameter on its bound is said to be so in the legend (D = 10 on these data)
+    # a parameter on its bound is said to be so in the legend, and only then
     shown = {"xi": r"$\xi$", "D": "D"}
     for name in joint.names:
         marked = f"{shown[name]}={joint.values[name]:.2f} (at its bound)" in sed_line.get_label()
         assert marked == (name in joint.at_bound)
-    assert "D" in joint.at_bound
     # every legend entry is one artist: no label shared by two curves, the R = 1 guide labelled
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     assert len(texts) == len(set(texts))

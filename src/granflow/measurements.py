@@ -286,9 +286,15 @@ def stop_angle_law(thickness, theta1=20.9, theta2=32.76, length_over_d=0.825 / 0
 
 
 def sample_stop_law(thickness, law=FORTERRE_POULIQUEN_2003):
-    """Points on the stop law at the given thicknesses, marked as sampled from a law (no error bars)."""
+    """Points on the stop law at the given thicknesses, marked as sampled from a law (no error bars).
+
+    The law's h is normal to the plane; the points' R is counted vertically, the model's convention
+    (:func:`granflow.units.vertical_thickness`).
+    """
+    from granflow.units import vertical_thickness
+
     ratio = law["L"] / law["d"]
     theta = stop_angle_law(thickness, law["theta1"], law["theta2"], ratio)
-    return make(theta, thickness, "stop", material="glass beads",
+    return make(theta, vertical_thickness(thickness, theta), "stop", material="glass beads",
                 source=law["source"] + " (sampled from the law)",
                 meta={"source": law["source"], "note": "points sampled from the published law, not measured points"})

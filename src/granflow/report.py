@@ -19,7 +19,9 @@ import numpy as np
 from granflow import measurements
 from granflow.angles import large_thickness_limits
 from granflow.fitting import FitError, compare_ansatz, fit, fit_constant_angles, model_angles
+from granflow.dem.analysis import PARALLEL_SIGMAS
 from granflow.parameters import DEFAULT_PARAMETERS
+from granflow.units import vertical_thickness
 
 #: Thicknesses at which the published stop law is sampled for fitting. [d]
 LAW_THICKNESSES = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0])
@@ -45,11 +47,13 @@ def plane_measurements(summary, source="granflow DEM, inclined plane"):
     """Stop-angle points from a plane campaign's summary (:func:`granflow.dem.campaign.summarize`).
 
     theta_err combines half the width of the union of the brackets with the spread over seeds. [deg]
+    The measured thickness is that of the settled layer, normal to the plane; R is counted vertically
+    at the stop angle (:func:`granflow.units.vertical_thickness`), the model's convention.
     """
     theta = [float(row["theta_stop"]) for row in summary]
     err = [math.hypot(float(row["error"]), float(row["seed_std"])) for row in summary]
-    return measurements.make(theta, [float(row["R_measured"]) for row in summary], "stop", err,
-                             material="d = 1 mm spheres (DEM)", source=source)
+    radius = [float(vertical_thickness(float(row["R_measured"]), t)) for row, t in zip(summary, theta)]
+    return measurements.make(theta, radius, "stop", err, material="d = 1 mm spheres (DEM)", source=source)
 
 
 def _flag(name, value):
@@ -70,10 +74,35 @@ def _number(value, default=math.nan):
     return v if math.isfinite(v) else default
 
 
+def _parallel(row):
+    """Whether a run's interface runs parallel to its surface: the table's flag, or for tables from before
+    it (filled boxes analysed with theta_heap = surface angle) the same test on their columns."""
+    if "parallel" in row and row["parallel"] is not None:
+        return _flag("parallel", row["parallel"])
+    gap = abs(_number(row.get("theta_interface")) - _number(row.get("theta_surface")))
+    combined = math.hypot(_number(row.get("theta_interface_err")), _number(row.get("theta_surface_std"), 0.0))
+    return bool(math.isfinite(gap) and gap <= PARALLEL_SIGMAS * combined)
+
+
 def usable_heap_rows(rows):
-    """The heap runs that give a point: steady, not intermittent, with a finite R and theta_heap."""
+    """The heap runs that give a point: steady, not intermittent, interface parallel to the surface,
+    flow clear of the glued base (where the table records it), with a finite R and theta_heap."""
     return [r for r in rows if _flag("steady", r["steady"]) is True and _flag("intermittent", r["intermittent"]) is False
-            and math.isfinite(_number(r["R"])) and math.isfinite(_number(r["theta_heap"]))]
+            and _parallel(r) and _flag("guard_ok", r.get("guard_ok")) is not False
+            and math.isfinite(_number(r["R"])) and math.isfinite(_heap_theta(r))]
+
+
+def _heap_theta(row):
+    """theta_heap: the interface angle (the paper's). Tables from before the interface became theta_heap
+    carry the surface angle in that column; their interface angle is in theta_interface."""
+    return _number(row["theta_interface"]) if "parallel" not in row else _number(row["theta_heap"])
+
+
+def _heap_radius(row):
+    """The flowing thickness counted vertically (the model's convention)."""
+    if math.isfinite(_number(row.get("R_vertical"))):
+        return _number(row["R_vertical"])
+    return float(vertical_thickness(_number(row["R"]), _number(row["theta_surface"])))
 
 
 def heap_measurements(rows, source="granflow DEM, heap"):
@@ -97,13 +126,13 @@ def heap_measurements(rows, source="granflow DEM, heap"):
         groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
     theta, radius, theta_err, radius_err = [], [], [], []
     for group in groups.values():
-        t = np.array([_number(r["theta_heap"]) for r in group])
-        h = np.array([_number(r["R"]) for r in group])
+        t = np.array([_heap_theta(r) for r in group])
+        h = np.array([_heap_radius(r) for r in group])
         seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
         seeds_h = float(np.std(h, ddof=1)) if len(h) > 1 else 0.0
         theta.append(float(t.mean()))
         radius.append(float(h.mean()))
-        blocks_t = np.mean([_number(r["theta_heap_std"], HEAP_THETA_FLOOR) for r in group])
+        blocks_t = np.mean([_number(r["theta_interface_err"], HEAP_THETA_FLOOR) for r in group])
         blocks_h = np.mean([_number(r["R_std"], 0.0) for r in group])
         theta_err.append(math.hypot(blocks_t, seeds_t))
         radius_err.append(math.hypot(blocks_h, seeds_h))

@@ -23,6 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from granflow import __version__, plotting
+from granflow.units import vertical_thickness
 from granflow.angles import large_thickness_limits
 from granflow.constants import PHI_SOL_BAND
 from granflow.parameters import DEFAULT_PARAMETERS
@@ -209,7 +210,8 @@ def build_phase_diagram(results):
     fig = Figure(figsize=(6.4, 5.2), layout="constrained")
     ax = plotting.plot_phase_diagram(results.params, ax=fig.add_subplot())
     r = FIT_CURVE_THICKNESSES
-    ax.plot(r, measurements.stop_angle_law(r), color="0.3", ls="-.", lw=1, label="stop law, Forterre & Pouliquen 2003")
+    law = measurements.stop_angle_law(r)  # h normal to the plane, drawn at its vertical thickness
+    ax.plot(vertical_thickness(r, law), law, color="0.3", ls="-.", lw=1, label="stop law, Forterre & Pouliquen 2003")
     if results.plane_summary:
         plotting.plot_stop_angles(results.plane_summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
     heap = _steady(results.heap_rates)

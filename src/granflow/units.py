@@ -21,3 +21,26 @@ def as_output(value):
     if arr.ndim == 0:
         return arr.item()
     return arr
+
+
+def vertical_thickness(normal, theta):
+    """A layer thickness measured normal to its surface, counted vertically instead. [d]
+
+    The model's R is counted vertically (Soulard et al.: "in number of grains and counted
+    vertically"); DEM profiles, the inclined plane's settled layer and published stop laws measure
+    normal to the surface or plane. This is the one conversion granflow makes, before any comparison
+    or fit: R_vertical = h_normal / cos(theta).
+
+    Parameters
+    ----------
+    normal : array-like
+        Thickness normal to the surface. [d]
+    theta : array-like
+        Inclination of the surface. [deg]
+
+    Returns
+    -------
+    numeric
+        Vertical thickness. [d]
+    """
+    return as_output(np.asarray(normal, dtype=float) / np.cos(rad(theta)))

@@ -1,0 +1,73 @@
+"""Heap cost against box length: the filled box against the reduced heap, side by side in one run.
+
+    python benchmarks/bench_heap.py                    # L = 45, 90, 180 d, both geometries (~30 min, 1 core)
+    python benchmarks/bench_heap.py --lengths 45 90    # a quicker look
+
+For each (geometry, L) the real heap deck runs with a short settle and a short flow after the front
+wall is opened; the engine's own loop time of that flow run, per simulated second, is the cost; the
+grains are those in the box during it. A straight line through log(cost) against log(L) gives the
+exponent (target for the reduced heap: <= 1.2; the filled box is near 2). The pile is not at its
+steady state after so short a flow, but the grain count and the packing are those of the runs, and
+the cost per grain-step does not depend on the rest. Run it with nothing else on the machine.
+"""
+
+import argparse
+import math
+import pathlib
+import re
+import tempfile
+
+import numpy as np
+
+from granflow.dem.engine import EngineProfile
+from granflow.dem.heap import HeapSetup, run_heap
+from granflow.dem.parsers import parse_thermo
+
+_LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms")
+
+
+def measure(geometry, length, root, flow_time):
+    setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
+                      settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time)
+    run = run_heap(setup, root / f"{geometry}-L{length:g}", EngineProfile())
+    loops = _LOOP.findall(run.log)
+    seconds, steps, atoms = loops[-1]
+    flow = parse_thermo(run.log)[-1]
+    grains = float(np.mean(flow["nflow"]))
+    cost = float(seconds) / (int(steps) * setup.dt)
+    return {"geometry": geometry, "L": length, "grains": grains, "wall_per_simulated_s": cost,
+            "grain_steps_per_s": grains * int(steps) / float(seconds)}
+
+
+def exponent(lengths, values):
+    slope, _ = np.polyfit(np.log(lengths), np.log(values), 1)
+    return float(slope)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--lengths", type=float, nargs="+", default=[45.0, 90.0, 180.0])
+    parser.add_argument("--flow-time", type=float, default=0.1, help="simulated flow per run, s [%(default)s]")
+    parser.add_argument("--out", help="keep the run directories here")
+    args = parser.parse_args()
+    root = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-heap-"))
+    rows = [measure(g, L, root, args.flow_time) for L in args.lengths for g in ("box", "wedge")]
+    print(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
+    for r in rows:
+        print(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['wall_per_simulated_s']:15.1f} "
+              f"{r['grain_steps_per_s']:14.3g}")
+    for g in ("box", "wedge"):
+        sel = [r for r in rows if r["geometry"] == g]
+        if len(sel) >= 2:
+            ls = [r["L"] for r in sel]
+            print(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
+                  f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}")
+    for L in args.lengths:
+        box = next(r for r in rows if r["geometry"] == "box" and r["L"] == L)
+        wedge = next(r for r in rows if r["geometry"] == "wedge" and r["L"] == L)
+        print(f"L = {L:g} d: the reduced heap costs {wedge['wall_per_simulated_s'] / box['wall_per_simulated_s']:.2f} "
+              f"of the filled box per simulated second")
+
+
+if __name__ == "__main__":
+    main()
