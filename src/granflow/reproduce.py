@@ -116,7 +116,8 @@ def heap_crossover(profile):
     velocity of the steepest point the tangent is drawn at, the inflection point (NaN if none), and
     which bins were used.
 
-    R is recomputed from the recorded profile by :func:`granflow.dem.analysis.flowing_thickness`.
+    R and the tangent's top are recomputed from the recorded profile by
+    :func:`granflow.dem.analysis.flowing_thickness`.
     """
     from granflow.dem import analysis
 
@@ -124,12 +125,6 @@ def heap_crossover(profile):
     layer = dict(analysis.flowing_thickness(d, v, c))
     used = _used_bins(c) & np.isfinite(d) & np.isfinite(v)
     layer["used"] = used
-    if "steepest_velocity" not in layer and math.isfinite(layer["thickness"]):
-        # flowing_thickness does not return the tangent point's velocity: the same smoothing of the
-        # same bins gives it
-        order = np.argsort(d[used])
-        spline = analysis._smoothing_spline(d[used][order], v[used][order])
-        layer["steepest_velocity"] = float(spline(layer["steepest"]))
     return layer
 
 

@@ -181,7 +181,8 @@ def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
     Returns
     -------
     dict
-        "thickness", "steepest" (depth of the steepest point) and "inflection", in grain diameters.
+        "thickness", "steepest" (depth of the steepest point) and "inflection", in grain diameters, and
+        "steepest_velocity", the smoothed velocity there (the tangent's top).
     """
     d, v = np.asarray(depth, dtype=float), np.asarray(velocity, dtype=float)
     keep = np.isfinite(d) & np.isfinite(v)
@@ -189,7 +190,7 @@ def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
         c = np.asarray(counts, dtype=float)
         keep &= (c >= min_share * np.median(c[c > 0])) if np.any(c > 0) else False
     d, v = d[keep], v[keep]
-    nothing = {"thickness": math.nan, "steepest": math.nan, "inflection": math.nan}
+    nothing = {"thickness": math.nan, "steepest": math.nan, "steepest_velocity": math.nan, "inflection": math.nan}
     if len(d) < 6:
         return nothing
     order = np.argsort(d)
@@ -202,7 +203,7 @@ def flowing_thickness(depth, velocity, counts=None, *, min_share=0.25):
         return nothing
     at = float(fine[i])
     return {"thickness": at + float(spline(at)) / -float(slope[i]), "steepest": at,
-            "inflection": inflection_depth(d, v)}
+            "steepest_velocity": float(spline(at)), "inflection": inflection_depth(d, v)}
 
 
 def is_intermittent(series, *, cv_limit=0.5, stall_fraction=0.2, stall_level=0.1):
