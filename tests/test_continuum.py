@@ -160,6 +160,47 @@ def test_two_angle_heap_keeps_its_history_single_angle_does_not():
     assert angles[34.0] - angles[16.0] > 1.0
 
 
+def _fast_and_reference(run):
+    fast, ref = run("numba"), run("numpy")
+    assert fast.steps == ref.steps
+    return fast, ref
+
+
+@pytest.mark.parametrize("bottom", ["edge", "wall"])
+@pytest.mark.parametrize("closure", [Closure(), Closure(**BRDG), Closure(deposition="linear", deposition_rate=0.1,
+                                                                       scaling="bcre", exponent=1.5)],
+                         ids=["two-cycles", "single-brdg", "two-linear-bcre"])
+def test_compiled_path_equals_the_numpy_reference_on_a_fed_heap(closure, bottom):
+    # a heap fed from below (deposition front climbing) then eroding at its foot: every branch of the step
+    pytest.importorskip("numba")
+    fast, ref = _fast_and_reference(lambda m: fed_heap(1.0, length=60.0, closure=closure, bottom=bottom,
+                                                       start_angle=18.0, t_end=400.0, dx=0.5, saves=9, method=m))
+    assert np.max(np.abs(fast.h - ref.h)) < 1e-12 and np.max(np.abs(fast.R - ref.R)) < 1e-12  # d
+    assert abs(fast.outflow[-1] - ref.outflow[-1]) < 1e-12 and fast.mass_error() < 1e-12
+    assert np.max(np.abs(fast.R[-1] - fast.R[0])) > 0.5  # the run did something
+
+
+def test_compiled_path_equals_the_numpy_reference_on_a_release_and_a_feed():
+    pytest.importorskip("numba")
+    fast, ref = _fast_and_reference(lambda m: released_mass(closure=Closure(), slope=23.0, length=150.0, dx=0.5,
+                                                            t_end=400.0, saves=11, method=m))
+    assert np.max(np.abs(fast.h - ref.h)) < 1e-12 and np.max(np.abs(fast.R - ref.R)) < 1e-12
+    assert fast.outflow[-1] > 0 and abs(fast.outflow[-1] - ref.outflow[-1]) < 1e-12
+    # a refill region and a velocity exponent that is no whole number of quarters (the general power)
+    from granflow.continuum.scenarios import dem_box
+    fast, ref = _fast_and_reference(lambda m: dem_box(1.0, closure=Closure(exponent=0.6), t_end=150.0, saves=5,
+                                                      method=m))
+    assert np.max(np.abs(fast.h - ref.h)) < 1e-12 and np.max(np.abs(fast.R - ref.R)) < 1e-12
+    assert abs(fast.inflow[-1] - ref.inflow[-1]) < 1e-12 and fast.outflow[-1] > 0
+
+
+def test_compiled_path_stops_at_max_steps_like_the_reference():
+    pytest.importorskip("numba")
+    for method in ("numba", "numpy"):
+        with pytest.raises(ValueError, match="max_steps = 10 reached"):
+            simulate(np.linspace(10.0, 0.0, 40), np.ones(40), 0.5, 100.0, inflow=1.0, method=method, max_steps=10)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(angles="three"), "angles"),
     (dict(angles="single"), "theta_star"),
@@ -179,6 +220,7 @@ def test_bad_closure_is_refused(kwargs, match):
     (dict(bottom="sink"), "bottom"),
     (dict(inflow=-1.0), "inflow"),
     (dict(cfl=1.5), "cfl"),
+    (dict(method="fortran"), "method"),
 ])
 def test_bad_solver_input_is_refused(kwargs, match):
     args = dict(dx=1.0, t_end=1.0)

@@ -29,7 +29,7 @@ def _angle(name, value):
 
 
 def fed_heap(flux, *, length=100.0, closure=Closure(), bottom="edge", start_angle=35.0, start_flow=False,
-             base=0.0, t_end=2000.0, dx=0.5, saves=101, progress=False):
+             base=0.0, t_end=2000.0, dx=0.5, saves=101, progress=False, method="auto"):
     """A heap fed at its top with flux Q, started as a straight bed at ``start_angle``.
 
     Parameters
@@ -49,7 +49,7 @@ def fed_heap(flux, *, length=100.0, closure=Closure(), bottom="edge", start_angl
         Start with the steady rolling layer R_Q everywhere (else R = 0: the feed has to reach down).
     base : float
         Bed height at the bottom end at t = 0, above the floor. [d]
-    t_end, dx, saves, progress
+    t_end, dx, saves, progress, method
         As in :func:`~granflow.continuum.solver.simulate`. [sqrt(d/g)], [d]
 
     Returns
@@ -61,11 +61,12 @@ def fed_heap(flux, *, length=100.0, closure=Closure(), bottom="edge", start_angl
     x = (np.arange(n) + 0.5) * dx
     h0 = base + slope * (length - x)
     r0 = np.full(n, float(steady_thickness(flux, closure.velocity, closure.exponent)) if start_flow else 0.0)
-    return simulate(h0, r0, dx, t_end, closure, inflow=flux, bottom=bottom, floor=0.0, saves=saves, progress=progress)
+    return simulate(h0, r0, dx, t_end, closure, inflow=flux, bottom=bottom, floor=0.0, saves=saves, progress=progress,
+                    method=method)
 
 
 def released_mass(*, closure=Closure(), slope=23.0, mass=100.0, width=10.0, position=30.0, length=200.0,
-                  t_end=1000.0, dx=0.5, saves=101, progress=False):
+                  t_end=1000.0, dx=0.5, saves=101, progress=False, method="auto"):
     """A mass of rolling grains released on a straight erodible bed at ``slope``; free outflow below.
 
     Parameters
@@ -80,7 +81,7 @@ def released_mass(*, closure=Closure(), slope=23.0, mass=100.0, width=10.0, posi
         Length of the released box-shaped layer; its thickness is mass / width. [d]
     position : float
         Upstream end of the released layer. [d]
-    length, t_end, dx, saves, progress
+    length, t_end, dx, saves, progress, method
         Domain length [d], final time [sqrt(d/g)], cell width [d], as in ``simulate``.
 
     Returns
@@ -97,7 +98,8 @@ def released_mass(*, closure=Closure(), slope=23.0, mass=100.0, width=10.0, posi
     x = (np.arange(n) + 0.5) * dx
     h0 = tan_b * (length - x) + 5.0
     r0 = np.where((x >= position) & (x < position + width), mass / width, 0.0)
-    return simulate(h0, r0, dx, t_end, closure, bottom="open", bottom_slope=tan_b, saves=saves, progress=progress)
+    return simulate(h0, r0, dx, t_end, closure, bottom="open", bottom_slope=tan_b, saves=saves, progress=progress,
+                    method=method)
 
 
 def front_position(result, threshold=0.1):
@@ -115,7 +117,8 @@ def rolling_mass(result):
     return result.R.sum(axis=1) * result.dx
 
 
-def dem_box(flux, *, closure=Closure(), length=45.0, height=20.85, feed_length=10.0, t_end=400.0, dx=0.5, saves=81):
+def dem_box(flux, *, closure=Closure(), length=45.0, height=20.85, feed_length=10.0, t_end=400.0, dx=0.5, saves=81,
+            method="auto"):
     """The DEM heap box of ``granflow dem heap``: a flat fill whose exit wall is removed at t = 0.
 
     The fill (height ``height``, the settled DEM fill) rests on a floor; grains leave over the edge at
@@ -128,7 +131,7 @@ def dem_box(flux, *, closure=Closure(), length=45.0, height=20.85, feed_length=1
     closure : Closure
     length, height, feed_length : float
         Box length, fill height, refill region. [d]
-    t_end, dx, saves
+    t_end, dx, saves, method
         As in ``simulate``. [sqrt(d/g)], [d]
 
     Returns
@@ -140,7 +143,7 @@ def dem_box(flux, *, closure=Closure(), length=45.0, height=20.85, feed_length=1
     feed_cells = (x >= 0.5) & (x <= feed_length)
     feed = np.where(feed_cells, flux / (feed_cells.sum() * dx), 0.0)
     return simulate(np.full(n, float(height)), np.zeros(n), dx, t_end, closure, feed=feed, bottom="edge",
-                    floor=0.0, saves=saves)
+                    floor=0.0, saves=saves, method=method)
 
 
 __all__ = ["dem_box", "fed_heap", "front_position", "released_mass", "rolling_flux", "rolling_mass"]

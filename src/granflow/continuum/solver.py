@@ -31,6 +31,16 @@ import numpy as np
 from granflow.continuum.closures import Closure, CyclesTable, threshold_table
 
 BOTTOMS = ("edge", "open", "wall")
+METHODS = ("auto", "numba", "numpy")
+
+
+def _kernel():
+    """The compiled kernel module, or None where numba does not import."""
+    try:
+        from granflow.continuum import _kernel
+    except ImportError:
+        return None
+    return _kernel
 
 
 class _Lookup:
@@ -186,7 +196,7 @@ class _Progress:
 
 
 def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bottom="edge", floor=0.0,
-             bottom_slope=None, cfl=0.9, saves=101, progress=False, max_steps=50_000_000):
+             bottom_slope=None, cfl=0.9, saves=101, progress=False, max_steps=50_000_000, method="auto"):
     """Integrate the depth-averaged equations from (h0, R0) to t_end.
 
     Parameters
@@ -219,6 +229,11 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
         Show a progress bar on stderr.
     max_steps : int
         Refuse to run past this many steps.
+    method : {"auto", "numba", "numpy"}
+        How the steps are computed; the same scheme either way, results equal to round-off.
+        "numba": one compiled loop over the cells per step (:mod:`granflow.continuum._kernel`,
+        ~10x faster; the first call in a fresh environment compiles it, a few seconds, cached on
+        disk). "numpy": whole-array operations, the reference. "auto": numba where it imports.
 
     Returns
     -------
@@ -240,6 +255,8 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
         raise ValueError(f"inflow = {inflow!r} must be a finite flux >= 0")
     if bottom not in BOTTOMS:
         raise ValueError(f"bottom = {bottom!r} must be one of {BOTTOMS}")
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} must be one of {METHODS}")
     if int(saves) != saves or saves < 2:
         raise ValueError(f"saves = {saves!r} must be an integer >= 2")
     src = np.zeros(n) if feed is None else np.asarray(feed, dtype=float)
@@ -284,6 +301,40 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
 
     record(0)
     k = 1
+    kernel = None if method == "numpy" else _kernel()
+    if method == "numba" and kernel is None:
+        raise ValueError("method = 'numba' needs numba, which does not import here; use method='numpy'")
+    if kernel is not None and cycles and closure.r_floor >= table.grid[-1]:
+        kernel = None  # the cycles table's grid is empty or reversed: only the reference handles it
+    if kernel is not None:
+        q = np.empty(n + 1)
+        sed_b, ero_b, work, frac = np.empty(n), np.empty(n), np.zeros(n), np.empty(n)
+        row = np.empty(n, dtype=np.int32)
+        table4 = np.stack([look_sed.values[:-1], look_sed.steps, look_ero.values[:-1], look_ero.steps], axis=1)
+        dummy = np.zeros(2)
+        quarters = 4.0 * (expo + 1.0)
+        whole, rest = divmod(int(quarters), 4) if quarters == int(quarters) and 0 <= quarters <= 16 else (-1, 0)
+        if cycles:
+            c_start, c_last = float(table.grid[0]), table.grid.size - 2
+            c_inv = (table.grid.size - 1) / float(table.grid[-1] - table.grid[0])
+            c_tabs = (table.alpha, table.e0, table.tau)
+        else:
+            c_start, c_inv, c_last, c_tabs = 0.0, 0.0, 0, (dummy, dummy, dummy)
+        fixed = (np.ascontiguousarray(src), feed is not None)
+        setup = (dx, float(cfl), float(inflow), src_total, BOTTOMS.index(bottom), float(floor),
+                 float(tail) if bottom == "open" else 0.0, float(u0), float(expo), int(whole), int(rest),
+                 float(v_ero), float(v_dep), bcre, cycles, single,
+                 float(tsed_c) if single else 0.0, float(tero_c) if single else 0.0,
+                 look_sed.start, look_sed.inv, look_sed.last, table4, float(closure.r_floor), c_start, c_inv, c_last, *c_tabs,
+                 float(closure.params.mu_eff), float(closure.params.phi_sol))
+        while k < saves:
+            t, steps, mass_in, mass_out, status = kernel.advance(
+                h, r, q, sed_b, ero_b, work, row, frac, *fixed, t, float(save_t[k]), steps, int(max_steps), mass_in, mass_out, *setup)
+            if status == kernel.MAX_STEPS:
+                raise ValueError(f"max_steps = {max_steps} reached at t = {t:g} of t_end = {t_end:g}")
+            record(k)
+            k += 1
+            bar.update(t)
     while k < saves:
         # fluxes through the faces: inflow at x = 0, upwind q(R_i) at face i+1/2
         flux[0] = inflow

@@ -1,0 +1,252 @@
+"""The solver's time steps compiled with numba: one fused loop over the cells per step.
+
+The same scheme, step for step and operation for operation, as the numpy reference path of
+:func:`granflow.continuum.solver.simulate` (``method="numpy"``): the results agree to round-off
+(tests/test_continuum.py checks 1e-12 on a fed heap and a release). It exists for speed only: one
+pass over the cells per step, no temporary arrays, the time loop between two saved times inside
+the compiled code.
+
+Imported lazily by the solver; importing it needs numba (a dependency of granflow). The first call
+compiles the kernel (a few seconds), cached on disk afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# bottom codes (the order of granflow.continuum.solver.BOTTOMS)
+EDGE, OPEN, WALL = 0, 1, 2
+
+# what advance() reports
+DONE, MAX_STEPS = 0, 1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fluxes(r, q, u0, p, whole, rest):
+    """q[i + 1] = u0 r_i^p, computed as the reference's _power does where p is a whole number of quarters.
+
+    ``whole`` factors r, then sqrt(r) (rest >= 2) and sqrt(sqrt(r)) (rest odd); the factors left out
+    are multiplications by 1.0, exact, so that the loop has no branch. whole < 0: r**p.
+    """
+    n = r.size
+    if whole < 0:
+        for i in range(n):
+            q[i + 1] = r[i] ** p * u0
+        return
+    use0 = whole >= 1
+    use2 = whole >= 2
+    use3 = whole >= 3
+    use4 = whole >= 4
+    use_root = rest >= 2
+    use_quarter = rest % 2 == 1
+    for i in range(n):
+        ri = r[i]
+        root = math.sqrt(ri)
+        out = ri if use0 else 1.0
+        out *= ri if use2 else 1.0
+        out *= ri if use3 else 1.0
+        out *= ri if use4 else 1.0
+        out *= root if use_root else 1.0
+        out *= math.sqrt(root) if use_quarter else 1.0
+        q[i + 1] = out * u0
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _exchange(ri, s, rstar, ts, te, ero_dt, dep_dt, dx, bcre, cycles, dep_cycles):
+    """Amount moved from the bed to the rolling layer in one cell and one step (the reference's rules)."""
+    # erosion: rate v_ero (s - tan theta_ero), never past the threshold in one step
+    excess = s - te
+    if excess < 0.0:
+        excess = 0.0
+    ero = excess * ero_dt
+    ero *= ri if bcre else 1.0
+    cap = excess * dx
+    if cap < ero:
+        ero = cap
+    # deposition: never past the threshold, never more than the rolling grains present
+    deficit = ts - s
+    if deficit < 0.0:
+        deficit = 0.0
+    dep = deficit * dep_dt
+    dep *= ri if bcre else 1.0
+    dep = dep_cycles if cycles else dep
+    cap = deficit * dx
+    if cap < dep:
+        dep = cap
+    present = rstar if rstar > 0.0 else 0.0
+    if present < dep:
+        dep = present
+    return ero - dep
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cycles_rate(s, r, k_dep, c_start, c_inv, c_last, alpha_t, e0_t, tau_t, mu_eff, phi_sol):
+    """Deposition rate of the cycles law at bed slope s and (floored) thickness r, 0 where it is NaN or inf.
+
+    The reference's CyclesTable.rate (alpha, E0, tau interpolated in R; n_c of arrest_cycles from
+    Eq. (5) iterated; kinetic gain Eq. (3), barrier Eq. (1) clipped at the cycle's ends), then
+    nan_to_num(nan=0, posinf=0).
+    """
+    theta = math.degrees(math.atan(s))
+    if theta < 0.0:
+        theta = 0.0
+    elif theta > 90.0:
+        theta = 90.0
+    pos = (r - c_start) * c_inv
+    if pos < 0.0:
+        pos = 0.0
+    elif pos > c_last + 1.0:
+        pos = c_last + 1.0
+    j = int(pos)
+    if j > c_last:
+        j = c_last
+    frac = pos - j
+    alpha = alpha_t[j] + (alpha_t[j + 1] - alpha_t[j]) * frac
+    e0 = e0_t[j] + (e0_t[j + 1] - e0_t[j]) * frac
+    tau = tau_t[j] + (tau_t[j + 1] - tau_t[j]) * frac
+    if not (math.isfinite(e0) and alpha > 0.0 and alpha < 1.0):
+        return 0.0  # no cycle count: NaN, cleared to 0
+    t = math.radians(theta)
+    sin_sol = math.sin(math.radians(phi_sol))
+    gain = 2.0 * r * (math.sin(t) - mu_eff * math.cos(t)) * sin_sol  # Eq. (3)
+    e_inf = alpha * gain / (1.0 - alpha)
+    shifted = t - math.atan(mu_eff)
+    sol = math.radians(phi_sol)
+    scale = r * math.hypot(1.0, mu_eff)
+    if shifted < -sol:
+        barrier = -2.0 * scale * math.sin(shifted) * sin_sol
+    else:
+        barrier = scale * (1.0 - math.cos(sol - min(shifted, sol)))  # Eq. (1)
+    if e_inf >= barrier:
+        return 0.0  # never stops
+    if barrier >= e0:
+        n_c = 0.0
+    else:
+        n_c = math.log((barrier - e_inf) / (e0 - e_inf)) / math.log(alpha)
+    rate = k_dep / ((n_c + 1.0) * tau)
+    if not math.isfinite(rate):
+        return 0.0
+    return rate
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _largest(r):
+    """max(0, max r)."""
+    m = 0.0
+    for i in range(r.size):
+        if r[i] > m:
+            m = r[i]
+    return m
+
+
+@numba.njit(cache=True, error_model="numpy")
+def advance(h, r, q, sed, ero, work, row, frac, src, has_feed, t, t_stop, steps, max_steps, mass_in, mass_out,
+            dx, cfl, inflow, src_total, bottom, floor, tail, u0, expo, whole, rest, v_ero, v_dep,
+            bcre, cycles, single, tsed_c, tero_c, start, inv, last, table,
+            r_floor, c_start, c_inv, c_last, alpha_t, e0_t, tau_t, mu_eff, phi_sol):
+    """Step (h, r) in place from t to t_stop, exactly as the reference loop does between two saves.
+
+    Scratch buffers: q (n + 1 faces), sed, ero, work, frac (float, n cells), row (int32, n cells).
+    ``table`` holds, per interval of the thresholds' R grid (start, 1 / spacing ``inv``, ``last + 1``
+    intervals): tan theta_sed, its step to the next node, tan theta_ero, its step.
+
+    Each step is a few simple passes over the cells that the compiler vectorizes (fluxes and table
+    positions, the update), one scalar pass gathering the thresholds and, for the cycles law only,
+    one over the depositing cells. Returns (t, steps, mass_in, mass_out, status): status DONE at
+    t = t_stop, MAX_STEPS where ``steps`` reached ``max_steps`` first (t is then the time reached).
+    """
+    n = h.size
+    p = expo + 1.0
+    top = last + 1.0
+    c_h_rate = max(v_ero, 0.0 if cycles else v_dep)
+    if single:
+        for i in range(n):
+            sed[i] = tsed_c
+            ero[i] = tero_c
+    while True:
+        # time step from the characteristic speeds
+        rmax = _largest(r)
+        if rmax > 0:
+            c_r = p * u0 * rmax ** expo
+        else:
+            c_r = u0 if expo == 0 else 0.0
+        c_h = c_h_rate * (max(rmax, 1.0) if bcre else 1.0)
+        dt = cfl * dx / max(c_r, c_h, 1e-12)
+        final = False
+        if t + dt >= t_stop - 1e-12 * max(1.0, t_stop):
+            dt = t_stop - t
+            final = True
+        if steps >= max_steps:
+            return t, steps, mass_in, mass_out, MAX_STEPS
+        # fluxes through the faces from the old R: inflow at x = 0, upwind q(R_i) at face i+1/2;
+        # and where each R falls in the thresholds' table
+        q[0] = inflow
+        _fluxes(r, q, u0, p, whole, rest)
+        for i in range(n):
+            pos = (r[i] - start) * inv
+            if pos < 0.0:
+                pos = 0.0
+            if pos > top:
+                pos = top
+            j = np.int32(pos)
+            if j > last:
+                j = np.int32(last)
+            row[i] = j
+            frac[i] = pos - j
+        if bottom == WALL:
+            q[n] = 0.0
+        if not single:  # tan theta_sed(R), tan theta_ero(R) interpolated
+            for i in range(n):
+                j = row[i]
+                f = frac[i]
+                sed[i] = table[j, 1] * f + table[j, 0]
+                ero[i] = table[j, 3] * f + table[j, 2]
+        if bottom == EDGE:
+            below = floor
+        elif bottom == OPEN:
+            below = h[n - 1] - dx * tail
+        else:
+            below = h[n - 1]
+        if cycles:  # the cycles law's deposition rate, where it acts
+            for i in range(n):
+                s = (h[i] - (h[i + 1] if i < n - 1 else below)) / dx
+                ri = r[i]
+                dep = 0.0
+                if sed[i] - s > 0 and ri > 0:
+                    dep = _cycles_rate(s, max(ri, r_floor), v_dep, c_start, c_inv, c_last,
+                                       alpha_t, e0_t, tau_t, mu_eff, phi_sol) * dt
+                work[i] = dep
+        lam = dt / dx
+        ero_dt = v_ero * dt
+        dep_dt = v_dep * dt
+        # the update; the slope on each cell's downhill face uses h[i + 1] before its own update
+        for i in range(n - 1):
+            ri = r[i]
+            rstar = ri - lam * (q[i + 1] - q[i])
+            rstar += dt * src[i]  # src is 0 without a feed: adds an exact 0
+            s = (h[i] - h[i + 1]) / dx
+            exchange = _exchange(ri, s, rstar, sed[i], ero[i], ero_dt, dep_dt, dx, bcre, cycles, work[i])
+            h[i] -= exchange
+            raw = rstar + exchange
+            r[i] = raw if raw > 0.0 else 0.0  # clears round-off negatives (below 1e-15 d)
+        i = n - 1
+        ri = r[i]
+        rstar = ri - lam * (q[i + 1] - q[i])
+        rstar += dt * src[i]
+        s = (h[i] - below) / dx
+        exchange = _exchange(ri, s, rstar, sed[i], ero[i], ero_dt, dep_dt, dx, bcre, cycles, work[i])
+        h[i] -= exchange
+        raw = rstar + exchange
+        if bottom == WALL:  # grains reaching the wall stop there (all of them: mass to round-off)
+            h[i] += raw
+            raw = 0.0
+        r[i] = raw if raw > 0.0 else 0.0
+        mass_in += dt * (inflow + src_total)
+        mass_out += dt * q[n]
+        t = t_stop if final else t + dt
+        steps += 1
+        if final:
+            return t, steps, mass_in, mass_out, DONE
