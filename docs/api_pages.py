@@ -20,7 +20,7 @@ GROUPS = {
                         "granflow.continuum.analytic", "granflow.continuum.scenarios", "granflow.continuum.dem"],
     "Data and fitting": ["granflow.measurements", "granflow.fitting", "granflow.report", "granflow.datapath"],
     "Figures, tables and the command line": ["granflow.reproduce", "granflow.plotting", "granflow.tables",
-                                             "granflow.cli", "granflow.__main__"],
+                                             "granflow.cli"],
     "DEM": ["granflow.dem", "granflow.dem.engine", "granflow.dem.lammps", "granflow.dem.templates",
             "granflow.dem.deck", "granflow.dem.material", "granflow.dem.bed", "granflow.dem.plane", "granflow.dem.heap",
             "granflow.dem.campaign", "granflow.dem.analysis", "granflow.dem.parsers", "granflow.dem.files",
@@ -51,9 +51,10 @@ INTRO = [
 
 
 def modules():
-    """Every module of the installed granflow package, the package itself included."""
+    """Every public module of granflow, the package itself included (not ``_private`` ones, nor
+    ``__main__``, which only runs the command)."""
     names = ["granflow"] + [m.name for m in pkgutil.walk_packages(granflow.__path__, "granflow.")]
-    return sorted(names)
+    return sorted(n for n in names if not any(part.startswith("_") for part in n.split(".")))
 
 
 def _group_of(name):

@@ -29,7 +29,7 @@ NUMBER = r"(-?\d+(?:\.\d+)?)"
 def _modules():
     names = ["granflow"]
     names += [m.name for m in pkgutil.walk_packages(gf.__path__, "granflow.")]
-    return sorted(names)
+    return sorted(n for n in names if not any(part.startswith("_") for part in n.split(".")))  # public ones
 
 
 def _toctree_entries(index):
@@ -82,7 +82,7 @@ def test_every_example_has_a_page_and_a_test():
     listed = _toctree_entries(EXAMPLES / "index.rst")
     for name in scripts:
         page = (EXAMPLES / f"{name}.rst").read_text()
-        assert f".. literalinclude:: {name}.py" in page
+        assert f".. granflow-example:: {name}.py" in page
         assert name in listed
 
 
@@ -178,10 +178,12 @@ def test_example_fit_glass_beads(tmp_path):
         assert values[name] == pytest.approx(result.values[name], abs=1e-4)
         assert float(found[name].group(2)) == pytest.approx(result.errors[name], abs=1e-4)
     # the printed rms, recomputed from the published law itself and theta_sed at the printed values
+    # (the law's h is normal to the plane; the model's R vertical: R = h / cos theta)
     rms = float(re.search(rf"rms residual = {NUMBER} deg on 7 points", stdout).group(1))
-    r = np.array([1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0])
-    model = gf.theta_sed(r, gf.DEFAULT_PARAMETERS.replace(**values))
-    assert rms == pytest.approx(np.sqrt(np.mean((model - measurements.stop_angle_law(r)) ** 2)), abs=2e-3)
+    h = np.array([1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0])
+    law = measurements.stop_angle_law(h)
+    model = gf.theta_sed(h / np.cos(np.radians(law)), gf.DEFAULT_PARAMETERS.replace(**values))
+    assert rms == pytest.approx(np.sqrt(np.mean((model - law) ** 2)), abs=2e-3)
     assert_figure(tmp_path / "fit_glass_beads.png")
 
 
@@ -195,7 +197,7 @@ def _table_means(path):
 
 
 def _printed_table(stdout):
-    return re.findall(rf"^\s*{NUMBER}\s+{NUMBER}\s+{NUMBER} \+- {NUMBER}\s+{NUMBER}\s*$", stdout, flags=re.M)
+    return re.findall(rf"^\s*{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER} \+- {NUMBER}\s+{NUMBER}\s*$", stdout, flags=re.M)
 
 
 @pytest.mark.parametrize("which", ["shipped", "given"])
@@ -218,11 +220,14 @@ def test_example_dem_table(tmp_path, which):
     assert f"{n_rows} runs in {table.name}, {len(means)} thicknesses" in stdout
     printed = _printed_table(stdout)
     assert [float(p[0]) for p in printed] == sorted(means)
-    for r_nom, r_meas, theta, _err, model in printed:
+    for r_nom, r_normal, r_vertical, theta, _err, model in printed:
         mean_r, mean_theta = means[float(r_nom)]
-        assert float(r_meas) == pytest.approx(mean_r, abs=5e-4)
+        assert float(r_normal) == pytest.approx(mean_r, abs=5e-4)
         assert float(theta) == pytest.approx(mean_theta, abs=5e-4)
-        assert float(model) == pytest.approx(gf.theta_sed(mean_r), abs=5e-4)
+        # the settled layer is measured normal to the plane; the model's R is vertical at the stop angle
+        vertical = mean_r / np.cos(np.radians(mean_theta))
+        assert float(r_vertical) == pytest.approx(vertical, abs=5e-4)
+        assert float(model) == pytest.approx(gf.theta_sed(vertical), abs=5e-4)
     assert_figure(tmp_path / "dem_table.png")
 
 
