@@ -114,6 +114,10 @@ def test_too_few_points_and_saturated_data_are_refused():
         fit(thick)
     with pytest.raises(ValueError, match="cannot fit"):
         fit(thick, names=("zeta",))
+    data = synthetic(ModelParameters(), 0.2, 0)
+    for bad in (-5, 2.5, True, 10**6):
+        with pytest.raises(ValueError, match=r"bootstrap = .* must be a whole number in \[0, MAX_BOOTSTRAP"):
+            fit(data, bootstrap=bad)
 
 
 def test_mixed_error_information_is_refused():

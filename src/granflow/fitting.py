@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -30,6 +31,8 @@ BOUNDS = {"xi": (1e-3, 1e3), "D": (0.05, 10.0), "phi_sol": (1.0, 60.0), "mu_eff"
 #: (N_flu <= a, or a root beyond 90 deg). It only shapes the search: a point still unsolved at the
 #: optimum is excluded and counted, never scored with it.
 NO_SOLUTION_PENALTY = 30.0
+#: Most bootstrap refits one fit runs.
+MAX_BOOTSTRAP = 100_000
 #: Most rounds of "fit, exclude the points left without an angle, refit".
 MAX_EXCLUSION_ROUNDS = 5
 
@@ -158,6 +161,8 @@ def fit(data, names=("xi", "D"), params=DEFAULT_PARAMETERS, *, bootstrap=0, seed
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
         raise ValueError(f"cannot fit {unknown}: choose among {sorted(BOUNDS)}")
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, numbers.Integral) or not 0 <= bootstrap <= MAX_BOOTSTRAP:
+        raise ValueError(f"bootstrap = {bootstrap!r} must be a whole number in [0, MAX_BOOTSTRAP = {MAX_BOOTSTRAP}]")
     excluded = np.zeros(len(data), dtype=bool)
     for _ in range(MAX_EXCLUSION_ROUNDS):
         used = data.subset(~excluded)
