@@ -195,6 +195,32 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
+def _kernel_arguments(closure, n, dx, cfl, inflow, src, src_total, bottom, floor, tail, look_sed, look_ero, table):
+    """(scratch buffers and feed, fixed arguments) of :func:`granflow.continuum._kernel.advance` for this run."""
+    buffers = (np.empty(n + 1), np.empty(n), np.empty(n), np.zeros(n), np.empty(n, dtype=np.int32), np.empty(n),
+               np.ascontiguousarray(src, dtype=float))  # src is 0 without a feed: the kernel adds dt * 0 there
+    expo = float(closure.exponent)
+    quarters = 4.0 * (expo + 1.0)
+    whole, rest = divmod(int(quarters), 4) if quarters == int(quarters) and 0 <= quarters <= 16 else (-1, 0)
+    single = closure.angles == "single"
+    cycles = closure.deposition == "cycles"
+    tan_star = math.tan(math.radians(closure.theta_star)) if single else 0.0
+    # per interval of the thresholds' grid: tan theta_sed, its step, tan theta_ero, its step
+    thresholds = np.stack([look_sed.values[:-1], look_sed.steps, look_ero.values[:-1], look_ero.steps], axis=1)
+    if cycles:
+        grid = table.grid
+        cycle_tables = (float(grid[0]), (grid.size - 1) / float(grid[-1] - grid[0]), grid.size - 2,
+                        table.alpha, table.e0, table.tau)
+    else:
+        cycle_tables = (0.0, 0.0, 0, np.zeros(2), np.zeros(2), np.zeros(2))
+    setup = (float(dx), float(cfl), float(inflow), float(src_total), BOTTOMS.index(bottom), float(floor), float(tail),
+             float(closure.velocity), expo, int(whole), int(rest), float(closure.erosion_rate),
+             float(closure.deposition_rate), closure.scaling == "bcre", cycles, single, tan_star, tan_star,
+             look_sed.start, look_sed.inv, look_sed.last, thresholds, float(closure.r_floor), *cycle_tables,
+             float(closure.params.mu_eff), float(closure.params.phi_sol))
+    return buffers, setup
+
+
 def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bottom="edge", floor=0.0,
              bottom_slope=None, cfl=0.9, saves=101, progress=False, max_steps=50_000_000, method="auto"):
     """Integrate the depth-averaged equations from (h0, R0) to t_end.
@@ -307,29 +333,11 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
     if kernel is not None and cycles and closure.r_floor >= table.grid[-1]:
         kernel = None  # the cycles table's grid is empty or reversed: only the reference handles it
     if kernel is not None:
-        q = np.empty(n + 1)
-        sed_b, ero_b, work, frac = np.empty(n), np.empty(n), np.zeros(n), np.empty(n)
-        row = np.empty(n, dtype=np.int32)
-        table4 = np.stack([look_sed.values[:-1], look_sed.steps, look_ero.values[:-1], look_ero.steps], axis=1)
-        dummy = np.zeros(2)
-        quarters = 4.0 * (expo + 1.0)
-        whole, rest = divmod(int(quarters), 4) if quarters == int(quarters) and 0 <= quarters <= 16 else (-1, 0)
-        if cycles:
-            c_start, c_last = float(table.grid[0]), table.grid.size - 2
-            c_inv = (table.grid.size - 1) / float(table.grid[-1] - table.grid[0])
-            c_tabs = (table.alpha, table.e0, table.tau)
-        else:
-            c_start, c_inv, c_last, c_tabs = 0.0, 0.0, 0, (dummy, dummy, dummy)
-        fixed = (np.ascontiguousarray(src), feed is not None)
-        setup = (dx, float(cfl), float(inflow), src_total, BOTTOMS.index(bottom), float(floor),
-                 float(tail) if bottom == "open" else 0.0, float(u0), float(expo), int(whole), int(rest),
-                 float(v_ero), float(v_dep), bcre, cycles, single,
-                 float(tsed_c) if single else 0.0, float(tero_c) if single else 0.0,
-                 look_sed.start, look_sed.inv, look_sed.last, table4, float(closure.r_floor), c_start, c_inv, c_last, *c_tabs,
-                 float(closure.params.mu_eff), float(closure.params.phi_sol))
+        buffers, setup = _kernel_arguments(closure, n, dx, cfl, inflow, src, src_total, bottom, floor,
+                                           tail if bottom == "open" else 0.0, look_sed, look_ero, table)
         while k < saves:
             t, steps, mass_in, mass_out, status = kernel.advance(
-                h, r, q, sed_b, ero_b, work, row, frac, *fixed, t, float(save_t[k]), steps, int(max_steps), mass_in, mass_out, *setup)
+                h, r, *buffers, t, float(save_t[k]), steps, int(max_steps), mass_in, mass_out, *setup)
             if status == kernel.MAX_STEPS:
                 raise ValueError(f"max_steps = {max_steps} reached at t = {t:g} of t_end = {t_end:g}")
             record(k)
