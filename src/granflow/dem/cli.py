@@ -137,9 +137,11 @@ def _campaign_options(parser_class):
     p.add_argument("--rolling-model", default="epsd2", help="rolling friction model; the decks provide epsd2 "
                    "and cdt [%(default)s]")
     e = parent.add_argument_group("engine (default: GRANFLOW_* environment variables, then the config file)")
-    e.add_argument("--engine", choices=sorted(ENGINES), help="engine family [liggghts]")
-    e.add_argument("--binary", help="engine executable [the family's, e.g. liggghts]")
-    e.add_argument("--ranks", type=count, help="MPI ranks per run [1]")
+    e.add_argument("--engine", choices=sorted(ENGINES), help="engine family, recorded in the table's engine "
+                   "column [$GRANFLOW_ENGINE, else liggghts]")
+    e.add_argument("--binary", help="engine executable [the family's: liggghts, or the lammps wheel's lmp]")
+    e.add_argument("--ranks", type=count, help="MPI ranks per run, started by the family's own launcher (LIGGGHTS: "
+                   "Open MPI's mpirun; LAMMPS: the wheel's MPICH mpiexec) unless GRANFLOW_LAUNCHER is set [1]")
     e.add_argument("--engine-config", metavar="FILE", help="TOML file with an [engine] table [$GRANFLOW_CONFIG]")
     return parent
 
@@ -150,7 +152,7 @@ def add_dem_parser(subparsers, parents=()):
     The subcommands' parsers are of the subparsers' parser class; each sets `func` to a callable that
     takes the parsed arguments and returns the exit status.
     """
-    dem = subparsers.add_parser("dem", parents=list(parents), help="discrete-element campaigns (LIGGGHTS)",
+    dem = subparsers.add_parser("dem", parents=list(parents), help="discrete-element campaigns (LIGGGHTS or LAMMPS)",
                                 description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser_class = type(dem)
     campaign = _campaign_options(parser_class)
