@@ -201,6 +201,17 @@ def test_compiled_path_stops_at_max_steps_like_the_reference():
             simulate(np.linspace(10.0, 0.0, 40), np.ones(40), 0.5, 100.0, inflow=1.0, method=method, max_steps=10)
 
 
+def test_without_numba_auto_falls_back_to_numpy_and_numba_is_refused(monkeypatch):
+    import granflow.continuum.solver as solver
+
+    monkeypatch.setattr(solver, "_kernel", lambda: None)  # as where numba does not import
+    ref = simulate(np.linspace(10.0, 0.0, 40), np.ones(40), 0.5, 20.0, inflow=1.0, method="numpy")
+    auto = simulate(np.linspace(10.0, 0.0, 40), np.ones(40), 0.5, 20.0, inflow=1.0)
+    assert np.array_equal(auto.h, ref.h) and np.array_equal(auto.R, ref.R)
+    with pytest.raises(ValueError, match="method = 'numba' needs numba"):
+        simulate(np.zeros(5), np.zeros(5), 1.0, 1.0, method="numba")
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(angles="three"), "angles"),
     (dict(angles="single"), "theta_star"),

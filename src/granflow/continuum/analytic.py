@@ -4,12 +4,10 @@ Both follow from the equations of :mod:`granflow.continuum.solver` with theta_se
 and, for the wave, the BRdG linear law Gamma = v_up (tan theta - tan theta*) (Boutreux, Raphael and
 de Gennes 1998, where v_up is the speed of the uphill waves).
 
-References
-----------
-.. [1] J.-P. Bouchaud, M. E. Cates, J. Ravi Prakash and S. F. Edwards, "A model for the dynamics of
-   sandpile surfaces", J. Phys. I France 4, 1383 (1994). doi:10.1051/jp1:1994195
-.. [2] T. Boutreux, E. Raphael and P.-G. de Gennes, "Surface flows of granular materials: a modified
-   picture for thick avalanches", Phys. Rev. E 58, 4692 (1998). doi:10.1103/PhysRevE.58.4692
+References: J.-P. Bouchaud, M. E. Cates, J. Ravi Prakash and S. F. Edwards, "A model for the
+dynamics of sandpile surfaces", J. Phys. I France 4, 1383 (1994), doi:10.1051/jp1:1994195 (BCRE);
+T. Boutreux, E. Raphael and P.-G. de Gennes, "Surface flows of granular materials: a modified
+picture for thick avalanches", Phys. Rev. E 58, 4692 (1998), doi:10.1103/PhysRevE.58.4692 (BRdG).
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ def open_heap_steady(flux, closure):
     -----
     In steady state dh/dt = 0 forces Gamma = 0, so with a single threshold the bed lies at
     theta* wherever grains roll, and dq/dx = Gamma = 0 makes the flux uniform, q(R) = Q:
-    :math:`R_Q = (Q/u_0)^{1/(n+1)}` [1]_ [2]_. Independent of the rate law.
+    :math:`R_Q = (Q/u_0)^{1/(n+1)}` (BCRE 1994; BRdG 1998). Independent of the rate law.
     """
     _single(closure)
     return float(closure.theta_star), float(steady_thickness(flux, closure.velocity, closure.exponent))
@@ -42,7 +40,7 @@ def uphill_wave(flux, closure):
     -----
     With Gamma = v_up (s - s*) (s = -dh/dx = tan theta) the bed obeys
     :math:`\partial_t h = v_{up}(\partial_x h + s^*)` wherever R > 0, so a perturbation of the bed at
-    theta* travels uphill at exactly v_up, whatever its amplitude [2]_. Across the front the
+    theta* travels uphill at exactly v_up, whatever its amplitude (BRdG 1998). Across the front the
     rolling layer R_Q above is replaced by a raised bed at rest below (R = 0 behind the front); the
     jump condition of the conserved h + R, with flux Q above and 0 below, gives the step
     :math:`\Delta h = R_Q + Q / v_{up}` (BRdG's R v/v_up for v_up << v, plus the layer itself).

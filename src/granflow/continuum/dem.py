@@ -38,7 +38,7 @@ def flux_per_width(rate, width, *, packing=PACKING, diameter=1e-3, gravity=9.81)
 
 
 def load_heap_runs(data_dir):
-    """Every committed heap run (results/*.json of the heap campaigns), sorted by key. list of dict"""
+    """Every committed heap run (``results/*.json`` of the heap campaigns), sorted by key. list of dict"""
     runs = []
     for campaign in CAMPAIGNS:
         for path in sorted((pathlib.Path(data_dir) / campaign / "results").glob("*.json")):
