@@ -6,10 +6,11 @@ The same scheme, step for step and operation for operation, as the numpy referen
 last bit). It exists for speed only. Where the reference spends its time (profiled with py-spy on
 10^4 cells: some forty whole-array operations per step, none above 8 %, the fancy-indexed table
 look-ups the largest), this path has no temporary arrays, keeps the time loop between two saved
-times in compiled code, and writes each pass so that LLVM vectorizes it: no branch inside the
-loops except loop-invariant ones (absent factors are multiplications by an exact 1.0, a missing
-feed an exact + 0), table positions as int32 (AVX2 converts those, not int64), and the scalar
-work (the table gather, the cycles law's logarithms) in passes of their own.
+times in compiled code, computes the fluxes inside the update (at 10^4 cells the arrays outgrow
+the L2 cache: fewer passes move less memory), and writes each pass so that LLVM vectorizes it: no
+branch inside the loops except loop-invariant ones (absent factors are multiplications by an exact
+1.0, a missing feed an exact + 0), table positions as int32 (AVX2 converts those, not int64), and
+the scalar work (the table gather, the cycles law's logarithms) in a pass of its own.
 
 Imported lazily by the solver; importing it needs numba (a dependency of granflow). The first call
 in a fresh environment compiles the kernel (about 3 s of CPU), cached on disk afterwards.
@@ -27,36 +28,6 @@ EDGE, OPEN, WALL = 0, 1, 2
 
 # what advance() reports
 DONE, MAX_STEPS = 0, 1
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _fluxes(r, q, u0, p, whole, rest):
-    """q[i + 1] = u0 r_i^p, computed as the reference's _power does where p is a whole number of quarters.
-
-    ``whole`` factors r, then sqrt(r) (rest >= 2) and sqrt(sqrt(r)) (rest odd); the factors left out
-    are multiplications by 1.0, exact, so that the loop has no branch. whole < 0: r**p.
-    """
-    n = r.size
-    if whole < 0:
-        for i in range(n):
-            q[i + 1] = r[i] ** p * u0
-        return
-    use0 = whole >= 1
-    use2 = whole >= 2
-    use3 = whole >= 3
-    use4 = whole >= 4
-    use_root = rest >= 2
-    use_quarter = rest % 2 == 1
-    for i in range(n):
-        ri = r[i]
-        root = math.sqrt(ri)
-        out = ri if use0 else 1.0
-        out *= ri if use2 else 1.0
-        out *= ri if use3 else 1.0
-        out *= ri if use4 else 1.0
-        out *= root if use_root else 1.0
-        out *= math.sqrt(root) if use_quarter else 1.0
-        q[i + 1] = out * u0
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -146,6 +117,32 @@ def _largest(r):
     return m
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _power_quarters(ri, use0, use2, use3, use4, use_root, use_quarter):
+    """r^p as the reference's _power: whole factors r, then sqrt(r), sqrt(sqrt(r)); absent ones are exact * 1.0."""
+    root = math.sqrt(ri)
+    out = ri if use0 else 1.0
+    out *= ri if use2 else 1.0
+    out *= ri if use3 else 1.0
+    out *= ri if use4 else 1.0
+    out *= root if use_root else 1.0
+    out *= math.sqrt(root) if use_quarter else 1.0
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _update(h, r, src, sed, ero, work, i, s, face_in, face_out, dt, lam, ero_dt, dep_dt, dx, bcre, cycles):
+    """One cell of the update: transport through its two faces, feed, exchange at bed slope s; returns R before clearing."""
+    ri = r[i]
+    rstar = ri - lam * (face_out - face_in)
+    rstar += dt * src[i]  # src is 0 without a feed: adds an exact 0
+    exchange = _exchange(ri, s, rstar, sed[i], ero[i], ero_dt, dep_dt, dx, bcre, cycles, work[i] * dt)
+    h[i] -= exchange
+    raw = rstar + exchange
+    r[i] = raw if raw > 0.0 else 0.0  # clears round-off negatives (below 1e-15 d)
+    return raw
+
+
 @numba.njit(cache=True, error_model="numpy")
 def advance(h, r, q, sed, ero, work, row, frac, src, t, t_stop, steps, max_steps, mass_in, mass_out,
             dx, cfl, inflow, src_total, bottom, floor, tail, u0, expo, whole, rest, v_ero, v_dep,
@@ -153,14 +150,16 @@ def advance(h, r, q, sed, ero, work, row, frac, src, t, t_stop, steps, max_steps
             r_floor, c_start, c_inv, c_last, alpha_t, e0_t, tau_t, mu_eff, phi_sol):
     """Step (h, r) in place from t to t_stop, exactly as the reference loop does between two saves.
 
-    Scratch buffers: q (n + 1 faces), sed, ero, work, frac (float, n cells), row (int32, n cells).
-    ``table`` holds, per interval of the thresholds' R grid (start, 1 / spacing ``inv``, ``last + 1``
-    intervals): tan theta_sed, its step to the next node, tan theta_ero, its step.
+    Scratch buffers: q (n + 1 faces; used where p is no whole number of quarters), sed, ero, work,
+    frac (float, n cells), row (int32, n cells). ``table`` holds, per interval of the thresholds' R
+    grid (start, 1 / spacing ``inv``, ``last + 1`` intervals): tan theta_sed, its step to the next
+    node, tan theta_ero, its step.
 
-    Each step is a few simple passes over the cells that the compiler vectorizes (fluxes and table
-    positions, the update), one scalar pass gathering the thresholds and, for the cycles law only,
-    one over the depositing cells. Returns (t, steps, mass_in, mass_out, status): status DONE at
-    t = t_stop, MAX_STEPS where ``steps`` reached ``max_steps`` first (t is then the time reached).
+    Each step, from the old R: its largest value (the time step); the table positions (vectorized);
+    the thresholds gathered from the table and, for the cycles law, its deposition rate where it
+    acts (one scalar pass); then the update (vectorized), which computes the fluxes q(R) as it goes.
+    Returns (t, steps, mass_in, mass_out, status): status DONE at t = t_stop, MAX_STEPS where
+    ``steps`` reached ``max_steps`` first (t is then the time reached).
     """
     n = h.size
     p = expo + 1.0
@@ -170,13 +169,54 @@ def advance(h, r, q, sed, ero, work, row, frac, src, t, t_stop, steps, max_steps
     sin_sol = math.sin(sol)
     atan_mu = math.atan(mu_eff)
     hypot_mu = math.hypot(1.0, mu_eff)
+    general = whole < 0
+    use0, use2, use3, use4 = whole >= 1, whole >= 2, whole >= 3, whole >= 4
+    use_root, use_quarter = rest >= 2, rest % 2 == 1
     if single:  # the single-angle closure needs no table (and has no cycles law: Closure refuses it)
         for i in range(n):
             sed[i] = tsed_c
             ero[i] = tero_c
+    if not cycles:
+        for i in range(n):
+            work[i] = 0.0
     while True:
-        # time step from the characteristic speeds
+        if bottom == EDGE:
+            below = floor
+        elif bottom == OPEN:
+            below = h[n - 1] - dx * tail
+        else:
+            below = h[n - 1]
+        # pass 1, from the old R: its largest value; tan theta_sed(R), tan theta_ero(R) interpolated;
+        # the cycles law's deposition rate (per unit time) where it acts (below theta_sed, R > 0)
         rmax = _largest(r)
+        if not single:
+            for i in range(n):  # vectorized: positions in int32 (AVX2 converts those, not int64)
+                pos = (r[i] - start) * inv
+                if pos < 0.0:
+                    pos = 0.0
+                if pos > top:
+                    pos = top
+                j = np.int32(pos)
+                if j > last:
+                    j = np.int32(last)
+                row[i] = j
+                frac[i] = pos - j
+            for i in range(n):
+                j = row[i]
+                f = frac[i]
+                ts = table[j, 1] * f + table[j, 0]
+                sed[i] = ts
+                ero[i] = table[j, 3] * f + table[j, 2]
+                if cycles:
+                    rate = 0.0
+                    ri = r[i]
+                    if ri > 0.0:
+                        s = (h[i] - (h[i + 1] if i < n - 1 else below)) / dx
+                        if ts - s > 0.0:
+                            rate = _cycles_rate(s, max(ri, r_floor), v_dep, c_start, c_inv, c_last, alpha_t,
+                                                e0_t, tau_t, sin_sol, sol, atan_mu, hypot_mu, mu_eff)
+                    work[i] = rate
+        # time step from the characteristic speeds
         if rmax > 0:
             c_r = p * u0 * rmax ** expo
         else:
@@ -189,78 +229,40 @@ def advance(h, r, q, sed, ero, work, row, frac, src, t, t_stop, steps, max_steps
             final = True
         if steps >= max_steps:
             return t, steps, mass_in, mass_out, MAX_STEPS
-        # fluxes through the faces from the old R: inflow at x = 0, upwind q(R_i) at face i+1/2;
-        # and where each R falls in the thresholds' table
-        q[0] = inflow
-        _fluxes(r, q, u0, p, whole, rest)
-        for i in range(n):
-            pos = (r[i] - start) * inv
-            if pos < 0.0:
-                pos = 0.0
-            if pos > top:
-                pos = top
-            j = np.int32(pos)
-            if j > last:
-                j = np.int32(last)
-            row[i] = j
-            frac[i] = pos - j
-        if bottom == WALL:
-            q[n] = 0.0
-        if bottom == EDGE:
-            below = floor
-        elif bottom == OPEN:
-            below = h[n - 1] - dx * tail
-        else:
-            below = h[n - 1]
-        if cycles:
-            # tan theta_sed(R), tan theta_ero(R) interpolated, and the cycles law's deposition rate
-            # where it acts (below theta_sed, R > 0) on the slope of each cell's downhill face
-            for i in range(n):
-                j = row[i]
-                f = frac[i]
-                ts = table[j, 1] * f + table[j, 0]
-                sed[i] = ts
-                ero[i] = table[j, 3] * f + table[j, 2]
-                s = (h[i] - (h[i + 1] if i < n - 1 else below)) / dx
-                ri = r[i]
-                dep = 0.0
-                if ts - s > 0.0 and ri > 0.0:
-                    dep = _cycles_rate(s, max(ri, r_floor), v_dep, c_start, c_inv, c_last, alpha_t, e0_t,
-                                       tau_t, sin_sol, sol, atan_mu, hypot_mu, mu_eff) * dt
-                work[i] = dep
-        elif not single:  # tan theta_sed(R), tan theta_ero(R) interpolated
-            for i in range(n):
-                j = row[i]
-                f = frac[i]
-                sed[i] = table[j, 1] * f + table[j, 0]
-                ero[i] = table[j, 3] * f + table[j, 2]
         lam = dt / dx
         ero_dt = v_ero * dt
         dep_dt = v_dep * dt
-        # the update; the slope on each cell's downhill face uses h[i + 1] before its own update
-        for i in range(n - 1):
-            ri = r[i]
-            rstar = ri - lam * (q[i + 1] - q[i])
-            rstar += dt * src[i]  # src is 0 without a feed: adds an exact 0
-            s = (h[i] - h[i + 1]) / dx
-            exchange = _exchange(ri, s, rstar, sed[i], ero[i], ero_dt, dep_dt, dx, bcre, cycles, work[i])
-            h[i] -= exchange
-            raw = rstar + exchange
-            r[i] = raw if raw > 0.0 else 0.0  # clears round-off negatives (below 1e-15 d)
+        if general:
+            for i in range(n):
+                q[i + 1] = r[i] ** p * u0
+        # pass 2, the update: the flux q(R_i) through face i+1/2 from the old R_i (carried to the next
+        # cell as its inflow), the slope on the downhill face from h[i + 1] before its own update
+        face_in = inflow
+        if general:
+            for i in range(n - 1):
+                _update(h, r, src, sed, ero, work, i, (h[i] - h[i + 1]) / dx, face_in, q[i + 1], dt, lam,
+                        ero_dt, dep_dt, dx, bcre, cycles)
+                face_in = q[i + 1]
+        else:
+            for i in range(n - 1):
+                face_out = _power_quarters(r[i], use0, use2, use3, use4, use_root, use_quarter) * u0
+                _update(h, r, src, sed, ero, work, i, (h[i] - h[i + 1]) / dx, face_in, face_out, dt, lam,
+                        ero_dt, dep_dt, dx, bcre, cycles)
+                face_in = face_out
         i = n - 1
-        ri = r[i]
-        rstar = ri - lam * (q[i + 1] - q[i])
-        rstar += dt * src[i]
-        s = (h[i] - below) / dx
-        exchange = _exchange(ri, s, rstar, sed[i], ero[i], ero_dt, dep_dt, dx, bcre, cycles, work[i])
-        h[i] -= exchange
-        raw = rstar + exchange
+        if bottom == WALL:
+            face_out = 0.0
+        elif general:
+            face_out = q[n]
+        else:
+            face_out = _power_quarters(r[i], use0, use2, use3, use4, use_root, use_quarter) * u0
+        raw = _update(h, r, src, sed, ero, work, i, (h[i] - below) / dx, face_in, face_out, dt, lam,
+                      ero_dt, dep_dt, dx, bcre, cycles)
         if bottom == WALL:  # grains reaching the wall stop there (all of them: mass to round-off)
             h[i] += raw
-            raw = 0.0
-        r[i] = raw if raw > 0.0 else 0.0
+            r[i] = 0.0
         mass_in += dt * (inflow + src_total)
-        mass_out += dt * q[n]
+        mass_out += dt * face_out
         t = t_stop if final else t + dt
         steps += 1
         if final:
