@@ -71,6 +71,40 @@ def fraction(text):
     return value
 
 
+def nonnegative(text):
+    """argparse type: a finite number >= 0."""
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 0")
+    return value
+
+
+def poisson_ratio(text):
+    """argparse type: a Poisson ratio in (0, 0.5)."""
+    value = _number(text)
+    if not 0.0 < value < 0.5:
+        raise argparse.ArgumentTypeError(f"{text} is outside (0, 0.5)")
+    return value
+
+
+#: The grain options of every `dem` command: option name -> (GrainMaterial field, argparse type, help).
+MATERIAL_OPTIONS = {
+    "--diameter": ("diameter", positive, "grain diameter, m"),
+    "--density": ("density", positive, "grain density, kg/m^3 (glass; the paper gives none)"),
+    "--youngs": ("youngs", positive, "Young's modulus, Pa"),
+    "--poisson": ("poisson", poisson_ratio, "Poisson ratio, in (0, 0.5)"),
+    "--restitution": ("restitution", fraction, "coefficient of restitution, in (0, 1)"),
+    "--friction": ("friction", nonnegative, "sliding friction coefficient, >= 0"),
+    "--rolling": ("rolling", nonnegative, "rolling friction coefficient, >= 0"),
+}
+
+
+def material(args):
+    """The grain fields of the parsed options, for a set-up (PlaneSetup, HeapSetup)."""
+    fields = {name: getattr(args, name) for name, _, _ in MATERIAL_OPTIONS.values()}
+    return fields | {"rolling_model": args.rolling_model}
+
+
 def _profile(args):
     from granflow.dem.engine import EngineProfile
 
@@ -99,8 +133,7 @@ def cmd_plane(args):
 
     max_dwell = args.max_dwell if args.max_dwell is not None else max(PlaneSetup.max_dwell, args.dwell)
     setup = PlaneSetup(length=args.length, width=args.width, base_coverage=args.base_coverage, dwell=args.dwell,
-                       max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop,
-                       rolling_model=args.rolling_model)
+                       max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop, **material(args))
     campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
                         precision=args.precision)
     try:
@@ -115,8 +148,8 @@ def cmd_heap(args):
     from granflow.dem.heap import HeapSetup
 
     setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length,
-                      rolling_model=args.rolling_model, geometry=args.geometry, bed_depth=args.bed_depth,
-                      wedge_angle=args.wedge_angle, initial_angle=args.initial_angle, exit_height=args.exit_height)
+                      geometry=args.geometry, bed_depth=args.bed_depth, wedge_angle=args.wedge_angle,
+                      initial_angle=args.initial_angle, exit_height=args.exit_height, **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     try:
@@ -128,13 +161,17 @@ def cmd_heap(args):
 
 def _campaign_options(parser_class):
     from granflow.dem.engine import ENGINES
+    from granflow.dem.material import GrainMaterial
 
     parent = parser_class(add_help=False)
     p = parent.add_argument_group("campaign")
     p.add_argument("--seeds", type=count, nargs="+", default=[1], help="seeds, integers >= 1 [1]")
     p.add_argument("--out", required=True, help="campaign folder (rerun to resume)")
     p.add_argument("--workers", type=count, default=1, help="runs at once [%(default)s]")
-    p.add_argument("--rolling-model", default="epsd2", help="rolling friction model; the decks provide epsd2 "
+    g = parent.add_argument_group("grains (defaults: the paper's; recorded in every result table)")
+    for option, (name, kind, text) in MATERIAL_OPTIONS.items():
+        g.add_argument(option, type=kind, default=getattr(GrainMaterial, name), help=f"{text} [%(default)s]")
+    g.add_argument("--rolling-model", default="epsd2", help="rolling friction model; the decks provide epsd2 "
                    "and cdt [%(default)s]")
     e = parent.add_argument_group("engine (default: GRANFLOW_* environment variables, then the config file)")
     e.add_argument("--engine", choices=sorted(ENGINES), help="engine family, recorded in the table's engine "
