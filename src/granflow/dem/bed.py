@@ -198,17 +198,50 @@ def pour_blocks(geometry):
     return blocks
 
 
-def pour_commands(blocks, width, diameter, seeds):
-    """LIGGGHTS commands for the pour: one block region and one insert/pack per block. [SI]"""
+#: Engines pour_commands writes a pour for.
+POUR_ENGINES = ("liggghts", "lammps")
+#: LAMMPS's `create_atoms random` places every grain it is asked for (insert/pack places 80-96 %): it is
+#: asked for the settled estimate (the block's grains over POUR_SURPLUS) and this margin. [-]
+LAMMPS_POUR_MARGIN = 1.1
+
+
+def pour_commands(blocks, width, diameter, seeds, engine="liggghts"):
+    """Engine commands for the pour, one block at a time. [SI]
+
+    LIGGGHTS: one block region and one `insert/pack` per block (the deck's particle distribution `pdd`).
+    LAMMPS: one block region per block, its grain centres kept a radius inside it, and one
+    `create_atoms random` with an overlap check (centres at least a diameter from every grain, glued ones
+    included), as decks/lammps/heap.in fills its box; then the `flow` group is rebuilt and a pour that
+    placed fewer grains than asked (create_atoms only warns) ends the run as an error.
+    """
+    if engine not in POUR_ENGINES:
+        raise ConfigError(f"engine = {engine!r} has no pour; known: {POUR_ENGINES}")
     if len(seeds) < len(blocks):
         raise ConfigError(f"{len(blocks)} pour blocks need as many seeds, got {len(seeds)}")
     out = []
+    if engine == "liggghts":
+        for k, ((x0, x1, z0, z1, n), seed) in enumerate(zip(blocks, seeds)):
+            out.append(f"region pour{k} block {x0 * diameter:.9e} {x1 * diameter:.9e} 0 {width * diameter:.9e} "
+                       f"{z0 * diameter:.9e} {z1 * diameter:.9e} units box\n")
+            out.append(f"fix pour{k} flow insert/pack seed {seed} distributiontemplate pdd insert_every once "
+                       f"overlapcheck yes all_in yes particles_in_region {n} region pour{k}\n")
+        return "".join(out)
+    total = 0
     for k, ((x0, x1, z0, z1, n), seed) in enumerate(zip(blocks, seeds)):
-        out.append(f"region pour{k} block {x0 * diameter:.9e} {x1 * diameter:.9e} 0 {width * diameter:.9e} "
-                   f"{z0 * diameter:.9e} {z1 * diameter:.9e} units box\n")
-        out.append(f"fix pour{k} flow insert/pack seed {seed} distributiontemplate pdd insert_every once "
-                   f"overlapcheck yes all_in yes particles_in_region {n} region pour{k}\n")
+        grains = lammps_pour_grains(n)
+        total += grains
+        out.append(f"region pour{k} block {(x0 + 0.5) * diameter:.9e} {(x1 - 0.5) * diameter:.9e} "
+                   f"0 {width * diameter:.9e} {(z0 + 0.5) * diameter:.9e} {(z1 - 0.5) * diameter:.9e} units box\n")
+        out.append(f"create_atoms 1 random {grains} {seed} pour{k} overlap {diameter:.9e} maxtry 2000 units box\n")
+    out.append("group flow type 1\n")
+    out.append(f'if "$(count(flow)) < {total}" then "print \'ERROR: poured $(count(flow)) of {total} grains\'" '
+               f'"quit 1"\n')
     return "".join(out)
+
+
+def lammps_pour_grains(grains):
+    """Grains LAMMPS places in a pour block that insert/pack is asked `grains` for. [-]"""
+    return max(1, round(grains / POUR_SURPLUS * LAMMPS_POUR_MARGIN))
 
 
 def geometry_of(setup):
@@ -225,15 +258,19 @@ def bed_variables(setup, geometry):
     feed_z0 = geometry.top_height + 10.0
     lz = max(top_of_pour, feed_z0 + 3.0) + 2.0
     theta = math.radians(geometry.initial_angle)
+    beta = math.radians(geometry.wedge_angle)
     return {
         "lx": setup.length * d, "ly": setup.width * d, "lz": lz * d,
         # The cut: everything above the initial surface line (a plane through (0, top) with normal n).
         "cut_z0": geometry.top_height * d, "cut_nx": math.sin(theta), "cut_nz": math.cos(theta),
         "feed_x0": 0.5 * d, "feed_x1": setup.feed_length * d, "feed_z0": feed_z0 * d, "feed_z1": (feed_z0 + 3.0) * d,
+        # The wedge's plane, through its foot (x, z) = (wedge_x0, 0) with upward normal (wedge_nx, 0, wedge_nz):
+        # the LAMMPS deck's wall (the LIGGGHTS deck reads the mesh wedge.stl instead).
+        "wedge_x0": geometry.wedge_foot * d, "wedge_nx": math.sin(beta), "wedge_nz": math.cos(beta),
     }
 
 
 def glued_commands(centres, diameter):
-    """LIGGGHTS commands creating the glued grains (type 2) at the given centres (in d). [SI]"""
+    """Commands (the same on LIGGGHTS and LAMMPS) creating the glued grains (type 2) at the given centres (in d). [SI]"""
     return "".join(f"create_atoms 2 single {x * diameter:.9e} {y * diameter:.9e} {z * diameter:.9e} units box\n"
                    for x, y, z in centres)

@@ -140,16 +140,20 @@ class WedgeHeapRun(HeapRun):
             "dump_every": setup.steps(setup.dump_interval), "thermo_every": setup.steps(setup.thermo_interval),
         }
 
-    def files(self, setup, **context):
+    def files(self, setup, engine="liggghts", **context):
+        """base.in (the glued grains) and fill.in (the pour) in the engine's commands; wedge.stl, the
+        wedge's mesh, for LIGGGHTS only (the LAMMPS deck's wedge is a wall on an inclined plane region)."""
         geometry = bed.geometry_of(setup)
         blocks = bed.pour_blocks(geometry)
         seeds = [prime_seed(7919 * setup.seed + 1009 * (k + 1)) for k in range(len(blocks))]
         glued = bed.glued_base(geometry, setup.base_coverage, setup.seed)
-        return {
+        files = {
             "base.in": bed.glued_commands(glued, setup.diameter),
-            "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds),
-            "wedge.stl": bed.wedge_stl(geometry, setup.diameter),
+            "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds, engine=engine),
         }
+        if engine == "liggghts":
+            files["wedge.stl"] = bed.wedge_stl(geometry, setup.diameter)
+        return files
 
     def params(self, setup, **context):
         g = bed.geometry_of(setup)

@@ -54,7 +54,8 @@ class DeckTemplate:
         raise NotImplementedError
 
     def files(self, setup, **context):
-        """Extra files the deck reads (name -> text), besides the shipped includes."""
+        """Extra files the deck reads (name -> text), besides the shipped includes; `context` carries
+        `engine`, the profile's engine family, for files written in the engine's own commands."""
         if not self.base_layer:
             return {}
         centres = random_monolayer(setup.length, setup.width, setup.base_coverage, setup.seed)
@@ -80,7 +81,7 @@ class DeckTemplate:
         name = self.deck_for(profile.engine)
         variables = self.variables(setup, **context)
         deck = resolve_deck(name, variables, self.title, profile.engine)  # refuses a bad set-up first
-        files = self.files(setup, **context)
+        files = self.files(setup, engine=profile.engine, **context)
         write_json(run_dir / "params.json", {
             "stage": self.stage, "setup": setup.to_dict(), "deck": variables,
             "engine": {"engine": profile.engine, "argv": profile.argv(), "ranks": profile.ranks},

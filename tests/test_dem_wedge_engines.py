@@ -1,0 +1,121 @@
+"""The reduced heap (`HeapSetup(geometry="wedge")`) on both engines through the same call.
+
+LIGGGHTS lays the wedge as a triangle mesh; LAMMPS as a granular wall on an infinite inclined plane
+beside the infinite floor z = 0 (decks/lammps/heap_bed.in). The two infinite walls make the
+wedge-plus-floor only if no grain ever touches the part of one that lies under the other: the plane
+beyond the foot (under the floor), or the floor before it (under the wedge). The tiny run checks that
+on every frame, besides what the LIGGGHTS test of tests/test_dem_bed.py checks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from granflow.dem import bed
+from granflow.dem.engine import ENGINES, EngineProfile
+from granflow.dem.errors import ConfigError
+from granflow.dem.heap import WEDGE_HEAP, HeapSetup
+
+TINY = HeapSetup(length=24.0, width=4.0, geometry="wedge", bed_depth=8.0, exit_height=3.0, feed_length=6.0,
+                 rate=1000.0, settle_time=0.15, relax_time=0.02, flow_time=0.1, dump_interval=0.05)
+
+
+def test_each_engine_gets_its_pour_and_only_liggghts_a_mesh():
+    files = {engine: WEDGE_HEAP.files(TINY, engine=engine) for engine in ("liggghts", "lammps")}
+    assert set(files["liggghts"]) == {"base.in", "fill.in", "wedge.stl"}
+    assert set(files["lammps"]) == {"base.in", "fill.in"}
+    assert files["liggghts"]["base.in"] == files["lammps"]["base.in"]  # create_atoms single: same syntax
+    blocks = bed.pour_blocks(bed.geometry_of(TINY))
+    lammps = files["lammps"]["fill.in"]
+    assert "insert/pack" not in lammps and lammps.count("create_atoms 1 random") == len(blocks)
+    asked = [int(line.split()[3]) for line in lammps.splitlines() if line.startswith("create_atoms")]
+    assert asked == [bed.lammps_pour_grains(n) for *_, n in blocks]
+    # LAMMPS places all it is asked: the settled estimate (insert/pack's request over its surplus) + 10 %
+    assert sum(asked) == pytest.approx(sum(n for *_, n in blocks) / bed.POUR_SURPLUS * 1.1, abs=len(blocks))
+    assert f"< {sum(asked)}\" then" in lammps  # a short pour is a failed run
+    for engine in ("liggghts", "lammps"):
+        WEDGE_HEAP.check(TINY, EngineProfile(engine=engine))
+    with pytest.raises(ConfigError, match="engine = 'gromacs'"):
+        bed.pour_commands(blocks, TINY.width, TINY.diameter, [10007] * len(blocks), engine="gromacs")
+
+
+def test_lammps_pour_keeps_centres_a_radius_inside_each_block():
+    g = bed.geometry_of(TINY)
+    blocks = bed.pour_blocks(g)
+    text = bed.pour_commands(blocks, g.width, 1.0, [10007 + k for k in range(len(blocks))], engine="lammps")
+    regions = [[float(v) for v in line.split()[3:9]] for line in text.splitlines() if line.startswith("region")]
+    for (x0, x1, _, _, z0, z1), (bx0, bx1, bz0, bz1, _) in zip(regions, blocks):
+        assert (x0, x1, z0, z1) == pytest.approx((bx0 + 0.5, bx1 - 0.5, bz0 + 0.5, bz1 - 0.5))
+
+
+def test_wedge_plane_variables_put_the_plane_through_the_foot_and_the_back_wall_top():
+    g = bed.geometry_of(TINY)
+    v = bed.bed_variables(TINY, g)
+    d = TINY.diameter
+    normal = np.array([v["wedge_nx"], v["wedge_nz"]])
+    assert np.linalg.norm(normal) == pytest.approx(1.0)
+    assert math.degrees(math.atan2(v["wedge_nx"], v["wedge_nz"])) == pytest.approx(TINY.wedge_angle)
+    # (0, wedge_top) and (foot, 0) lie on the plane n . (p - (wedge_x0, 0)) = 0
+    for x, z in ((0.0, g.wedge_top * d), (g.wedge_foot * d, 0.0)):
+        assert normal @ np.array([x - v["wedge_x0"], z]) == pytest.approx(0.0, abs=1e-12)
+
+
+def _touches_the_hidden_part(x, z, g, radius=0.5):
+    """Grains within a radius of the inclined plane's extension beyond the foot, or of the floor before it. [d]"""
+    beta = math.radians(g.wedge_angle)
+    distance = (x - g.wedge_foot) * math.sin(beta) + z * math.cos(beta)  # signed, to the inclined plane
+    foot_of_normal = x - distance * math.sin(beta)  # x of the plane's closest point
+    under_floor = (foot_of_normal > g.wedge_foot) & (np.abs(distance) < radius)
+    under_wedge = (x < g.wedge_foot) & (z < radius)
+    return under_floor | under_wedge
+
+
+def test_the_hidden_parts_are_where_a_grain_on_the_base_cannot_reach():
+    g = bed.geometry_of(TINY)
+    # a grain resting on the base (floor or wedge, no glued layer), and one in the corner at the foot
+    x = np.linspace(0.0, g.length, 400)
+    z = g.base_height(x) + 0.5 / np.where(x < g.wedge_foot, math.cos(math.radians(g.wedge_angle)), 1.0)
+    assert not _touches_the_hidden_part(x, z, g).any()
+    # and the helper does see a grain that sits in the floor under the wedge or the plane under the floor
+    assert _touches_the_hidden_part(np.array([g.wedge_foot - 2.0, g.wedge_foot + 2.0]),
+                                    np.array([0.2, -0.5]), g).all()
+
+
+@pytest.mark.parametrize("engine", [pytest.param("liggghts", marks=pytest.mark.liggghts),
+                                    pytest.param("lammps", marks=pytest.mark.lammps)])
+def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_through(engine, tmp_path):
+    from granflow.dem import analysis
+    from granflow.dem.heap import run_heap
+    from granflow.dem.parsers import parse_dump
+
+    if shutil.which(ENGINES[engine].binary) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but {engine} is not installed")
+        pytest.skip(f"{engine} is not installed")
+    g = bed.geometry_of(TINY)
+    run = run_heap(TINY, tmp_path, EngineProfile(engine=engine, timeout=120))
+    assert len(run.thermo) == 4  # start, settle, relax, flow
+    assert (tmp_path / "wedge.stl").exists() == (engine == "liggghts")
+    frame = parse_dump(tmp_path / "initial.dump")[0]
+    c = frame["columns"]
+    x, y, z = c["x"] / 1e-3, c["y"] / 1e-3, c["z"] / 1e-3
+    # nothing below the glued layer (0.05 d for overlaps), poured above the cut and cut to it
+    assert np.all(z - 0.5 > g.base_height(x) - 0.05)
+    assert np.all(z + 0.5 <= g.surface_height(x) + 1.0 + 0.05)
+    assert 0.75 * g.bed_grains() < len(x) < 1.1 * g.bed_grains()
+    angle, _, _ = analysis.surface_line(x, y, z, (2.0, 20.0), TINY.width)
+    assert g.initial_angle - 5.0 < angle < g.initial_angle + 1.0
+    frames = parse_dump(tmp_path / "frames.dump")
+    assert len(frames) >= 2 and len(frames[-1]["columns"]["x"]) > 0
+    for f in [frame, *frames]:
+        fx, fz = f["columns"]["x"] / 1e-3, f["columns"]["z"] / 1e-3
+        assert not _touches_the_hidden_part(fx, fz, g).any()
+        assert np.all(fz - 0.5 > g.base_height(fx) - 0.05)
+    flow = run.thermo[-1]
+    if engine == "lammps":  # fix deposit: one grain every round(1 / (rate dt)) = 100 steps over 10000
+        assert int(flow["inserted"][-1]) == round(TINY.rate * TINY.flow_time) == 100
