@@ -37,12 +37,14 @@ def initial_state(cells, angle, dx=0.5):
 
 
 def span(closure, state, steps):
-    """t_end over which this set-up takes about ``steps`` steps (dt shrinks as R grows): two secant passes, compiled."""
+    """t_end over which this set-up takes about ``steps`` steps (dt shrinks as R grows), found on the compiled path."""
     h0, r0, dx = state
     t_end = 1.0
-    for _ in range(3):
+    for _ in range(8):
         taken = simulate(h0, r0, dx, t_end, closure, inflow=1.0, saves=2, method="numba").steps
-        t_end *= steps / max(taken, 1)
+        if abs(taken - steps) <= 0.02 * steps:
+            break
+        t_end *= (steps / max(taken, 1)) ** 0.7  # damped: the step count grows faster than t_end
     return t_end
 
 

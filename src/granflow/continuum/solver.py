@@ -257,9 +257,10 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
         Refuse to run past this many steps.
     method : {"auto", "numba", "numpy"}
         How the steps are computed; the same scheme either way, results equal to round-off.
-        "numba": one compiled loop over the cells per step (:mod:`granflow.continuum._kernel`,
-        ~10x faster; the first call in a fresh environment compiles it, a few seconds, cached on
-        disk). "numpy": whole-array operations, the reference. "auto": numba where it imports.
+        "numba": the steps compiled, a few passes over the cells each (``granflow.continuum._kernel``;
+        about 5x the numpy path per CPU second; the first call in a fresh environment compiles it,
+        a few seconds, cached on disk). "numpy": whole-array operations, the reference. "auto":
+        numba where it imports.
 
     Returns
     -------
