@@ -264,6 +264,9 @@ def build_parser():
     from granflow.dem.cli import add_dem_parser
 
     add_dem_parser(sub)
+    from granflow.study import add_study_parser
+
+    add_study_parser(sub)
     from granflow.continuum.cli import add_parser as add_continuum_parser
     add_continuum_parser(sub, [model])
     return parser
