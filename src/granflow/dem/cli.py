@@ -184,7 +184,7 @@ def _campaign_options(parser_class):
 
 
 def add_dem_parser(subparsers, parents=()):
-    """Add `dem plane` and `dem heap` to a command's subparsers (argparse's add_subparsers object).
+    """Add `dem plane`, `dem heap` and `dem compare` to a command's subparsers (argparse's add_subparsers object).
 
     The subcommands' parsers are of the subparsers' parser class; each sets `func` to a callable that
     takes the parsed arguments and returns the exit status.
@@ -228,4 +228,25 @@ def add_dem_parser(subparsers, parents=()):
                    help="wedge: initial surface height at the exit, in d [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
+
+    p = dem_sub.add_parser("compare", help="cross-engine check: two campaign tables, point by point",
+                           description="Per thickness (plane) or heap point: each engine's mean angle over seeds "
+                           "and its standard error, the difference B - A, its combined sigma, and whether "
+                           "|delta| <= max(0.5 deg, 2 sigma) (granflow.dem.compare). Prints the Markdown table.")
+    p.add_argument("a", help="campaign table (stop_angles.csv, heap.csv) or a campaign folder holding one")
+    p.add_argument("b", help="the other engine's table or folder, of the same kind")
+    p.add_argument("--out", help="also write OUT.csv and OUT.md")
+    p.add_argument("--any-setup", action="store_true", help="compare even if the tables' set-ups differ")
+    p.set_defaults(func=cmd_compare)
     return dem
+
+
+def cmd_compare(args):
+    from granflow.dem import compare
+
+    rows = compare.compare_tables(args.a, args.b, check_setup=not args.any_setup)
+    print(compare.to_markdown(rows), end="")
+    if args.out:
+        for path in compare.write_comparison(rows, args.out):
+            print(f"wrote {path}")
+    return 0

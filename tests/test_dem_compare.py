@@ -1,0 +1,145 @@
+"""Cross-engine comparison of campaign tables (granflow.dem.compare, `granflow dem compare`).
+
+Side A is the recorded LIGGGHTS campaign data/dem/plane-20x10 (two seeds per thickness, brackets
+0.46875 deg wide); side B is made from it here (engine "lammps", angles shifted by chosen amounts), so
+every expected number follows by hand from the recorded rows.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+import pytest
+
+from granflow.cli import main
+from granflow.dem import compare
+from granflow.dem.campaign import CSV_COLUMNS, HEAP_COLUMNS, TABLES, read_table
+
+DATA = pathlib.Path(__file__).parents[1] / "data" / "dem"
+RECORDED = DATA / "plane-20x10" / "stop_angles.csv"
+WIDTH = 0.46875  # every recorded bracket
+
+
+def shifted(rows, shifts, drop=(), **changes):
+    """Rows of another engine: each thickness's stop angle and bracket moved by shifts[R] deg."""
+    out = []
+    for r in rows:
+        if r["R_nominal"] in drop:
+            continue
+        s = shifts.get(r["R_nominal"], 0.0)
+        out.append(r | {"theta_stop": r["theta_stop"] + s, "bracket_low": r["bracket_low"] + s,
+                        "bracket_high": r["bracket_high"] + s, "engine": "lammps",
+                        "engine_version": "22 Jul 2025 - Update 4"} | changes)
+    return out
+
+
+def write_plane(path, rows):
+    TABLES["plane"].write(path, [{c: r[c] for c in CSV_COLUMNS} for r in rows])
+    return path
+
+
+def test_plane_comparison_by_hand(tmp_path):
+    a = read_table(RECORDED)
+    b = read_table(write_plane(tmp_path / "stop_angles.csv", shifted(a, {2.0: 0.3, 6.0: 3.0}, drop=(20.0,))))
+    rows = {r["R_nominal"]: r for r in compare.compare_rows(a, b)}
+    assert sorted(rows) == [2.0, 4.0, 6.0, 10.0, 14.0, 20.0]
+    assert rows[2.0]["engine_a"] == "liggghts" and rows[2.0]["engine_b"] == "lammps"
+    # R = 14: both seeds at 21.328125, so the error is the brackets' alone: w / sqrt(12) / sqrt(2)
+    r14 = rows[14.0]
+    assert r14["theta_a"] == pytest.approx(21.328125) and r14["seed_std_a"] == 0.0
+    assert r14["sigma_a"] == pytest.approx(WIDTH / math.sqrt(24.0), rel=1e-12)
+    assert r14["delta"] == pytest.approx(0.0, abs=1e-12) and r14["agree"] is True
+    assert r14["sigma"] == pytest.approx(math.sqrt(2.0) * WIDTH / math.sqrt(24.0), rel=1e-12)
+    # R = 2: seeds 26.015625 and 27.890625: s = 1.875 / sqrt(2); sigma^2 = s^2 / 2 + w^2 / 24
+    r2 = rows[2.0]
+    s = 1.875 / math.sqrt(2.0)
+    assert r2["seed_std_a"] == pytest.approx(s, rel=1e-12)
+    assert r2["sigma_a"] == pytest.approx(math.sqrt(s ** 2 / 2 + WIDTH ** 2 / 24), rel=1e-12)
+    assert r2["delta"] == pytest.approx(0.3, abs=1e-12)
+    assert r2["tolerance"] == pytest.approx(2.0 * math.sqrt(2.0) * r2["sigma_a"], rel=1e-12)  # 2 sigma > 0.5
+    assert r2["low_a"] == 25.78125 and r2["high_a"] == 28.125  # the union of the brackets
+    assert r2["agree"] is True
+    # R = 6: shifted 3 deg, far beyond max(0.5, 2 sigma) (sigma about 0.5 deg there)
+    assert rows[6.0]["delta"] == pytest.approx(3.0) and rows[6.0]["agree"] is False
+    assert rows[6.0]["tolerance"] < 3.0
+    # R = 20: only on A
+    assert rows[20.0]["agree"] is None and math.isnan(rows[20.0]["delta"]) and rows[20.0]["n_seeds_b"] == 0
+
+
+def test_the_half_degree_floor_holds_where_two_sigma_is_smaller():
+    a = read_table(RECORDED)
+    for shift, agree in ((0.49, True), (0.51, False)):
+        rows = {r["R_nominal"]: r for r in compare.compare_rows(a, shifted(a, {14.0: shift}))}
+        assert 2.0 * rows[14.0]["sigma"] < 0.5 and rows[14.0]["tolerance"] == 0.5
+        assert rows[14.0]["agree"] is agree
+
+
+def test_one_seed_has_only_its_bracket_for_error():
+    a = [r for r in read_table(RECORDED) if r["seed"] == 1]
+    row = compare.compare_rows(a, shifted(a, {}))[0]
+    assert row["n_seeds_a"] == 1 and row["sigma_a"] == pytest.approx(WIDTH / math.sqrt(12.0))
+
+
+def test_tables_of_different_set_ups_kinds_or_mixed_engines_are_refused(tmp_path):
+    a = read_table(RECORDED)
+    with pytest.raises(ValueError, match=r"differ in their set-up \(width: \[10.0\] vs \[5.0\]\)"):
+        compare.compare_rows(a, shifted(a, {}, width=5.0))
+    assert compare.compare_rows(a, shifted(a, {}, width=5.0), check_setup=False)
+    with pytest.raises(ValueError, match="mixes engines"):
+        compare.compare_rows(a, a[:2] + shifted(a[2:], {}))
+    with pytest.raises(ValueError, match="no rows"):
+        compare.compare_rows(a, [])
+    heap = read_table(DATA / "heap-rates" / "heap.csv")
+    with pytest.raises(ValueError, match="plane table and .* is not"):
+        compare.compare_rows(a, heap)
+    with pytest.raises(ValueError, match="does not exist"):
+        compare.compare_tables(tmp_path / "nothing.csv", RECORDED)
+    with pytest.raises(ValueError, match="holds no campaign table"):
+        compare.compare_tables(tmp_path, RECORDED)
+
+
+def heap_row(length, rate, seed, theta, err, steady=True, usable=True, engine="liggghts"):
+    row = dict.fromkeys(HEAP_COLUMNS) | {"length": length, "width": 5.0, "rate": rate, "seed": seed,
+                                         "steady": steady, "usable": usable, "theta_heap": theta,
+                                         "theta_heap_std": err, "geometry": "wedge", "engine": engine}
+    return row
+
+
+def test_heap_points_use_the_steady_seeds_and_their_own_errors():
+    a = [heap_row(60.0, 2000.0, 1, 24.0, 0.3), heap_row(60.0, 2000.0, 2, 24.4, 0.4, usable=False),
+         heap_row(60.0, 2000.0, 3, math.nan, math.nan, steady=False)]
+    b = [heap_row(60.0, 2000.0, 1, 23.5, 0.2, engine="lammps")]
+    (row,) = compare.compare_rows(a, b)
+    assert (row["geometry"], row["length"], row["width"], row["rate"]) == ("wedge", 60.0, 5.0, 2000.0)
+    assert row["n_seeds_a"] == 2 and row["n_usable_a"] == 1 and row["theta_a"] == pytest.approx(24.2)
+    s = 0.4 / math.sqrt(2.0)
+    assert row["sigma_a"] == pytest.approx(math.sqrt(s ** 2 / 2 + (0.3 ** 2 + 0.4 ** 2) / 4), rel=1e-12)
+    assert row["sigma_b"] == pytest.approx(0.2)
+    assert row["delta"] == pytest.approx(-0.7)
+    # sigma_a^2 = 0.1025, sigma^2 = 0.1425: 2 sigma = 0.755 > |delta| = 0.7
+    assert row["tolerance"] == pytest.approx(2.0 * math.sqrt(0.1425), rel=1e-12) and row["agree"] is True
+
+
+def test_cli_prints_markdown_and_writes_csv_and_md_that_read_back(tmp_path, capsys):
+    b = write_plane(tmp_path / "lammps" / "stop_angles.csv",
+                    shifted(read_table(RECORDED), {6.0: 3.0}, drop=(20.0,)))
+    status = main(["dem", "compare", str(RECORDED.parent), str(b.parent), "--out", str(tmp_path / "cmp")])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert "| 6 |" in out and "**no**" in out and "missing" in out
+    assert "4 of 5 compared points agree" in out
+    table = read_table(tmp_path / "cmp.csv")
+    assert [r["R_nominal"] for r in table] == [2.0, 4.0, 6.0, 10.0, 14.0, 20.0]
+    assert [r["agree"] for r in table] == [True, True, False, True, True, None]
+    assert (tmp_path / "cmp.md").read_text() == out.split("wrote")[0]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["dem", "compare", "nowhere.csv", str(RECORDED)], "does not exist"),
+    (["dem", "compare", str(RECORDED), str(DATA / "heap-rates" / "heap.csv")], "is not"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("granflow: error:") and message in err and len(err.strip().splitlines()) == 1
