@@ -121,6 +121,52 @@ def test_heap_points_use_the_steady_seeds_and_their_own_errors():
     assert row["tolerance"] == pytest.approx(2.0 * math.sqrt(0.1425), rel=1e-12) and row["agree"] is True
 
 
+def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, capsys):
+    # Issue 10's equivalence: a filled box (A) against the reduced heap (B) at the same L, W, Q.
+    box = [heap_row(45.0, 2000.0, s, t, 0.3) | {"geometry": "box", "pile_height": 26.5, "R": r, "R_std": 0.2,
+                                                "R_vertical": r / math.cos(math.radians(t))}
+           for s, t, r in ((1, 24.0, 5.0), (2, 24.6, 5.4))]
+    wedge = [heap_row(45.0, 2000.0, s, t, 0.2) | {"bed_depth": 14.0, "wedge_angle": 20.0, "initial_angle": 28.0,
+                                                  "exit_height": 5.0, "R": r, "R_std": 0.1,
+                                                  "R_vertical": r / math.cos(math.radians(t))}
+             for s, t, r in ((1, 24.5, 5.1), (2, 24.9, 5.5))]
+    # Matched by geometry (the default), the two are different points, each missing on the other side.
+    with pytest.raises(ValueError, match="bed_depth"):  # the geometries differ in their set-up columns
+        compare.compare_rows(box, wedge)
+    by_geometry = compare.compare_rows(box, wedge, check_setup=False)
+    assert [r["geometry"] for r in by_geometry] == ["box", "wedge"] and all(r["agree"] is None for r in by_geometry)
+    (row,) = compare.compare_rows(box, wedge, across_geometry=True)
+    assert (row["geometry_a"], row["geometry_b"]) == ("box", "wedge") and "geometry" not in row
+    assert row["theta_a"] == pytest.approx(24.3) and row["theta_b"] == pytest.approx(24.7)
+    assert row["delta"] == pytest.approx(0.4)
+    # No 0.5 deg floor across geometries: the tolerance is 2 sigma alone.
+    assert row["tolerance"] == pytest.approx(2.0 * row["sigma"], rel=1e-12)
+    assert row["agree"] is (0.4 <= 2.0 * row["sigma"])
+    # R is compared vertically: means of R / cos(theta), errors R_std scaled the same way.
+    r_a = [5.0 / math.cos(math.radians(24.0)), 5.4 / math.cos(math.radians(24.6))]
+    r_b = [5.1 / math.cos(math.radians(24.5)), 5.5 / math.cos(math.radians(24.9))]
+    assert row["R_a"] == pytest.approx(sum(r_a) / 2) and row["R_b"] == pytest.approx(sum(r_b) / 2)
+    spread_b = abs(r_b[1] - r_b[0]) / math.sqrt(2.0)
+    errors_b = [0.1 * r_b[0] / 5.1, 0.1 * r_b[1] / 5.5]
+    assert row["R_sigma_b"] == pytest.approx(math.sqrt(spread_b ** 2 / 2 + sum(e * e for e in errors_b) / 4), rel=1e-12)
+    assert row["delta_R"] == pytest.approx(row["R_b"] - row["R_a"]) and row["agree_R"] is True
+    # The grains must still be the same: a friction difference is refused, geometry columns are not.
+    with pytest.raises(ValueError, match="friction"):
+        compare.compare_rows(box, [w | {"friction": 0.3} for w in wedge], across_geometry=True)
+    with pytest.raises(ValueError, match="heap tables"):
+        compare.compare_rows(read_table(RECORDED), read_table(RECORDED), across_geometry=True)
+    # The CLI renders it with the geometries as the sides and R columns.
+    for name, rows in (("box", box), ("wedge", wedge)):
+        TABLES["heap"].write(tmp_path / name / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+    assert main(["dem", "compare", str(tmp_path / "box"), str(tmp_path / "wedge"), "--across-geometry",
+                 "--out", str(tmp_path / "eq")]) == 0
+    out = capsys.readouterr().out
+    assert "θ_heap box [deg]" in out and "θ_heap wedge [deg]" in out and "R wedge [d]" in out
+    assert "| 45, 5, 2000 |" in out and "within 2σ" in out
+    (back,) = read_table(tmp_path / "eq.csv")
+    assert back["delta"] == pytest.approx(0.4) and back["geometry_b"] == "wedge"
+
+
 def test_cli_prints_markdown_and_writes_csv_and_md_that_read_back(tmp_path, capsys):
     b = write_plane(tmp_path / "lammps" / "stop_angles.csv",
                     shifted(read_table(RECORDED), {6.0: 3.0}, drop=(20.0,)))

@@ -237,6 +237,9 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("b", help="the other engine's table or folder, of the same kind")
     p.add_argument("--out", help="also write OUT.csv and OUT.md")
     p.add_argument("--any-setup", action="store_true", help="compare even if the tables' set-ups differ")
+    p.add_argument("--across-geometry", action="store_true",
+                   help="heap tables: match points by length, width and rate whatever the geometry (reduced "
+                   "heap against filled box), agreement within 2 sigma")
     p.set_defaults(func=cmd_compare)
     return dem
 
@@ -244,7 +247,8 @@ def add_dem_parser(subparsers, parents=()):
 def cmd_compare(args):
     from granflow.dem import compare
 
-    rows = compare.compare_tables(args.a, args.b, check_setup=not args.any_setup)
+    rows = compare.compare_tables(args.a, args.b, check_setup=not args.any_setup,
+                                  across_geometry=args.across_geometry)
     print(compare.to_markdown(rows), end="")
     if args.out:
         for path in compare.write_comparison(rows, args.out):

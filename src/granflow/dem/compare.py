@@ -40,11 +40,15 @@ KINDS = ("plane", "heap")
 
 #: Columns that name a heap point; the other set-up columns must agree between the two tables.
 HEAP_POINT = ("geometry", "length", "width", "rate")
+#: A heap point across geometries (the reduced heap against the filled box: issue 10's equivalence).
+ACROSS_GEOMETRY_POINT = ("length", "width", "rate")
+#: Set-up columns that only one geometry has, or that the geometry sets: not compared across geometries.
+GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height")
 _PLANE_SETUP = SETUP_COLUMNS
 _HEAP_SETUP = tuple(c for c in HEAP_SETUP_COLUMNS if c not in HEAP_POINT)
-#: Columns of one engine's side in the comparison table (suffixed _a and _b).
+#: Columns of one side in the comparison table (suffixed _a and _b).
 SIDE_COLUMNS = {"plane": ("R_measured", "theta", "sigma", "seed_std", "low", "high", "n_seeds"),
-                "heap": ("theta", "sigma", "seed_std", "n_seeds", "n_usable")}
+                "heap": ("theta", "sigma", "seed_std", "R", "R_sigma", "n_seeds", "n_usable")}
 
 
 def _table_path(path):
@@ -105,25 +109,42 @@ def plane_points(rows):
     return out
 
 
-def heap_points(rows):
-    """Per heap point (geometry, length, width, rate): mean theta_heap over the steady seeds and its error.
+def _heap_key(row, point):
+    return tuple((row.get(c) or "box") if c == "geometry" else row.get(c) for c in point)
+
+
+def _vertical_error(row):
+    """The error of a run's vertical thickness: its R_std (normal) scaled as R_vertical / R. [d]"""
+    if _finite(row.get("R_std")) and _finite(row.get("R")) and row["R"] > 0 and _finite(row.get("R_vertical")):
+        return float(row["R_std"]) * float(row["R_vertical"]) / float(row["R"])
+    return 0.0
+
+
+def heap_points(rows, point=HEAP_POINT):
+    """Per heap point (by default geometry, length, width, rate): mean theta_heap and R over the steady
+    seeds and their errors.
 
     Seeds whose heap never became steady (or whose theta_heap is NaN) are left out; n_usable counts the
-    seeds the analysis marked usable. A point without a steady seed has theta and sigma NaN. [deg]
+    seeds the analysis marked usable. R is the vertical thickness R_vertical (the model's convention,
+    :func:`granflow.units.vertical_thickness`), its per-run error R_std scaled to vertical. A point
+    without a steady seed has theta, sigma, R and R_sigma NaN. [deg, d]
     """
     out = {}
-    for key in sorted({tuple(r.get(c) if c != "geometry" else (r.get(c) or "box") for c in HEAP_POINT)
-                       for r in rows}, key=str):
-        group = [r for r in rows if tuple(r.get(c) if c != "geometry" else (r.get(c) or "box")
-                                          for c in HEAP_POINT) == key]
+    for key in sorted({_heap_key(r, point) for r in rows}, key=str):
+        group = [r for r in rows if _heap_key(r, point) == key]
         good = [r for r in group if r.get("steady") is True and _finite(r.get("theta_heap"))]
         if good:
             errors = [float(r["theta_heap_std"]) if _finite(r.get("theta_heap_std")) else 0.0 for r in good]
             mean, sigma, spread = _mean_error([float(r["theta_heap"]) for r in good], errors)
         else:
             mean = sigma = spread = math.nan
-        out[key] = {"theta": mean, "sigma": sigma, "seed_std": spread, "n_seeds": len(good),
-                    "n_usable": sum(1 for r in good if r.get("usable") is True)}
+        thick = [r for r in good if _finite(r.get("R_vertical"))]
+        if thick:
+            r_mean, r_sigma, _ = _mean_error([float(r["R_vertical"]) for r in thick], [_vertical_error(r) for r in thick])
+        else:
+            r_mean = r_sigma = math.nan
+        out[key] = {"theta": mean, "sigma": sigma, "seed_std": spread, "R": r_mean, "R_sigma": r_sigma,
+                    "n_seeds": len(good), "n_usable": sum(1 for r in good if r.get("usable") is True)}
     return out
 
 
@@ -142,7 +163,7 @@ def _setup_differences(rows_a, rows_b, columns):
     return out
 
 
-def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B")):
+def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_geometry=False):
     """The comparison of two typed campaign tables (as :func:`granflow.dem.campaign.read_table` reads them).
 
     Parameters
@@ -152,6 +173,12 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B")):
     check_setup : bool
         Refuse tables whose protocol differs (footprint, grains, time step, ...): a difference between
         engines is only meaningful for the same set-up.
+    across_geometry : bool
+        Heap tables only: match points by length, width and rate whatever their geometry (the reduced
+        heap against the filled box, issue 10's equivalence), leave the geometry's own columns
+        (:data:`GEOMETRY_COLUMNS`) out of the set-up check, and judge agreement within 2 sigma with no
+        0.5 deg floor (the question is then whether the two set-ups measure the same thing, not whether
+        two codes do).
 
     Returns
     -------
@@ -159,7 +186,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B")):
         One per point present in either table, sorted: the point's key (R_nominal, or geometry, length,
         width, rate), engine_a, engine_b, each side's columns (:data:`SIDE_COLUMNS`, suffixed _a and _b),
         delta = theta_b - theta_a, sigma (combined), tolerance = max(0.5, 2 sigma) and agree
-        (|delta| <= tolerance). A point missing from one table, or without a result there, has NaN
+        (|delta| <= tolerance); heap tables add delta_R, sigma_R, tolerance_R = 2 sigma_R and agree_R
+        for the vertical thickness. A point missing from one table, or without a result there, has NaN
         delta and agree None. [deg, d]
 
     Raises
@@ -171,16 +199,24 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B")):
     kind = table_kind(rows_a, names[0])
     if table_kind(rows_b, names[1]) != kind:
         raise ValueError(f"{names[0]} is a {kind} table and {names[1]} is not; compare tables of one kind")
+    if across_geometry and kind != "heap":
+        raise ValueError("across_geometry compares heap tables; these are stop-angle tables")
     engine_a, engine_b = _engine(rows_a, names[0]), _engine(rows_b, names[1])
     if check_setup:
-        differ = _setup_differences(rows_a, rows_b, _PLANE_SETUP if kind == "plane" else _HEAP_SETUP)
+        setup = _PLANE_SETUP if kind == "plane" else _HEAP_SETUP
+        if across_geometry:
+            setup = tuple(c for c in setup if c not in GEOMETRY_COLUMNS)
+        differ = _setup_differences(rows_a, rows_b, setup)
         if differ:
             text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
             raise ValueError(f"{names[0]} and {names[1]} differ in their set-up ({text}); "
                              f"pass check_setup=False (CLI --any-setup) to compare anyway")
-    points = plane_points if kind == "plane" else heap_points
-    side_a, side_b = points(rows_a), points(rows_b)
-    key_names = ("R_nominal",) if kind == "plane" else HEAP_POINT
+    key_names = ("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across_geometry else HEAP_POINT
+    if kind == "plane":
+        side_a, side_b = plane_points(rows_a), plane_points(rows_b)
+    else:
+        side_a, side_b = heap_points(rows_a, key_names), heap_points(rows_b, key_names)
+    floor = 0.0 if across_geometry else TOLERANCE_FLOOR
     nan_side = dict.fromkeys(SIDE_COLUMNS[kind], math.nan) | {"n_seeds": 0} | (
         {"n_usable": 0} if kind == "heap" else {})
     out = []
@@ -189,9 +225,19 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B")):
         row = dict(zip(key_names, key if kind == "heap" else (key,)))
         row |= {"engine_a": engine_a, "engine_b": engine_b}
         row |= {f"{c}_a": a[c] for c in SIDE_COLUMNS[kind]} | {f"{c}_b": b[c] for c in SIDE_COLUMNS[kind]}
-        row |= agreement(a["theta"], a["sigma"], b["theta"], b["sigma"])
+        if across_geometry:
+            row |= {"geometry_a": _geometries(rows_a, key, key_names), "geometry_b": _geometries(rows_b, key, key_names)}
+        row |= agreement(a["theta"], a["sigma"], b["theta"], b["sigma"], floor=floor)
+        if kind == "heap":
+            r = agreement(a["R"], a["R_sigma"], b["R"], b["R_sigma"], floor=0.0)
+            row |= {"delta_R": r["delta"], "sigma_R": r["sigma"], "tolerance_R": r["tolerance"], "agree_R": r["agree"]}
         out.append(row)
     return out
+
+
+def _geometries(rows, key, key_names):
+    return "+".join(sorted({r.get("geometry") or "box" for r in rows
+                            if tuple(r.get(c) for c in key_names) == key})) or "-"
 
 
 def agreement(theta_a, sigma_a, theta_b, sigma_b, *, floor=TOLERANCE_FLOOR, sigmas=SIGMAS):
@@ -207,20 +253,22 @@ def agreement(theta_a, sigma_a, theta_b, sigma_b, *, floor=TOLERANCE_FLOOR, sigm
     return {"delta": delta, "sigma": sigma, "tolerance": tolerance, "agree": abs(delta) <= tolerance}
 
 
-def compare_tables(path_a, path_b, *, check_setup=True):
+def compare_tables(path_a, path_b, *, check_setup=True, across_geometry=False):
     """:func:`compare_rows` of two table files (or campaign folders holding one)."""
     path_a, path_b = _table_path(path_a), _table_path(path_b)
     return compare_rows(read_table(path_a), read_table(path_b), check_setup=check_setup,
-                        names=(str(path_a), str(path_b)))
+                        names=(str(path_a), str(path_b)), across_geometry=across_geometry)
 
 
 def columns(rows):
     """The comparison table's columns, in order."""
     kind = "plane" if "R_nominal" in rows[0] else "heap"
-    key = ("R_nominal",) if kind == "plane" else HEAP_POINT
+    across = kind == "heap" and "geometry" not in rows[0]
+    key = ("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across else HEAP_POINT
     side = SIDE_COLUMNS[kind]
-    return (*key, "engine_a", "engine_b", *(f"{c}_a" for c in side), *(f"{c}_b" for c in side),
-            "delta", "sigma", "tolerance", "agree")
+    return (*key, "engine_a", "engine_b", *(("geometry_a", "geometry_b") if across else ()),
+            *(f"{c}_a" for c in side), *(f"{c}_b" for c in side), "delta", "sigma", "tolerance", "agree",
+            *(("delta_R", "sigma_R", "tolerance_R", "agree_R") if kind == "heap" else ()))
 
 
 def to_csv(rows):
@@ -236,28 +284,50 @@ def _fmt(value, digits=2):
     return "-" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.{digits}f}"
 
 
+def _sides(row, kind):
+    """The two sides' names: engines, or geometries when a heap comparison is across geometries."""
+    if kind == "heap" and "geometry_a" in row:
+        a, b = row["geometry_a"], row["geometry_b"]
+    else:
+        a, b = row["engine_a"], row["engine_b"]
+    return (f"{a} (A)", f"{b} (B)") if a == b else (a, b)
+
+
 def to_markdown(rows):
     """The comparison as a Markdown table, with a closing line counting the points that agree."""
     kind = "plane" if "R_nominal" in rows[0] else "heap"
-    a, b = rows[0]["engine_a"], rows[0]["engine_b"]
-    if a == b:
-        a, b = f"{a} (A)", f"{b} (B)"
+    across = kind == "heap" and "geometry_a" in rows[0]
+    a, b = _sides(rows[0], kind)
+    floor = "2σ" if across else f"max({TOLERANCE_FLOOR:g}°, {SIGMAS:g}σ)"
     angle = "θ_stop" if kind == "plane" else "θ_heap"
-    point = "R [d]" if kind == "plane" else "geometry, L [d], W [d], Q [grains/s]"
-    lines = [f"| {point} | {angle} {a} [deg] | {angle} {b} [deg] | Δ = {b} − {a} [deg] | σ [deg] | "
-             f"max(0.5°, 2σ) [deg] | agree |", "|---|---|---|---|---|---|---|"]
+    point = ("R [d]" if kind == "plane" else "L [d], W [d], Q [grains/s]" if across
+             else "geometry, L [d], W [d], Q [grains/s]")
+    head = f"| {point} | {angle} {a} [deg] | {angle} {b} [deg] | Δ = {b} − {a} [deg] | σ [deg] | {floor} [deg] | agree |"
+    rule = "|---|---|---|---|---|---|---|"
+    if kind == "heap":
+        head += f" R {a} [d] | R {b} [d] | ΔR [d] | 2σ_R [d] | agree R |"
+        rule += "---|---|---|---|---|"
+    lines = [head, rule]
+    verdicts = {True: "yes", False: "**no**", None: "missing"}
     for row in rows:
-        key = (_fmt(row["R_nominal"], 0) if kind == "plane" else
-               f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}")
+        if kind == "plane":
+            key = _fmt(row["R_nominal"], 0)
+        else:
+            key = ", ".join(([row["geometry"]] if not across else []) +
+                            [_fmt(row[c], 0) for c in ("length", "width", "rate")])
         sides = [f"{_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])} ({row[f'n_seeds_{s}']} seeds)" for s in "ab"]
-        verdict = {True: "yes", False: "**no**", None: "missing"}[row["agree"]]
-        lines.append(f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['delta'])} | {_fmt(row['sigma'])} | "
-                     f"{_fmt(row['tolerance'])} | {verdict} |")
+        line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['delta'])} | {_fmt(row['sigma'])} | "
+                f"{_fmt(row['tolerance'])} | {verdicts[row['agree']]} |")
+        if kind == "heap":
+            line += (f" {_fmt(row['R_a'])} ± {_fmt(row['R_sigma_a'])} | {_fmt(row['R_b'])} ± {_fmt(row['R_sigma_b'])} | "
+                     f"{_fmt(row['delta_R'])} | {_fmt(row['tolerance_R'])} | {verdicts[row['agree_R']]} |")
+        lines.append(line)
     compared = [r for r in rows if r["agree"] is not None]
     lines.append("")
+    what = "R is the vertical thickness; " if kind == "heap" else ""
     lines.append(f"{sum(r['agree'] for r in compared)} of {len(compared)} compared points agree within "
-                 f"max({TOLERANCE_FLOOR:g}°, {SIGMAS:g}σ); {len(rows) - len(compared)} not compared (missing on "
-                 f"one engine). ± is the standard error of the mean over seeds (granflow.dem.compare).")
+                 f"{floor}; {len(rows) - len(compared)} not compared (missing on one side). {what}± is the "
+                 f"standard error of the mean over seeds (granflow.dem.compare).")
     return "\n".join(lines) + "\n"
 
 
