@@ -1,9 +1,9 @@
 """The effective friction coefficient mu_eff of a material, from its own stop angles.
 
 The paper fixes mu_eff = tan 20 deg for its glass beads and obtains it "by considering that
-mu_eff = tan[theta_stop(R -> inf)]" (Supplementary Materials, DEM section). For grains of one's own,
+mu_eff = tan[theta_stop(R -> inf)]" (Supplementary Materials, DEM section [1]_). For grains of one's own,
 that limit is read off the material's inclined-plane points: :func:`fit_stop_law` fits the
-Pouliquen-type law
+Pouliquen-type law [2]_
 
     tan theta_stop(R) = tan theta1 + (tan theta2 - tan theta1) / (1 + R / L)
 
