@@ -189,3 +189,51 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("granflow: error:") and message in err and len(err.strip().splitlines()) == 1
+
+
+def approach(start, values, rate=2000.0):
+    """A wedge heap table started at `start` deg: (seed, theta, theta error, R normal) per run."""
+    return [heap_row(60.0, rate, s, t, e) | {"initial_angle": start, "bed_depth": 14.0, "R": r, "R_std": 0.0,
+                                             "R_vertical": r / math.cos(math.radians(t))}
+            for s, t, e, r in values]
+
+
+def test_hysteresis_gap_its_error_and_verdict_by_hand(tmp_path, capsys):
+    from granflow.angles import critical_angles
+    from granflow.parameters import DEFAULT_PARAMETERS
+
+    above = approach(28.0, [(1, 25.0, 0.2, 5.0), (2, 25.4, 0.2, 5.0)])
+    below = approach(19.0, [(1, 23.0, 0.1, 5.0), (2, 23.2, 0.1, 5.0)])
+    (row,) = compare.hysteresis_rows(above, below, params=DEFAULT_PARAMETERS)
+    assert (row["initial_angle_above"], row["initial_angle_below"]) == (28.0, 19.0)
+    assert row["gap"] == pytest.approx(25.2 - 23.1)
+    s_a = math.sqrt((0.4 / math.sqrt(2)) ** 2 / 2 + 0.08 / 4)
+    s_b = math.sqrt((0.2 / math.sqrt(2)) ** 2 / 2 + 0.02 / 4)
+    assert row["sigma"] == pytest.approx(math.hypot(s_a, s_b), rel=1e-12)
+    assert row["significance"] == pytest.approx(2.1 / math.hypot(s_a, s_b)) and row["two_angles"] is True
+    radius = 0.5 * (row["R_above"] + row["R_below"])
+    sed, ero = critical_angles(radius, DEFAULT_PARAMETERS)
+    assert row["theta_sed"] == pytest.approx(float(sed)) and row["theta_ero"] == pytest.approx(float(ero))
+    # Both approaches meeting: a gap within 2 sigma is the one-angle picture.
+    (meet,) = compare.hysteresis_rows(above, approach(19.0, [(1, 25.1, 0.2, 5.0), (2, 25.3, 0.2, 5.0)]))
+    assert abs(meet["gap"]) < 2 * meet["sigma"] and meet["two_angles"] is False and "theta_sed" not in meet
+    # A point with no steady run on one side is missing, not a verdict.
+    never_steady = [r | {"steady": False} for r in approach(19.0, [(1, 23.0, 0.1, 5.0)])]
+    (lone,) = compare.hysteresis_rows(above, never_steady)
+    assert lone["two_angles"] is None and math.isnan(lone["gap"])
+    # Refusals: swapped starts, a set-up that differs in more than the start, a stop-angle table.
+    with pytest.raises(ValueError, match="not steeper"):
+        compare.hysteresis_rows(below, above)
+    with pytest.raises(ValueError, match="bed_depth"):
+        compare.hysteresis_rows(above, [r | {"bed_depth": 18.0} for r in below])
+    with pytest.raises(ValueError, match="stop-angle table"):
+        compare.hysteresis_rows(read_table(RECORDED), below)
+    # The CLI.
+    for name, rows in (("above", above), ("below", below)):
+        TABLES["heap"].write(tmp_path / name / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+    assert main(["dem", "hysteresis", str(tmp_path / "above"), str(tmp_path / "below"), "--out", str(tmp_path / "h")]) == 0
+    out = capsys.readouterr().out
+    assert "| wedge, 60, 5, 2000 |" in out and "two angles" in out and "2.10 ±" in out
+    assert (tmp_path / "h.md").read_text() == out.split("wrote")[0]
+    assert main(["dem", "hysteresis", str(tmp_path / "below"), str(tmp_path / "above")]) == 2
+    assert "not steeper" in capsys.readouterr().err

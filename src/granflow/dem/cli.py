@@ -241,7 +241,31 @@ def add_dem_parser(subparsers, parents=()):
                    help="heap tables: match points by length, width and rate whatever the geometry (reduced "
                    "heap against filled box), agreement within 2 sigma")
     p.set_defaults(func=cmd_compare)
+
+    p = dem_sub.add_parser("hysteresis", help="the hysteresis test: one heap approached from above and from below",
+                           description="Per heap point: the steady angle from a steep start (above) and from a "
+                           "shallow one (below), their gap, its combined sigma and the verdict (two angles where "
+                           "gap > 2 sigma), beside the model's theta_sed and theta_ero at the points' R "
+                           "(granflow.dem.compare.hysteresis_rows). Prints the Markdown table.")
+    p.add_argument("above", help="heap table (heap.csv) or campaign folder started steeper than the heap angle")
+    p.add_argument("below", help="the same set-up's table or folder started shallower")
+    p.add_argument("--out", help="also write OUT.csv and OUT.md")
+    p.set_defaults(func=cmd_hysteresis)
     return dem
+
+
+def cmd_hysteresis(args):
+    from granflow.dem import compare
+    from granflow.dem.campaign import read_table
+    from granflow.parameters import DEFAULT_PARAMETERS
+
+    a, b = compare._table_path(args.above), compare._table_path(args.below)
+    rows = compare.hysteresis_rows(read_table(a), read_table(b), params=DEFAULT_PARAMETERS, names=(str(a), str(b)))
+    print(compare.hysteresis_markdown(rows), end="")
+    if args.out:
+        for path in compare.write_hysteresis(rows, args.out):
+            print(f"wrote {path}")
+    return 0
 
 
 def cmd_compare(args):

@@ -340,3 +340,122 @@ def write_comparison(rows, out):
     write_atomic(paths[0], to_csv(rows))
     write_atomic(paths[1], to_markdown(rows))
     return paths
+
+
+# --------------------------------------------------------------------------------------------------
+# The hysteresis test (issue 10): one heap point approached from the erosion side and from deposition.
+
+#: Set-up columns in which the two approaches differ by design (the start), left out of the set-up check.
+APPROACH_COLUMNS = ("initial_angle", "pile_height")
+#: The gap is called significant above this many combined standard errors. [-]
+HYSTERESIS_SIGMAS = 2.0
+
+
+def _initial_angles(rows):
+    return sorted({float(r["initial_angle"]) for r in rows if _finite(r.get("initial_angle"))})
+
+
+def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, names=("above", "below")):
+    """Steady heap angles reached from above and from below, point by point, and their gap.
+
+    If there are two angles (the paper), a heap built steep settles at the erosion limit theta_ero(R)
+    and one built shallow, whose grains deposit until the flow passes, at the sedimentation limit
+    theta_sed(R): the gap is about theta_ero - theta_sed. With one neutral angle (BCRE) both approaches
+    meet and the gap is zero within its error.
+
+    Parameters
+    ----------
+    rows_above, rows_below : list of dict
+        Typed heap tables (:func:`granflow.dem.campaign.read_table`) of the same set-up but for the
+        initial surface angle: above (steeper than the heap angle), below (shallower).
+    params : ModelParameters, optional
+        Where given, each point carries the model's theta_sed and theta_ero at the points' mean vertical
+        thickness, to set the gap against.
+    check_setup : bool
+        Refuse tables whose set-ups differ in anything but the start (:data:`APPROACH_COLUMNS`).
+
+    Returns
+    -------
+    list of dict
+        Per point (geometry, length, width, rate): initial angles, each side's theta, sigma, R,
+        R_sigma, n_seeds and n_usable (suffixed _above, _below), gap = theta_above - theta_below, its
+        combined sigma, significance = gap / sigma, two_angles (gap > 2 sigma; None where a side is
+        missing), and with params theta_sed, theta_ero at R = the mean of both sides' R. [deg, d]
+
+    Raises
+    ------
+    ValueError
+        Not heap tables, set-ups that differ, or an 'above' table whose initial angle is not steeper
+        than the 'below' table's.
+    """
+    for rows, name in ((rows_above, names[0]), (rows_below, names[1])):
+        if table_kind(rows, name) != "heap":
+            raise ValueError(f"{name} is a stop-angle table; the hysteresis test compares heap tables")
+    if check_setup:
+        setup = tuple(c for c in _HEAP_SETUP if c not in APPROACH_COLUMNS)
+        differ = _setup_differences(rows_above, rows_below, setup)
+        if differ:
+            text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
+            raise ValueError(f"{names[0]} and {names[1]} differ in more than their start ({text})")
+    start_above, start_below = _initial_angles(rows_above), _initial_angles(rows_below)
+    if start_above and start_below and not min(start_above) > max(start_below):
+        raise ValueError(f"{names[0]} starts at {start_above} deg, not steeper than {names[1]} at {start_below} deg")
+    above, below = heap_points(rows_above), heap_points(rows_below)
+    nan_side = dict.fromkeys(SIDE_COLUMNS["heap"], math.nan) | {"n_seeds": 0, "n_usable": 0}
+    out = []
+    for key in sorted(set(above) | set(below), key=lambda k: tuple(map(str, k))):
+        a, b = above.get(key, nan_side), below.get(key, nan_side)
+        row = dict(zip(HEAP_POINT, key)) | {"initial_angle_above": max(start_above, default=math.nan),
+                                            "initial_angle_below": min(start_below, default=math.nan)}
+        row |= {f"{c}_above": a[c] for c in SIDE_COLUMNS["heap"]} | {f"{c}_below": b[c] for c in SIDE_COLUMNS["heap"]}
+        gap = agreement(b["theta"], b["sigma"], a["theta"], a["sigma"], floor=0.0, sigmas=HYSTERESIS_SIGMAS)
+        row |= {"gap": gap["delta"], "sigma": gap["sigma"],
+                "significance": gap["delta"] / gap["sigma"] if gap["sigma"] and math.isfinite(gap["sigma"]) else math.nan,
+                "two_angles": None if gap["agree"] is None else bool(gap["delta"] > HYSTERESIS_SIGMAS * gap["sigma"])}
+        if params is not None:
+            from granflow.angles import critical_angles
+
+            radii = [r for r in (a["R"], b["R"]) if math.isfinite(r)]
+            radius = sum(radii) / len(radii) if radii else math.nan
+            sed, ero = critical_angles(radius, params) if radii else (math.nan, math.nan)
+            row |= {"R_model": radius, "theta_sed": float(sed), "theta_ero": float(ero)}
+        out.append(row)
+    return out
+
+
+def hysteresis_markdown(rows):
+    """The hysteresis test as a Markdown table, with a line saying which picture each point supports."""
+    model = "theta_sed" in rows[0]
+    head = ("| geometry, L [d], W [d], Q [grains/s] | from above: start, θ [deg], R [d] | from below: start, θ [deg], "
+            "R [d] | gap [deg] | gap / σ | verdict |" + (" model at R: θ_sed, θ_ero [deg] |" if model else ""))
+    lines = [head, "|---|---|---|---|---|---|" + ("---|" if model else "")]
+    for row in rows:
+        key = f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}"
+        sides = [f"{_fmt(row[f'initial_angle_{s}'], 0)}°, {_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])}, "
+                 f"{_fmt(row[f'R_{s}'])} ({row[f'n_seeds_{s}']} seeds)" for s in ("above", "below")]
+        verdict = {True: "two angles", False: "one angle (within 2σ)", None: "missing"}[row["two_angles"]]
+        line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['gap'])} ± {_fmt(row['sigma'])} | "
+                f"{_fmt(row['significance'], 1)} | {verdict} |")
+        if model:
+            line += f" {_fmt(row['theta_sed'])}, {_fmt(row['theta_ero'])} |"
+        lines.append(line)
+    lines.append("")
+    lines.append(f"gap = θ(from above) − θ(from below), ± its combined standard error over seeds; 'two angles' where "
+                 f"gap > {HYSTERESIS_SIGMAS:g}σ. R is vertical. Two angles predict a gap near θ_ero − θ_sed, one "
+                 f"neutral angle (BCRE) none (granflow.dem.compare.hysteresis_rows).")
+    return "\n".join(lines) + "\n"
+
+
+def write_hysteresis(rows, out):
+    """Write `out`.csv and `out`.md (atomically); returns their paths."""
+    out = pathlib.Path(out)
+    if out.suffix in (".csv", ".md"):
+        out = out.with_suffix("")
+    paths = out.with_name(out.name + ".csv"), out.with_name(out.name + ".md")
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
+    write_atomic(paths[0], buffer.getvalue())
+    write_atomic(paths[1], hysteresis_markdown(rows))
+    return paths
