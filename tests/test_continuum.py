@@ -242,22 +242,75 @@ def test_bad_solver_input_is_refused(kwargs, match):
         simulate(np.zeros(5), -np.ones(5), 1.0, 1.0)
 
 
-def test_cli_heap_writes_fields_and_figure(tmp_path):
+@pytest.mark.parametrize("command", ["flow", "continuum"])  # the name, and the older alias
+def test_cli_heap_writes_fields_and_figure(command, tmp_path, capsys):
     from granflow.cli import main
+    from granflow.continuum.io import read_fields_netcdf
 
     out = tmp_path / "heap"
-    assert main(["continuum", "heap", "--Q", "1", "--length", "20", "--t-end", "50", "--saves", "3",
+    assert main([command, "heap", "--Q", "1", "--length", "20", "--t-end", "50", "--saves", "3",
                  "--out", str(out), "--quiet"]) == 0
-    assert {p.name for p in out.iterdir()} == {"fields.csv", "spacetime_profiles.png", "summary.json"}
+    assert capsys.readouterr().err == ""  # --quiet: no progress bar
+    assert {p.name for p in out.iterdir()} == {"fields.csv", "fields.nc", "spacetime_profiles.png", "summary.json"}
     lines = (out / "fields.csv").read_text().splitlines()
     assert lines[1] == "t,x,h,R" and len(lines) == 2 + 3 * 40
+    # the NetCDF file holds the same fields as the CSV, and the solver's (run again here)
+    data, attrs = read_fields_netcdf(out / "fields.nc")
+    table = np.loadtxt(out / "fields.csv", delimiter=",", skiprows=2)
+    np.testing.assert_allclose(data["h"].ravel(), table[:, 2], rtol=1e-9)  # the CSV's 10 significant digits
+    np.testing.assert_allclose(data["R"].ravel(), table[:, 3], rtol=1e-9, atol=1e-12)
+    ref = fed_heap(1.0, length=20.0, t_end=50.0, saves=3)
+    assert np.array_equal(data["h"], ref.h) and np.array_equal(data["R"], ref.R) and np.array_equal(data["x"], ref.x)
+    assert np.array_equal(data["t"], ref.times) and np.array_equal(data["outflow"], ref.outflow)
+    assert attrs["closure_angles"] == "two" and attrs["closure_erosion_rate"] == 2.0 and attrs["model_xi"] == 4.7
+    assert attrs["steps"] == ref.steps and attrs["bottom"] == "edge"
+    assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporary file
+    # the figure: space-time diagrams of R and h, profiles of h and of R
+    import matplotlib.image
+    image = matplotlib.image.imread(out / "spacetime_profiles.png")
+    assert image.shape[0] > 800 and image.std() > 0.05
+
+
+def test_fields_figure_draws_h_and_r_over_x_and_t():
+    from granflow.continuum.figures import fields_figure
+
+    res = fed_heap(1.0, length=20.0, t_end=50.0, saves=5)
+    fig = fields_figure(res, "heap")
+    r_map, h_map, h_prof, r_prof = (ax for ax in fig.axes if ax.get_label() != "<colorbar>")
+    assert np.array_equal(r_map.collections[0].get_array().reshape(5, -1), res.R)
+    assert np.allclose(h_map.collections[0].get_array().reshape(5, -1), res.h - res.h[0])
+    last = res.times[-1]
+    r_line = next(line for line in r_prof.get_lines() if line.get_label() == f"t = {last:.0f}")
+    assert np.array_equal(r_line.get_ydata(), res.R[-1])
+    h_line = next(line for line in h_prof.get_lines() if line.get_label() == f"t = {last:.0f}")
+    assert np.array_equal(h_line.get_ydata(), res.h[-1])
+
+
+@pytest.mark.parametrize("method", ["numba", "numpy"])
+def test_progress_bar_goes_to_stderr_and_changes_nothing(method, monkeypatch, capsys):
+    if method == "numba":
+        pytest.importorskip("numba")
+    import granflow.continuum.solver as solver
+
+    monkeypatch.setattr(solver, "PROGRESS_WORK", 1)  # the compiled loop reports back every 100 steps
+    quiet = released_mass(length=60.0, position=10.0, t_end=200.0, saves=2, method=method)
+    assert capsys.readouterr().err == ""
+    shown = released_mass(length=60.0, position=10.0, t_end=200.0, saves=2, method=method, progress=True)
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    updates = [part for part in captured.err.split("\r") if part.strip()]
+    assert quiet.steps > 300 and len(updates) > 3  # shown between the two saves, not only at them
+    assert updates[-1].strip().startswith("[#########################] 100%") and captured.err.endswith("\n")
+    assert np.array_equal(quiet.h, shown.h) and np.array_equal(quiet.R, shown.R) and quiet.steps == shown.steps
 
 
 @pytest.mark.parametrize("argv, match", [
+    (["flow", "heap", "--Q", "-1"], "inflow"),
+    (["flow", "release", "--angles", "single"], "theta_star"),
+    (["flow", "release", "--slope", "95"], "slope"),
+    (["flow", "heap", "--Q", "1", "--dx", "0"], "dx"),
+    (["flow", "heap", "--Q", "nan"], "NaN"),
     (["continuum", "heap", "--Q", "-1"], "inflow"),
-    (["continuum", "release", "--angles", "single"], "theta_star"),
-    (["continuum", "release", "--slope", "95"], "slope"),
-    (["continuum", "heap", "--Q", "1", "--dx", "0"], "dx"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(argv, match, tmp_path, capsys):
     from granflow.cli import main

@@ -1,18 +1,24 @@
-"""`granflow continuum ...`: the depth-averaged solver from the command line.
+"""`granflow flow ...`: the depth-averaged solver from the command line (``granflow continuum`` is an alias).
 
-    granflow continuum heap --Q 1 --length 100 --start-angle 35 --out flow-heap
-    granflow continuum release --slope 22.5 --mass 100 --out flow-release
-    granflow continuum compare --out flow-compare        # hysteresis and release, two angles vs one
-    granflow continuum fit-dem --out data/continuum/dem_fit.json
+    granflow flow heap --Q 1 --length 100 --start-angle 35 --out flow-heap
+    granflow flow release --slope 22.5 --mass 100 --out flow-release
+    granflow flow compare --out flow-compare        # hysteresis and release, two angles vs one
+    granflow flow fit-dem --out data/continuum/dem_fit.json
+
+Every run writes its fields (``fields.csv``, ``fields.nc``), the space-time diagrams and profiles of
+h and R (``spacetime_profiles.png``) and ``summary.json`` into ``--out``; a progress bar goes to stderr
+unless ``--quiet``.
 """
 
 from __future__ import annotations
 
+import io
 import pathlib
 
 from matplotlib.figure import Figure
 
 from granflow.continuum.closures import ANGLE_MODELS, DEPOSITION_LAWS, SCALINGS, Closure
+from granflow.continuum.io import write_bytes
 
 
 def _closure(args):
@@ -27,20 +33,16 @@ def _closure(args):
 
 
 def _write_outputs(result, out, title):
-    from granflow.continuum.figures import plot_profiles, plot_spacetime
+    from granflow.continuum.figures import fields_figure
     from granflow.continuum.io import write_json
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    written = [result.to_csv(out / "fields.csv") or out / "fields.csv"]
-    fig = Figure(figsize=(11, 4))
-    a1, a2 = fig.subplots(1, 2)
-    plot_spacetime(result, "R", ax=a1)
-    plot_profiles(result, ax=a2)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "spacetime_profiles.png", dpi=120)
-    written.append(out / "spacetime_profiles.png")
+    written = [result.to_csv(out / "fields.csv"), result.to_netcdf(out / "fields.nc")]
+    fig = fields_figure(result, title)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120)
+    written.append(write_bytes(buffer.getvalue(), out / "spacetime_profiles.png"))
     summary = {"closure": {k: v for k, v in result.closure.__dict__.items() if k != "params"},
                "params": result.closure.params.to_dict(), "steps": result.steps, "mass_error": result.mass_error(),
                "t_end": float(result.times[-1]), "outflow": float(result.outflow[-1])}
@@ -125,46 +127,47 @@ def _cmd_fit_dem(args):
 
 
 def add_parser(subparsers, parents):
-    """Register `continuum` and its subcommands (heap, release, compare, fit-dem) on the granflow CLI."""
-    from granflow.cli import _Parser
+    """Register `flow` (alias `continuum`) and its subcommands (heap, release, compare, fit-dem) on the granflow CLI."""
+    from granflow.cli import _Parser, finite
 
     closure = _Parser(add_help=False)
     g = closure.add_argument_group("continuum closure")
     g.add_argument("--angles", choices=ANGLE_MODELS, default="two", help="two angles or one (BCRE) [%(default)s]")
-    g.add_argument("--theta-star", type=float, help="neutral angle of the single-angle closure, deg")
-    g.add_argument("--erosion-rate", type=float, default=Closure.erosion_rate, help="v_ero, sqrt(g d) [%(default)s]")
+    g.add_argument("--theta-star", type=finite, help="neutral angle of the single-angle closure, deg")
+    g.add_argument("--erosion-rate", type=finite, default=Closure.erosion_rate, help="v_ero, sqrt(g d) [%(default)s]")
     g.add_argument("--deposition", choices=DEPOSITION_LAWS, default="cycles", help="deposition law [%(default)s]")
-    g.add_argument("--deposition-rate", type=float, help="k_dep (cycles, 1) or v_dep (linear, = v_ero)")
+    g.add_argument("--deposition-rate", type=finite, help="k_dep (cycles, 1) or v_dep (linear, = v_ero)")
     g.add_argument("--scaling", choices=SCALINGS, default="brdg", help="rate scaling with R [%(default)s]")
-    g.add_argument("--velocity", type=float, default=Closure.velocity, help="u0 in u = u0 R^n, sqrt(g d) [%(default)s]")
-    g.add_argument("--exponent", type=float, default=Closure.exponent, help="n in u = u0 R^n [%(default)s]")
+    g.add_argument("--velocity", type=finite, default=Closure.velocity, help="u0 in u = u0 R^n, sqrt(g d) [%(default)s]")
+    g.add_argument("--exponent", type=finite, default=Closure.exponent, help="n in u = u0 R^n [%(default)s]")
     run = _Parser(add_help=False)
     g = run.add_argument_group("run")
     g.add_argument("--out", required=True, help="output folder")
-    g.add_argument("--t-end", type=float, default=2000.0, help="final time, sqrt(d/g) [%(default)s]")
-    g.add_argument("--dx", type=float, default=0.5, help="cell width, d [%(default)s]")
+    g.add_argument("--t-end", type=finite, default=2000.0, help="final time, sqrt(d/g) [%(default)s]")
+    g.add_argument("--dx", type=finite, default=0.5, help="cell width, d [%(default)s]")
     g.add_argument("--saves", type=int, default=101, help="saved times [%(default)s]")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p = subparsers.add_parser("continuum", help="depth-averaged erosion-deposition flows (two angles or one)")
+    p = subparsers.add_parser("flow", aliases=["continuum"],
+                              help="depth-averaged erosion-deposition flows, two angles or one (alias: continuum)")
     sub = p.add_subparsers(dest="continuum_command", required=True, parser_class=_Parser)
     both = [*parents, closure]
     s = sub.add_parser("heap", parents=[*both, run], help="a heap fed at Q from a straight start")
-    s.add_argument("--Q", type=float, required=True, help="feed flux, d sqrt(g d) per unit width")
-    s.add_argument("--length", type=float, default=100.0, help="heap length, d [%(default)s]")
-    s.add_argument("--start-angle", type=float, default=35.0, help="initial bed angle, deg [%(default)s]")
+    s.add_argument("--Q", type=finite, required=True, help="feed flux, d sqrt(g d) per unit width")
+    s.add_argument("--length", type=finite, default=100.0, help="heap length, d [%(default)s]")
+    s.add_argument("--start-angle", type=finite, default=35.0, help="initial bed angle, deg [%(default)s]")
     s.add_argument("--bottom", choices=("edge", "open", "wall"), default="edge", help="bottom boundary [%(default)s]")
     s.set_defaults(func=_cmd_heap)
     s = sub.add_parser("release", parents=[*both, run], help="a mass released on an erodible slope")
-    s.add_argument("--slope", type=float, default=22.5, help="bed angle, deg [%(default)s]")
-    s.add_argument("--mass", type=float, default=100.0, help="released amount, d^2 [%(default)s]")
-    s.add_argument("--width", type=float, default=10.0, help="released length, d [%(default)s]")
-    s.add_argument("--length", type=float, default=200.0, help="slope length, d [%(default)s]")
+    s.add_argument("--slope", type=finite, default=22.5, help="bed angle, deg [%(default)s]")
+    s.add_argument("--mass", type=finite, default=100.0, help="released amount, d^2 [%(default)s]")
+    s.add_argument("--width", type=finite, default=10.0, help="released length, d [%(default)s]")
+    s.add_argument("--length", type=finite, default=200.0, help="slope length, d [%(default)s]")
     s.set_defaults(func=_cmd_release)
     s = sub.add_parser("compare", parents=both, help="hysteresis and released mass: two angles vs one")
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--Q", type=float, nargs="+", default=[0.5, 1.0, 2.0, 4.0], help="feed fluxes")
-    s.add_argument("--slope", type=float, help="release slope, deg [mid-band at R = inf]")
+    s.add_argument("--Q", type=finite, nargs="+", default=[0.5, 1.0, 2.0, 4.0], help="feed fluxes")
+    s.add_argument("--slope", type=finite, help="release slope, deg [mid-band at R = inf]")
     s.set_defaults(func=_cmd_compare)
     s = sub.add_parser("fit-dem", parents=both, help="fit u(R) and v_ero to the committed DEM heap runs")
     s.add_argument("--data", default="data", help="data folder holding dem/heap-* [%(default)s]")

@@ -35,17 +35,38 @@ def plot_spacetime(result, field="R", *, ax=None):
     return ax
 
 
-def plot_profiles(result, *, ax=None, count=6):
-    """h and h + R at a few saved times. Returns the Axes."""
+def plot_profiles(result, *, ax=None, count=6, field="h"):
+    """Profiles at a few saved times: h (solid) and h + R (dashed), or R alone. Returns the Axes."""
     ax = _axes(ax)
+    if field not in ("R", "h"):
+        raise ValueError(f"field = {field!r} must be 'R' or 'h'")
     picks = np.unique(np.linspace(0, len(result.times) - 1, count).round().astype(int))
     for k in picks:
-        line, = ax.plot(result.x, result.h[k], lw=1, label=f"t = {result.times[k]:.0f}")
+        label = f"t = {result.times[k]:.0f}"
+        if field == "R":
+            ax.plot(result.x, result.R[k], lw=1, label=label)
+            continue
+        line, = ax.plot(result.x, result.h[k], lw=1, label=label)
         ax.plot(result.x, result.h[k] + result.R[k], lw=0.8, ls="--", color=line.get_color())
     ax.set_xlabel("x [d]")
-    ax.set_ylabel("h (solid), h + R (dashed) [d]")
+    ax.set_ylabel("R [d]" if field == "R" else "h (solid), h + R (dashed) [d]")
     ax.legend(fontsize=7)
     return ax
+
+
+def fields_figure(result, title=""):
+    """Space-time diagrams of R and of h - h(t=0) (top) and profiles of h and R (bottom). Figure"""
+    fig = Figure(figsize=(11, 7.5), layout="constrained")
+    (a1, a2), (a3, a4) = fig.subplots(2, 2)
+    plot_spacetime(result, "R", ax=a1)
+    plot_spacetime(result, "h", ax=a2)
+    plot_profiles(result, ax=a3, field="h")
+    plot_profiles(result, ax=a4, field="R")
+    a1.set_title("rolling layer R(x, t)", fontsize="small")
+    a2.set_title("bed change h(x, t) - h(x, 0)", fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
 
 
 def single_angle_closure(theta_star, closure=Closure()):

@@ -32,6 +32,8 @@ from granflow.continuum.closures import Closure, CyclesTable, threshold_table
 
 BOTTOMS = ("edge", "open", "wall")
 METHODS = ("auto", "numba", "numpy")
+#: With a progress bar, the compiled path reports back about every this many cells*steps (~0.03 s).
+PROGRESS_WORK = 5_000_000
 
 
 def _kernel():
@@ -157,6 +159,12 @@ class FlowResult:
         from granflow.continuum.io import write_fields_csv
 
         return write_fields_csv(self, path)
+
+    def to_netcdf(self, path):
+        """Write h(t, x), R(t, x) and the mass budget as NetCDF-3, atomically."""
+        from granflow.continuum.io import write_fields_netcdf
+
+        return write_fields_netcdf(self, path)
 
 
 def _check_fields(h0, r0):
@@ -336,11 +344,19 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
     if kernel is not None:
         buffers, setup = _kernel_arguments(closure, n, dx, cfl, inflow, src, src_total, bottom, floor,
                                            tail if bottom == "open" else 0.0, look_sed, look_ero, table)
+        # with a progress bar, the compiled loop returns every `chunk` steps to show it (it resumes
+        # exactly where it stopped: the same steps as one call)
+        chunk = max(100, PROGRESS_WORK // n) if progress else int(max_steps) + 1
         while k < saves:
             t, steps, mass_in, mass_out, status = kernel.advance(
-                h, r, *buffers, t, float(save_t[k]), steps, int(max_steps), mass_in, mass_out, *setup)
+                h, r, *buffers, t, float(save_t[k]), steps, min(int(max_steps), steps + chunk), mass_in, mass_out,
+                *setup)
             if status == kernel.MAX_STEPS:
-                raise ValueError(f"max_steps = {max_steps} reached at t = {t:g} of t_end = {t_end:g}")
+                if steps >= max_steps:
+                    bar.close()
+                    raise ValueError(f"max_steps = {max_steps} reached at t = {t:g} of t_end = {t_end:g}")
+                bar.update(t)
+                continue
             record(k)
             k += 1
             bar.update(t)
@@ -363,6 +379,7 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
             dt = save_t[k] - t
             last = True
         if steps >= max_steps:
+            bar.close()
             raise ValueError(f"max_steps = {max_steps} reached at t = {t:g} of t_end = {t_end:g}")
         # transport (and feed)
         rstar = r - (dt / dx) * (flux[1:] - flux[:-1])
@@ -417,6 +434,7 @@ def simulate(h0, R0, dx, t_end, closure=Closure(), *, inflow=0.0, feed=None, bot
         mass_out += dt * flux[n]
         t = save_t[k] if last else t + dt
         steps += 1
+        bar.update(t)
         if last:
             record(k)
             k += 1
