@@ -109,12 +109,33 @@ def test_dynamics_draws_the_stopped_marker_it_promises(results):
     assert {"layer ends stopped", "layer ends stationary", "layer ends still eroding"} <= set(legend)
 
 
-def test_box_length_study_plots_the_table_s_steady_runs(results):
+def test_box_length_study_plots_interface_and_surface_means_of_each_length(results):
+    from granflow import report
+    from granflow.reproduce import HEAP_STUDY_RATE, box_length_points
+
+    rows = results.heap_lengths
+    assert rows and all(r["rate"] == HEAP_STUDY_RATE for r in rows)
+    keys = [(r.get("geometry") or "box", r["length"], r["width"], r["seed"]) for r in rows]
+    assert len(keys) == len(set(keys))  # a run shipped in two folders counts once
+    points = box_length_points(rows)
+    for point in points:
+        group = [r for r in rows if (r.get("geometry") or "box") == point["geometry"] and r["length"] == point["length"]
+                 and r["steady"] is True]
+        good = [r for r in report.usable_heap_rows(group)]
+        used = good or group
+        assert point["usable"] is bool(good) and point["n_seeds"] == len(used)
+        assert point["theta"] == pytest.approx(np.mean([report.heap_theta(r) for r in used]))  # the interface angle
+        assert point["surface"] == pytest.approx(np.mean([r["theta_surface"] for r in used]))
     ax = build_box_length_study(results)["figS2_heap_box_length.png"].axes[0]
-    rows = [r for r in results.heap_lengths + results.heap_rates if r["rate"] == 2000.0 and r["steady"] is True]
-    line = ax.get_lines()[0]
-    assert sorted(line.get_xdata()) == sorted(r["length"] for r in rows)
-    assert sorted(line.get_ydata()) == sorted(r["theta_heap"] for r in rows)
+    drawn = {}
+    for line in ax.get_lines():
+        for x, y in zip(line.get_xdata(), line.get_ydata()):
+            drawn.setdefault(float(x), set()).add(round(float(y), 9))
+    for point in points:
+        assert {round(point["theta"], 9), round(point["surface"], 9)} <= drawn[point["length"]]
+    legend = " ".join(t.get_text() for t in ax.get_legend().get_texts())
+    assert "interface" in legend and "surface" in legend
+    assert ("not usable" in legend) is any(not p["usable"] for p in points)
 
 
 def test_reproduce_writes_what_the_results_hold(results, tmp_path):

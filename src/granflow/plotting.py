@@ -454,13 +454,62 @@ def plot_velocity_profile(depth, velocity, crossover, *, ax=None):
     return ax
 
 
-def plot_box_length_study(rows, *, ax=None):
-    """Heap angle against box length (Fig. S2), one point per run, error bar = spread over time blocks."""
+def plot_heap_points(points, *, ax=None, label=r"DEM $\theta_{heap}$ (this project)", **style):
+    """Heap points on a phase diagram: the interface angle against the vertical flowing thickness.
+
+    Parameters
+    ----------
+    points : granflow.measurements.Measurements
+        The heap points as the fits see them (:func:`granflow.report.heap_measurements`: usable runs,
+        averaged over seeds, R vertical), with their errors.
+    """
     ax = _axes(ax)
-    length = np.array([float(r["length"]) for r in rows])
-    theta = np.array([float(r["theta_heap"]) for r in rows])
-    err = np.nan_to_num(np.array([float(r.get("theta_heap_std") or 0.0) for r in rows]))
-    ax.errorbar(length, theta, yerr=err, fmt="o-", color=ERO_COLOUR, capsize=2)
-    ax.set_xlabel("box length [d]")
-    ax.set_ylabel(r"$\theta_{heap}$ [deg]")
+    kw = {"fmt": "o", "color": ERO_COLOUR, "ms": 5, "capsize": 2, "lw": 1} | style
+    ax.errorbar(points.R, points.theta, xerr=np.nan_to_num(points.R_err), yerr=np.nan_to_num(points.theta_err),
+                label=label, **kw)
+    ax.legend(loc="upper right", fontsize="small")
+    return ax
+
+
+#: Marker per heap geometry on Fig. S2.
+GEOMETRY_MARKERS = {"box": "o", "wedge": "s"}
+
+
+def plot_box_length_study(points, *, ax=None):
+    """Heap angle against box length (Fig. S2): per geometry, the interface angle (theta_heap, filled)
+    and the surface angle (its check, hollow), each a mean over seeds with its standard error. Points
+    with no usable run (interface not parallel to the surface, or flow reaching the glued base) are
+    drawn as crosses, apart from the lines.
+
+    Parameters
+    ----------
+    points : list of dict
+        One per (geometry, length): geometry, length [d], theta, theta_err, surface, surface_err [deg],
+        n_seeds, usable (:func:`granflow.reproduce.box_length_points`).
+    """
+    ax = _axes(ax)
+    names = {"box": "filled box", "wedge": "reduced heap"}
+    for geometry in sorted({p["geometry"] for p in points}):
+        group = sorted((p for p in points if p["geometry"] == geometry), key=lambda p: p["length"])
+        marker = GEOMETRY_MARKERS.get(geometry, "^")
+        name = names.get(geometry, geometry)
+        for key, colour, fill, text in (("theta", ERO_COLOUR, None, "interface"), ("surface", "0.4", "white", "surface")):
+            good = [p for p in group if p["usable"]]
+            if good:
+                ax.errorbar([p["length"] for p in good], [p[key] for p in good],
+                            yerr=np.nan_to_num([p[f"{key}_err"] for p in good]), fmt=marker + "-", color=colour,
+                            mfc=fill or colour, capsize=2, lw=1, ms=5, label=f"{name}: {text}")
+        bad = [p for p in group if not p["usable"]]
+        if bad:
+            ax.errorbar([p["length"] for p in bad], [p["theta"] for p in bad],
+                        yerr=np.nan_to_num([p["theta_err"] for p in bad]), fmt="x", color=ERO_COLOUR, capsize=2,
+                        lw=0.8, ms=6, alpha=0.6, label=f"{name}: interface, not usable (not parallel / guard)")
+            ax.plot([p["length"] for p in bad], [p["surface"] for p in bad], "x", color="0.4", ms=6, alpha=0.6,
+                    label=f"{name}: surface, not usable")
+        for p in group:
+            ax.annotate(f"{p['n_seeds']}", (p["length"], p["theta"]), textcoords="offset points", xytext=(4, 4),
+                        fontsize="xx-small", color=ERO_COLOUR)
+    ax.set_xlabel("box length L [d]")
+    ax.set_ylabel(r"angle [deg]")
+    ax.legend(loc="best", fontsize="x-small", title="numbers: seeds per point", title_fontsize="xx-small")
     return ax

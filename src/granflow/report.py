@@ -89,10 +89,10 @@ def usable_heap_rows(rows):
     flow clear of the glued base (where the table records it), with a finite R and theta_heap."""
     return [r for r in rows if _flag("steady", r["steady"]) is True and _flag("intermittent", r["intermittent"]) is False
             and _parallel(r) and _flag("guard_ok", r.get("guard_ok")) is not False
-            and math.isfinite(_number(r["R"])) and math.isfinite(_heap_theta(r))]
+            and math.isfinite(_number(r["R"])) and math.isfinite(heap_theta(r))]
 
 
-def _heap_theta(row):
+def heap_theta(row):
     """theta_heap: the interface angle (the paper's). Tables from before the interface became theta_heap
     carry the surface angle in that column; their interface angle is in theta_interface."""
     return _number(row["theta_interface"]) if "parallel" not in row else _number(row["theta_heap"])
@@ -126,7 +126,7 @@ def heap_measurements(rows, source="granflow DEM, heap"):
         groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
     theta, radius, theta_err, radius_err = [], [], [], []
     for group in groups.values():
-        t = np.array([_heap_theta(r) for r in group])
+        t = np.array([heap_theta(r) for r in group])
         h = np.array([_heap_radius(r) for r in group])
         seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
         seeds_h = float(np.std(h, ddof=1)) if len(h) > 1 else 0.0

@@ -36,6 +36,10 @@ PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
 #: Heap campaigns: flow rates at one box length, and the box-length study at one rate.
 HEAP_RATES = "dem/heap-rates"
 HEAP_LENGTHS = "dem/heap-lengths"
+#: Every campaign whose runs at HEAP_STUDY_RATE go on Fig. S2 (the same run in two folders counts once:
+#: the later folder's). Absent folders are skipped.
+HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
+                         "dem/heap-wedge-lengths")
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
@@ -88,6 +92,51 @@ def _read_table(path):
     from granflow.dem.campaign import read_table
 
     return read_table(path) if path.exists() else []
+
+
+def _length_study_rows(data_dir):
+    """The runs of :data:`HEAP_LENGTH_CAMPAIGNS` at HEAP_STUDY_RATE, one per (geometry, length, width,
+    seed): a run shipped in two folders (the same set-up and seed) counts once, as the later folder has it."""
+    from granflow.dem.campaign import HEAP_CSV_NAME
+
+    runs = {}
+    for folder in HEAP_LENGTH_CAMPAIGNS:
+        for row in _read_table(data_dir / folder / HEAP_CSV_NAME):
+            if float(row["rate"]) == HEAP_STUDY_RATE:
+                key = (row.get("geometry") or "box", float(row["length"]), float(row["width"]), int(row["seed"]))
+                runs[key] = row | {"campaign": folder}
+    return [runs[k] for k in sorted(runs)]
+
+
+def box_length_points(rows):
+    """Fig. S2's points: per (geometry, length), theta_heap (the interface angle) and the surface angle,
+    means over seeds with their standard errors (seed spread / sqrt(n), floored by the runs' own errors
+    as :func:`granflow.dem.compare.heap_points` does). [deg, d]
+
+    A point is the mean of its usable runs (:func:`granflow.report.usable_heap_rows`) and has usable
+    True; where none is usable, of its steady runs, with usable False (drawn apart, never fitted).
+    """
+    from granflow import report
+
+    usable = {id(r) for r in report.usable_heap_rows(rows)}
+    groups = {}
+    for r in rows:
+        if r["steady"] is True and math.isfinite(report.heap_theta(r)):
+            groups.setdefault((r.get("geometry") or "box", float(r["length"])), []).append(r)
+    points = []
+    for (geometry, length), group in sorted(groups.items()):
+        good = [r for r in group if id(r) in usable]
+        used = good or group
+        point = {"geometry": geometry, "length": length, "n_seeds": len(used), "usable": bool(good)}
+        for key, value, error in (("theta", report.heap_theta, lambda r: r.get("theta_interface_err")),
+                                  ("surface", lambda r: r["theta_surface"], lambda r: r.get("theta_surface_std"))):
+            v = np.array([float(value(r)) for r in used])
+            e = np.nan_to_num(np.array([float(error(r) if error(r) is not None else 0.0) for r in used]))
+            spread = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+            point[key] = float(v.mean())
+            point[f"{key}_err"] = math.sqrt(spread ** 2 / len(v) + float(np.sum(e ** 2)) / len(v) ** 2)
+        points.append(point)
+    return points
 
 
 def datasets(plane_summary, heap_rows):
@@ -178,7 +227,7 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     plane_rows = _read_table(data_dir / PLANE_CAMPAIGN / CSV_NAME)
     plane_summary = summarize(plane_rows) if plane_rows else None
     heap_rates = _read_table(data_dir / HEAP_RATES / HEAP_CSV_NAME)
-    heap_lengths = _read_table(data_dir / HEAP_LENGTHS / HEAP_CSV_NAME)
+    heap_lengths = _length_study_rows(data_dir)
     start = time.perf_counter()
     data = datasets(plane_summary, heap_rates)
     confrontation = report.confront(data, params, bootstrap=bootstrap)
@@ -209,9 +258,9 @@ def build_phase_diagram(results):
     ax.plot(vertical_thickness(r, law), law, color="0.3", ls="-.", lw=1, label="stop law, Forterre & Pouliquen 2003")
     if results.plane_summary:
         plotting.plot_stop_angles(results.plane_summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
-    heap = _steady(results.heap_rates)
-    if heap:
-        plotting.plot_heap_angles(heap, ax=ax, label=r"DEM $\theta_{heap}$, heap 45d x 5d")
+    heap = results.confrontation.datasets.get("DEM heap")
+    if heap is not None:
+        plotting.plot_heap_points(heap, ax=ax, label=r"DEM $\theta_{heap}$ (interface), heap 45d x 5d, usable runs")
     joint = results.confrontation.joint
     if joint is not None:
         plotting.plot_fit_curves(joint, r, ax=ax)
@@ -246,13 +295,12 @@ def build_velocity_profile(results):
 
 def build_box_length_study(results):
     """Fig. S2: theta_heap against box length at the study rate."""
-    rows = [r for r in _steady(results.heap_lengths + results.heap_rates) if float(r["rate"]) == HEAP_STUDY_RATE]
-    if len(rows) < 2:
+    points = box_length_points(results.heap_lengths)
+    if len(points) < 2:
         return {}
-    rows.sort(key=lambda r: float(r["length"]))
-    fig = Figure(figsize=(5.0, 3.8), layout="constrained")
-    ax = plotting.plot_box_length_study(rows, ax=fig.add_subplot())
-    ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2)", fontsize="small")
+    fig = Figure(figsize=(5.6, 4.0), layout="constrained")
+    ax = plotting.plot_box_length_study(points, ax=fig.add_subplot())
+    ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2); crosses: runs not usable", fontsize="small")
     return {"figS2_heap_box_length.png": fig}
 
 
