@@ -1,17 +1,37 @@
 #!/usr/bin/env bash
 # The heap DEM results shipped in data/dem/, each folder made by one command below, run from the
-# repository root after `bash scripts/setup.sh`. Rerunning a command resumes it.
-# Box: width 5 d (the paper: 20 d), initial fill 0.5 L + 4 d high, refill over the first 10 d.
+# repository root after `bash scripts/setup.sh`. Rerunning a command resumes it (finished runs are kept).
+# Width 5 d (the paper: 20 d) unless stated; refill over the first 10 d; Q = 2000 grains/s over 5 d is
+# 400 grains/(s d), comparable to the paper's 21000 grains/s over 20 d (1050 grains/(s d)) in order.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
-# Box-length study at Q = 2000 grains/s (400 grains/(s d)); L = 45 d comes from heap-rates below.
+# --- Round 1: filled boxes (geometry box), one seed; analysed before theta_heap became the interface angle.
+# Box-length study at Q = 2000 grains/s; L = 45 d comes from heap-rates below.
 $gf dem heap --lengths 30 60 --rates 2000 --out data/dem/heap-lengths --workers 1
 # Flow rates at L = 45 d.
 $gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --workers 1
 
-# The shipped results were analysed again from the runs' dumps after the analysis settled (a fresh run of
-# the commands above analyses the same way); to redo only the analysis of finished runs:
-#   $gf dem heap --lengths 30 60 --rates 2000 --out data/dem/heap-lengths --reanalyse
-#   $gf dem heap --lengths 45 --rates 1000 2000 4000 6000 --out data/dem/heap-rates --reanalyse
+# --- Round 2: the reduced heap (geometry wedge) against the filled box, then at the paper's scale.
+# Equivalence at L = 45 and 60 d, Q = 2000 grains/s, two seeds each, same analysis.
+$gf dem heap --geometry box --lengths 45 60 --rates 2000 --seeds 1 2 --out data/dem/heap-fullbox --workers 1
+$gf dem heap --geometry wedge --lengths 45 60 --rates 2000 --seeds 1 2 --out data/dem/heap-wedge-equivalence --workers 1
+# The equivalence table (filled box A against reduced heap B at equal L, W, Q):
+#   $gf dem compare data/dem/heap-fullbox data/dem/heap-wedge-equivalence --across-geometry --out data/dem/heap-equivalence
+# Cross-engine heap point (issue 12): the filled box at L = 45 d on LAMMPS against the LIGGGHTS runs above.
+$gf dem heap --engine lammps --geometry box --lengths 45 --rates 2000 --seeds 1 --out data/dem/heap-fullbox-lammps --workers 1
+#   $gf dem compare data/dem/heap-fullbox data/dem/heap-fullbox-lammps --out data/dem/cross-engine-heap
+# Hysteresis pilot at L = 60 d (the issue asks >= 120 d; this is the first look): the same set-up as the
+# equivalence runs (which start at 28 deg, from the erosion side) but started at 19 deg, below theta_stop.
+$gf dem heap --geometry wedge --initial-angle 19 --lengths 60 --rates 2000 --seeds 1 2 \
+    --out data/dem/heap-hysteresis-pilot-below --workers 1
+#   $gf dem hysteresis data/dem/heap-wedge-equivalence data/dem/heap-hysteresis-pilot-below --out data/dem/heap-hysteresis-pilot
+# Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths).
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 240 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --out data/dem/heap-wedge-lengths --workers 2
+# Hysteresis at L = 120 d: the same Q approached from the erosion side (28 deg) and from deposition (19 deg).
+$gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --rates 2000 4000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --out data/dem/heap-hysteresis-above --workers 2
+$gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --out data/dem/heap-hysteresis-below --workers 2
