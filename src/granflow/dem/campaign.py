@@ -41,7 +41,8 @@ import warnings
 from granflow.dem.engine import EngineProfile, end_all_engines
 from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted
 from granflow.dem.files import read_result, remove_stale_tmp, write_atomic, write_json
-from granflow.dem.plane import PlaneSetup, check_bisection, find_stop_angle
+from granflow.dem.plane import (LONGEST_DWELL, PROTOCOLS, PlaneSetup, check_bisection, check_convergence,
+                                 check_protocol, check_rate, measure)
 
 LOCK_NAME = "campaign.lock"
 
@@ -52,7 +53,9 @@ LOCK_NAME = "campaign.lock"
 
 def _measure_plane(spec, run_dir, profile, log):
     setup = PlaneSetup(**spec["setup"])
-    return find_stop_angle(setup, run_dir, profile, low=spec["low"], precision=spec["precision"], log=log)
+    return measure(setup, run_dir, profile, protocol=spec.get("protocol", "bisection"), low=spec["low"],
+                   precision=spec["precision"], longest_dwell=spec.get("longest_dwell", LONGEST_DWELL),
+                   rate=spec.get("rate", 1.0), log=log)
 
 
 def _measure_heap(spec, run_dir, profile, log):
@@ -67,10 +70,11 @@ def _measure_heap(spec, run_dir, profile, log):
 
 
 def _check_plane(setup, profile):
-    from granflow.dem.plane import PREPARE, PROBE
+    from granflow.dem.plane import DESCENT, PREPARE, PROBE
 
     PREPARE.check(setup, profile)
     PROBE.check(setup, profile)
+    DESCENT.check(setup, profile)
 
 
 def _check_heap(setup, profile):
@@ -160,15 +164,66 @@ class ResultTable:
         write_atomic(path, buffer.getvalue())
 
 
-SETUP_COLUMNS = ("length", "width", "base_coverage", "dwell", "ke_stop", "check_interval", "calm_checks",
+SETUP_COLUMNS = ("length", "width", "base", "base_coverage", "dwell", "ke_stop", "check_interval", "calm_checks",
                  "flow_angle", "flow_time", "kick_angle", "friction", "rolling", "rolling_model", "restitution",
                  "youngs", "poisson", "density", "diameter", "dt")
 CSV_NAME = "stop_angles.csv"
+#: What a plane row says about its measurement (the protocol, both error parts, the thickness's
+#: spread and vertical value, the base's coverage); tables and results from before these columns get
+#: them from :func:`plane_defaults`.
+MEASUREMENT_COLUMNS = ("protocol", "statistical_error", "systematic_error", "converged", "dwell_final",
+                       "longest_dwell", "rate", "R_vertical", "thickness_std", "base_fraction")
 CSV_COLUMNS = ("R_nominal", "seed", "R_measured", "theta_stop", "bracket_low", "bracket_high", "precision",
-               "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks", "engine", "engine_version") + SETUP_COLUMNS
+               *MEASUREMENT_COLUMNS, "n_probes", "n_grains", "n_base", "simulated_time", "wall_time", "ranks",
+               "engine", "engine_version") + SETUP_COLUMNS
+
+
+def plane_defaults(row):
+    """A plane row (or result) completed with what rows from before the protocol columns leave out.
+
+    Every shipped measurement before them was one bisection at one dwell on an RSA base, so:
+    protocol "bisection"; statistical_error half the bracket's width; systematic_error and converged
+    None (unknown: not measured); dwell_final the dwell; longest_dwell and rate None (not used);
+    R_vertical = R_measured / cos(theta_stop) (:func:`granflow.units.vertical_thickness`); thickness_std
+    None (not measured); base "rsa"; base_fraction from n_base, length and width. Values present are
+    kept. Works on typed rows (:func:`read_table`) and on result dicts (whose thickness is
+    `measured_thickness` and whose set-up is under `setup`).
+    """
+    from granflow.units import vertical_thickness
+
+    out = dict(row)
+    setup = row.get("setup") or row
+    low, high = _num(row.get("bracket_low")), _num(row.get("bracket_high"))
+    measured = _num(row.get("R_measured", row.get("measured_thickness")))
+    theta = _num(row.get("theta_stop"))
+    n_base, length, width = _num(row.get("n_base")), _num(setup.get("length")), _num(setup.get("width"))
+    defaults = {
+        "protocol": "bisection",
+        "statistical_error": 0.5 * (high - low) if None not in (low, high) else None,
+        "systematic_error": None, "converged": None,
+        "dwell_final": _num(setup.get("dwell")), "longest_dwell": None, "rate": None,
+        "R_vertical": float(vertical_thickness(measured, theta)) if None not in (measured, theta) else None,
+        "thickness_std": None, "base": "rsa",
+        "base_fraction": n_base * math.pi / 4.0 / (length * width) if None not in (n_base, length, width) else None,
+    }
+    for name, value in defaults.items():
+        if name == "base" and "setup" in row:
+            out["setup"] = dict(setup, base=setup.get("base", value))
+        elif out.get(name) is None:
+            out[name] = value
+    return out
+
+
+def _num(value):
+    """A table cell or result value as a float; None where it is missing or not a number."""
+    try:
+        return None if value is None or isinstance(value, bool) else float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 def _row(result):
+    result = plane_defaults(result)
     setup = result["setup"]
     row = {
         "R_nominal": setup["thickness"], "seed": setup["seed"], "R_measured": result["measured_thickness"],
@@ -179,6 +234,7 @@ def _row(result):
         "wall_time": result["wall_time"], "ranks": result.get("ranks", 1),
         "engine": result.get("engine", "liggghts"), "engine_version": result["engine_version"],
     }
+    row.update({name: result[name] for name in MEASUREMENT_COLUMNS})
     row.update({name: setup[name] for name in SETUP_COLUMNS})
     return row
 
@@ -217,9 +273,9 @@ TABLES = {
                                   "engine_version")),
 }
 
-_BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable"}
+_BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable", "converged"}
 _INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
-_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry"}
+_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base"}
 
 
 def _typed(name, text):
@@ -246,18 +302,24 @@ def _typed(name, text):
 def read_table(path):
     """Rows of a gathered campaign table (stop_angles.csv, heap.csv) with their types.
 
-    Booleans are bool (steady, intermittent), counts and seeds int, names str, every other column float;
-    an empty cell is None. Raises ValueError naming the file and row for a cell of the wrong type.
+    Booleans are bool (steady, intermittent, converged), counts and seeds int, names str, every other
+    column float; an empty cell is None. A plane table from before the protocol columns gets them from
+    :func:`plane_defaults` (protocol "bisection", systematic_error None: unknown). Raises ValueError
+    naming the file and row for a cell of the wrong type.
     """
     path = pathlib.Path(path)
     with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
         rows = []
-        for number, raw in enumerate(csv.DictReader(fh), start=2):
+        for number, raw in enumerate(reader, start=2):
             try:
                 rows.append({name: _typed(name, text) for name, text in raw.items()})
             except ValueError as exc:
                 raise ValueError(f"{path}, line {number}: {exc}") from None
-        return rows
+        header = set(reader.fieldnames or ())
+    if {"R_nominal", "theta_stop"} <= header and not set(CSV_COLUMNS) <= header:
+        rows = [{name: r.get(name) for name in (*CSV_COLUMNS, *r)} for r in map(plane_defaults, rows)]
+    return rows
 
 
 def gather(out_dir, kind="plane", warn=None):
@@ -299,26 +361,51 @@ def completed(futures, poll=5.0):
 
 
 def summarize(rows):
-    """One line per nominal thickness: mean over seeds, seed spread, and the union of the brackets.
+    """One line per nominal thickness: mean over seeds, the statistical and the systematic error apart.
 
-    Returns a list of dicts with R_nominal, R_measured (mean), theta_stop (mean of bracket centres),
-    seed_std (sample standard deviation over seeds, 0 for one seed), low / high (union of the brackets)
-    and error (half the width of that union: the honest +-). [deg, d]
+    Returns a list of dicts with R_nominal, R_measured (mean), theta_stop (mean of the seeds' values),
+    seed_std (sample standard deviation over seeds, 0 for one seed), low / high (union of the brackets),
+    error (half the width of that union), n_seeds, and:
+
+    - statistical_error: sqrt(error^2 + seed_std^2), what the seeds and the brackets leave (the
+      combination :func:`granflow.report.plane_measurements` takes as the error bar); [deg]
+    - systematic_error: the largest of the seeds' (what the observation time still moved, for the
+      converged protocol), None when any seed's is unknown (bisection, descent, old tables); [deg]
+    - converged: whether every seed converged, None when any is unknown;
+    - protocol (the seeds' one, or their names joined by "+"), R_vertical and thickness_std (means; None
+      where unknown), base. [deg, d]
+
+    Rows may be typed (:func:`read_table`) or text; missing protocol columns take
+    :func:`plane_defaults`'s values.
     """
     out = []
     for r_nom in sorted({float(r["R_nominal"]) for r in rows}):
-        group = [r for r in rows if float(r["R_nominal"]) == r_nom]
+        group = [plane_defaults(r) for r in rows if float(r["R_nominal"]) == r_nom]
         theta = [float(r["theta_stop"]) for r in group]
         low = min(float(r["bracket_low"]) for r in group)
         high = max(float(r["bracket_high"]) for r in group)
         mean = sum(theta) / len(theta)
         std = (sum((t - mean) ** 2 for t in theta) / (len(theta) - 1)) ** 0.5 if len(theta) > 1 else 0.0
+        systematic = [_num(r["systematic_error"]) for r in group]
+        converged = [r["converged"] if isinstance(r["converged"], bool) else
+                     {"True": True, "False": False}.get(r["converged"]) for r in group]
         out.append({
             "R_nominal": r_nom, "R_measured": sum(float(r["R_measured"]) for r in group) / len(group),
             "theta_stop": mean, "seed_std": std, "low": low, "high": high, "error": 0.5 * (high - low),
-            "n_seeds": len(group),
+            "n_seeds": len(group), "statistical_error": math.hypot(0.5 * (high - low), std),
+            "systematic_error": None if None in systematic else max(systematic),
+            "converged": None if None in converged else all(converged),
+            "protocol": "+".join(sorted({str(r["protocol"]) for r in group})),
+            "R_vertical": _mean_or_none(r["R_vertical"] for r in group),
+            "thickness_std": _mean_or_none(r["thickness_std"] for r in group),
+            "base": "+".join(sorted({str(r["base"]) for r in group})),
         })
     return out
+
+
+def _mean_or_none(values):
+    values = [_num(v) for v in values]
+    return None if not values or None in values else sum(values) / len(values)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -490,6 +577,18 @@ class Runner:
             raise ConfigError(f"campaign folder {self.out_dir} was run with engine = {before!r}, not "
                               f"{self.profile.engine!r}: use another --out for another engine")
 
+    def _check_folder(self):
+        """ConfigError if this folder was started with what its one table cannot mix (here: the engine)."""
+        self._check_same_engine()
+
+    def _recorded(self):
+        """This folder's campaign.json, or {} when there is none (or it does not read)."""
+        try:
+            recorded = json.loads((self.out_dir / "campaign.json").read_text())
+        except (OSError, ValueError):
+            return {}
+        return recorded if isinstance(recorded, dict) else {}
+
     def pending(self, warn=None):
         """Specs without a readable result. An unreadable result file is set aside (as
         `<key>.json.unreadable`) with a warning naming it, and its run is redone."""
@@ -525,7 +624,7 @@ class Runner:
         self.profile.check()
         self.failed = []
         with CampaignLock(self.out_dir), _Signals():
-            self._check_same_engine()
+            self._check_folder()
             results = self.out_dir / "results"
             results.mkdir(parents=True, exist_ok=True)
             remove_stale_tmp(results)
@@ -608,7 +707,20 @@ class Campaign(Runner):
         Everything but thickness and seed.
     profile : EngineProfile
     low, precision : float
-        Bisection's lower angle and final bracket width. [deg]
+        Bisection's lower angle and final bracket width (the descent's lowest angle; its bracket is
+        set by its rate). [deg]
+    protocol : str
+        One of :data:`granflow.dem.plane.PROTOCOLS`: "converged" (the default: dwell doubled until
+        theta_stop holds, :func:`granflow.dem.plane.converged_stop_angle`), "bisection" (one dwell, as
+        the tables shipped before it) or "descent" (the paper's, at `rate`).
+    longest_dwell : float
+        Converged: the longest dwell a pass may have. [s]
+    rate : float
+        Descent: how fast the angle falls. [deg/s]
+
+    A folder keeps its protocol (and the descent's rate, the converged longest dwell): a folder run
+    with another is refused, so that one table holds one measurement. Folders from before the
+    protocol was recorded hold bisections.
     """
 
     out_dir: pathlib.Path
@@ -618,6 +730,9 @@ class Campaign(Runner):
     profile: EngineProfile = dataclasses.field(default_factory=EngineProfile)
     low: float = 15.0
     precision: float = 0.5
+    protocol: str = PROTOCOLS[0]
+    longest_dwell: float = LONGEST_DWELL
+    rate: float = 1.0
     kind = "plane"
 
     def __post_init__(self):
@@ -627,23 +742,56 @@ class Campaign(Runner):
         if not self.seeds:
             raise ConfigError("seeds: give at least one seed")
         check_bisection(self.low, self.precision, self.setup.flow_angle)
+        check_protocol(self.protocol)
+        if self.protocol == "converged":
+            check_convergence(self.longest_dwell, None, self.setup.dwell)
+        if self.protocol == "descent":
+            check_rate(self.rate)
         # Building every set-up validates every parameter before anything runs.
         self.setups = {job_key(r, s): dataclasses.replace(self.setup, thickness=float(r), seed=s)
                        for r in self.thicknesses for s in self.seeds}
         if len(self.setups) != len(self.thicknesses) * len(self.seeds):
             raise ConfigError(f"seeds: {list(self.seeds)} has repeated values")
 
+    def _protocol_options(self):
+        """The options that make this campaign's measurement what it is (a folder keeps them)."""
+        return {"protocol": self.protocol} | (
+            {"longest_dwell": float(self.longest_dwell)} if self.protocol == "converged" else
+            {"rate": float(self.rate)} if self.protocol == "descent" else {})
+
     def options(self):
-        return {"low": self.low, "precision": self.precision}
+        return {"low": self.low, "precision": self.precision} | self._protocol_options()
 
     def describe(self):
         return {"thicknesses": list(self.thicknesses), "seeds": list(self.seeds), "setup": self.setup.to_dict(),
-                "low": self.low, "precision": self.precision}
+                "low": self.low, "precision": self.precision} | self._protocol_options()
+
+    def _check_folder(self):
+        """ConfigError if this folder holds another engine's runs or another measurement's (protocol,
+        rate, longest dwell); a folder from before the protocol was recorded holds bisections."""
+        super()._check_folder()
+        recorded = self._recorded()
+        if not recorded:
+            return
+        before = recorded.get("protocol", "bisection")
+        if before != self.protocol:
+            raise ConfigError(f"campaign folder {self.out_dir} holds {before} runs, not {self.protocol}: give "
+                              f"--protocol {before} to resume it, or use another --out")
+        for name, value in self._protocol_options().items():
+            if name in recorded and recorded[name] != value:
+                raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "
+                                  f"{value!r}: give the same value to resume it, or use another --out")
 
     @staticmethod
     def headline(result):
+        extra = ""
+        if result.get("protocol") == "converged":
+            extra = (f", dwell {result['dwell_final']:g} s, systematic "
+                     + ("unknown" if result.get("systematic_error") is None else f"{result['systematic_error']:.3f} deg")
+                     + ("" if result.get("converged") else " (not converged)"))
         return (f"theta_stop = {result['theta_stop']:.3f} deg in [{result['bracket_low']:.3f}, "
-                f"{result['bracket_high']:.3f}], R = {result['measured_thickness']:.2f} d, {result['wall_time']:.0f} s")
+                f"{result['bracket_high']:.3f}] ({result.get('protocol', 'bisection')}{extra}), "
+                f"R = {result['measured_thickness']:.2f} d, {result['wall_time']:.0f} s")
 
 
 @dataclasses.dataclass

@@ -71,6 +71,14 @@ def fraction(text):
     return value
 
 
+def coverage(text):
+    """argparse type: a base area fraction in (0, 0.54] (random sequential adsorption jams at 0.547)."""
+    value = _number(text)
+    if not 0.0 < value <= 0.54:
+        raise argparse.ArgumentTypeError(f"{text} is outside (0, 0.54]")
+    return value
+
+
 def nonnegative(text):
     """argparse type: a finite number >= 0."""
     value = _number(text)
@@ -127,15 +135,27 @@ def _interrupted(exc):
     return 128 + exc.signum
 
 
+def descent_rate(text):
+    """argparse type: a descent rate in (0, 100] deg/s."""
+    from granflow.dem.plane import MAX_RATE
+
+    value = _number(text)
+    if not 0.0 < value <= MAX_RATE:
+        raise argparse.ArgumentTypeError(f"{text} is outside (0, {MAX_RATE:g}] deg/s")
+    return value
+
+
 def cmd_plane(args):
     from granflow.dem.campaign import Campaign
-    from granflow.dem.plane import PlaneSetup
+    from granflow.dem.plane import LONGEST_DWELL, PlaneSetup
 
     max_dwell = args.max_dwell if args.max_dwell is not None else max(PlaneSetup.max_dwell, args.dwell)
-    setup = PlaneSetup(length=args.length, width=args.width, base_coverage=args.base_coverage, dwell=args.dwell,
-                       max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop, **material(args))
+    longest = args.longest_dwell if args.longest_dwell is not None else max(LONGEST_DWELL, args.dwell)
+    setup = PlaneSetup(length=args.length, width=args.width, base=args.base, base_coverage=args.base_coverage,
+                       dwell=args.dwell, max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop,
+                       **material(args))
     campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
-                        precision=args.precision)
+                        precision=args.precision, protocol=args.protocol, longest_dwell=longest, rate=args.rate)
     try:
         rows = campaign.run(workers=args.workers)
     except Interrupted as exc:
@@ -199,13 +219,30 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--R", type=positive, nargs="+", required=True, help="nominal thicknesses, in grain diameters")
     p.add_argument("--length", type=positive, default=20.0, help="footprint along the flow, in d [%(default)s]")
     p.add_argument("--width", type=positive, default=10.0, help="footprint across, in d [%(default)s]")
-    p.add_argument("--base-coverage", type=fraction, default=0.5, help="glued base area fraction [%(default)s]")
-    p.add_argument("--dwell", type=positive, default=1.0, help="one probe's dwell, in s [%(default)s]")
+    p.add_argument("--protocol", choices=("converged", "bisection", "descent"), default="converged",
+                   help="converged: bisections with the dwell doubled from --dwell until theta_stop moves less "
+                   "than --precision (up to --longest-dwell); bisection: one bisection at --dwell (the tables "
+                   "shipped before); descent: the paper's, the angle lowered at --rate from --flow-angle "
+                   "[%(default)s]")
+    p.add_argument("--base", choices=("rsa", "jammed"), default="rsa",
+                   help="glued base: rsa, random grains up to --base-coverage; jammed, random grains until "
+                   "none fits (coverage about 0.54) [%(default)s]")
+    p.add_argument("--base-coverage", type=coverage, default=0.5,
+                   help="rsa base: glued area fraction, in (0, 0.54] [%(default)s]")
+    p.add_argument("--dwell", type=positive, default=1.0, help="one probe's dwell (converged: the first "
+                   "pass's), in s [%(default)s]")
     p.add_argument("--max-dwell", type=positive, help="a decelerating probe's dwells in all, s [max(3, dwell)]")
-    p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this KE per grain, m g d [%(default)s]")
+    p.add_argument("--longest-dwell", type=positive, help="converged: the longest dwell a pass may have, s "
+                   "[max(4, dwell)]")
+    p.add_argument("--rate", type=descent_rate, default=1.0, help="descent: how fast the angle falls, deg/s, "
+                   "in (0, 100] [%(default)s]")
+    p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this kinetic energy per grain, "
+                   "translational plus rotational, m g d [%(default)s]")
     p.add_argument("--flow-angle", type=angle, default=30.0, help="angle of the saved flowing state [%(default)s]")
-    p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops [%(default)s]")
-    p.add_argument("--precision", type=positive, default=0.5, help="final bracket width, deg [%(default)s]")
+    p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops (descent: where it "
+                   "gives up) [%(default)s]")
+    p.add_argument("--precision", type=positive, default=0.5, help="final bracket width, deg; converged: also "
+                   "the change between passes that ends it [%(default)s]")
     p.set_defaults(func=cmd_plane)
 
     p = dem_sub.add_parser("heap", parents=[campaign], help="heap with refill: heap angle and flowing thickness")

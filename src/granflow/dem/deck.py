@@ -143,3 +143,51 @@ def base_commands(centres, diameter):
     return "".join(
         f"create_atoms 2 single {x * diameter:.9e} {y * diameter:.9e} {z:.9e} units box\n" for x, y in centres
     )
+
+
+#: Grid spacing of the saturated monolayer's candidate points. [grain diameters]
+SATURATION_SPACING = 0.05
+
+
+def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
+    """Centres of a random sequential adsorption monolayer run to saturation (jamming): unit discs
+    in a periodic rectangle, added at random until no gap is left that can hold one more.
+
+    Candidate centres are the points of a grid of about `spacing` (fitted to the periodic box), taken
+    once each in a random order and kept when no kept disc is closer than one diameter: RSA on a fine
+    lattice, whose saturation coverage tends to the continuum's jamming limit, 0.5472 (Hinrichsen,
+    Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), as the spacing falls; at 0.05 d it comes out
+    about 0.54-0.55.
+
+    Parameters
+    ----------
+    length, width : float
+        Periodic rectangle, each side >= 2. [grain diameters]
+    seed : int
+    spacing : float
+        Candidate grid spacing, in (0, 0.25]. [grain diameters]
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2)
+        Disc centres. [grain diameters]
+    """
+    if not (length >= 2.0 and width >= 2.0):
+        raise ConfigError(f"footprint {length:g} x {width:g} d is too small for a saturated base (each side >= 2 d)")
+    if not 0.0 < spacing <= 0.25:
+        raise ConfigError(f"spacing = {spacing!r} is outside its allowed range (0, 0.25] d")
+    nx, ny = math.ceil(length / spacing), math.ceil(width / spacing)
+    hx, hy = length / nx, width / ny
+    kx, ky = math.ceil(1.0 / hx), math.ceil(1.0 / hy)
+    ox, oy = np.meshgrid(np.arange(-kx, kx + 1), np.arange(-ky, ky + 1), indexing="ij")
+    inside = (ox * hx) ** 2 + (oy * hy) ** 2 < 1.0
+    ox, oy = ox[inside], oy[inside]
+    free = np.ones((nx, ny), dtype=bool)
+    kept = []
+    for flat in np.random.default_rng(seed).permutation(nx * ny):
+        i, j = divmod(int(flat), ny)
+        if free[i, j]:
+            kept.append((i, j))
+            free[(i + ox) % nx, (j + oy) % ny] = False
+    cells = np.array(kept, dtype=float)
+    return cells * np.array([hx, hy])

@@ -5,17 +5,40 @@ friction 0.5, rolling friction 0.01, E = 1 MPa, nu = 0.45; periodic along the fl
 gravity rotated to tilt the plane. Choices the paper leaves open, made here and recorded in every run:
 grain density 2500 kg/m^3 (glass); rolling model `epsd2` (elastic-plastic spring-dashpot: a rolling
 stiffness lets a static packing come to rest, where the constant-torque `cdt` model chatters); the base
-is one layer of glued grains at random (random sequential adsorption) with area coverage
-`base_coverage`, over a flat wall.
+is one layer of glued grains at random over a flat wall, a recorded choice (`base`): "rsa", random
+sequential adsorption stopped at the area coverage `base_coverage` (0.5 by default; 0.3 is rougher,
+with more of the wall showing), or "jammed", the same adsorption run to saturation, where no gap is
+left for one more grain (coverage about 0.54, the jamming limit 0.547 of random discs on a plane;
+`base_coverage` is then unused). Each result records the coverage it got (`base_fraction`).
 
 Protocol: settle at 0 deg, tilt to the kick angle (35 deg, as the paper) to set the layer moving, then
 flow at `flow_angle` and save that state. A probe restarts from a flowing state at an angle theta and
 runs until the layer is calm or the dwell ends; a layer still decelerating then gets more dwells, up to
-`max_dwell`. "Stopped" means: kinetic energy per flowing grain below `ke_stop` (in m g d) at
-`calm_checks` consecutive checks `check_interval` apart. The stop angle is bracketed by bisection
+`max_dwell`. "Stopped" means: kinetic energy per flowing grain, translational plus rotational
+(thermo column kpg; the parts are kef and ker), below `ke_stop` (in m g d) at `calm_checks`
+consecutive checks `check_interval` apart. The stop angle is bracketed by bisection
 between an angle that stops and one that flows; each probe starts from the end of the lowest probe that
 flowed so far (the saved state before any did), so that, as in the paper's slow descent, the layer
 arrives at each angle from a flow just above it rather than from the fast flow at `flow_angle`.
+
+Observation-time convergence (:func:`converged_stop_angle`, the campaigns' default): layers near their
+stop creep and stop intermittently, so a bracket found with one dwell depends on the dwell. The
+measurement is defined as the bisection repeated with the dwell (and `max_dwell`) doubled, each pass
+starting from the previous pass's bracket widened by `margin` on each side (checked, and widened
+further where an end turns out wrong), until theta_stop moves by less than the precision, or the dwell
+would pass `longest_dwell`. The value is the last pass's; its statistical part is that pass's bracket
+half-width (seeds add theirs in :func:`granflow.dem.campaign.summarize`), its systematic part the last
+change between passes (`systematic_error`; `converged` says whether it fell below the precision).
+
+The paper's descent (:func:`descend_at_rate`): from the flowing state at `flow_angle`, the angle is
+lowered continuously at a rate in deg/s until the layer is calm at `calm_checks` checks in a row; the
+layer stopped between the first of those checks and the one before it, a bracket rate * check_interval
+wide whose centre is theta_stop. :func:`measure` runs any of the three by name (:data:`PROTOCOLS`).
+
+Thickness: the settled layer (at 0 deg, so normal to the plane and vertical at once) is measured per
+1 d x 1 d column of the footprint: `measured_thickness` is the mean column height above the base,
+`thickness_std` its spread over the footprint. The model's R counts vertically on the tilted layer:
+the tables add R_vertical = measured_thickness / cos(theta_stop) (:func:`granflow.units.vertical_thickness`).
 """
 
 from __future__ import annotations
@@ -27,16 +50,20 @@ import time
 
 import numpy as np
 
-from granflow.dem.analysis import column_tops
+from granflow.dem.deck import base_commands, random_monolayer, saturated_monolayer
 from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import ConfigError, OutputError
 from granflow.dem.files import write_json
 from granflow.dem.material import GrainMaterial, check_coverage, check_seed, require_positive
 from granflow.dem.templates import DeckTemplate, engine_seeds
 from granflow.dem.parsers import parse_dump
+from granflow.units import vertical_thickness
 
 #: Thermo lines written per stop check (the log samples the kinetic energy four times per check).
 THERMO_PER_CHECK = 4
+
+#: The glued bases a plane can have (see the module's docstring).
+BASES = ("rsa", "jammed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +74,8 @@ class PlaneSetup(GrainMaterial):
     length: float = 20.0  # footprint along the flow [d]; the paper used 100
     width: float = 10.0  # footprint across [d]; the paper used 20
     seed: int = 1
-    base_coverage: float = 0.5  # area fraction of the glued random monolayer
+    base_coverage: float = 0.5  # area fraction of the glued random monolayer (base "rsa")
+    base: str = "rsa"  # "rsa": adsorption stopped at base_coverage; "jammed": run to saturation (~0.54)
     packing: float = 0.58  # volume fraction used to turn R into a number of grains
     settle_time: float = 0.3
     kick_angle: float = 35.0  # [deg]
@@ -76,6 +104,8 @@ class PlaneSetup(GrainMaterial):
             if not 0.0 <= getattr(self, name) < 90.0:
                 raise ConfigError(f"{name} = {getattr(self, name)!r} is outside its allowed range [0, 90)")
         check_coverage(self.base_coverage)
+        if self.base not in BASES:
+            raise ConfigError(f"base = {self.base!r} must be one of {BASES}")
         check_seed(self.seed)
         if not isinstance(self.calm_checks, int) or self.calm_checks < 1:
             raise ConfigError(f"calm_checks = {self.calm_checks!r} must be an integer >= 1")
@@ -90,6 +120,12 @@ class PlaneSetup(GrainMaterial):
     def variables(self):
         return super().variables() | {"thermo_every": self.steps(self.check_interval) // THERMO_PER_CHECK or 1}
 
+    def base_centres(self):
+        """Centres of the glued base grains, (n, 2) in the footprint. [d]"""
+        if self.base == "jammed":
+            return saturated_monolayer(self.length, self.width, self.seed)
+        return random_monolayer(self.length, self.width, self.base_coverage, self.seed)
+
 
 @dataclasses.dataclass(frozen=True)
 class Probe:
@@ -103,6 +139,7 @@ class Probe:
     run_dir: str
     end_state: str = ""  # restart file of the final state
     still_decelerating: bool = False  # not stopped, but still slowing down when max_dwell ran out
+    dwell: float = 0.0  # the dwell this probe ran with [s]
 
 
 class PreparePlane(DeckTemplate):
@@ -112,6 +149,9 @@ class PreparePlane(DeckTemplate):
     deck = "plane_prepare.in"
     title = "granflow inclined plane: prepare"
     base_layer = True
+
+    def files(self, setup, **context):
+        return {"base.in": base_commands(setup.base_centres(), setup.diameter)}
 
     def variables(self, setup, **context):
         d = setup.diameter
@@ -131,8 +171,12 @@ class PreparePlane(DeckTemplate):
             raise OutputError("settled.dump has no frame", run_dir)
         flow_block = run.thermo[-1]
         n_base = (run_dir / "base.in").read_text().count("create_atoms")
+        heights = column_heights(settled[-1]["columns"], setup)
         return {
-            "measured_thickness": measure_thickness(settled[-1]["columns"], setup),
+            "measured_thickness": float(np.nanmean(heights)),
+            "thickness_std": float(np.nanstd(heights)),
+            "base": setup.base,
+            "base_fraction": n_base * (math.pi / 4.0) / (setup.length * setup.width),
             "n_grains": int(len(settled[-1]["columns"]["id"])),
             "n_base": int(n_base),
             "ke_end_of_flow": float(flow_block["kpg"][-1]),
@@ -165,8 +209,31 @@ class ProbePlane(DeckTemplate):
         return {"theta": theta, "part": part}
 
 
+class DescentPlane(DeckTemplate):
+    """The paper's descent: from a flowing state, the angle lowered at `rate` [deg/s] until calm or `low`
+    [deg]; one thermo block per check, its last line the check (kpg, and th, the angle then)."""
+
+    stage = "descent"
+    deck = "plane_descent.in"
+    title = "granflow inclined plane: descent"
+
+    def variables(self, setup, *, rate=1.0, low=15.0, restart_in="flowing.restart", restart_out="end.restart",
+                  **context):
+        duration = (setup.flow_angle - low) / rate
+        return setup.variables() | {
+            "restart_in": str(restart_in), "restart_out": restart_out, "theta_start": setup.flow_angle,
+            "rate": float(rate), "chunk_steps": setup.steps(setup.check_interval),
+            "n_chunks": max(setup.calm_checks, math.ceil(duration / setup.check_interval - 1e-9)),
+            "calm_chunks": setup.calm_checks, "ke_stop": setup.ke_stop,
+        }
+
+    def params(self, setup, *, rate=1.0, low=15.0, **context):
+        return {"rate": rate, "low": low}
+
+
 PREPARE = PreparePlane()
 PROBE = ProbePlane()
+DESCENT = DescentPlane()
 
 
 def prepare(setup, run_dir, profile=None):
@@ -183,16 +250,26 @@ def _calm(kpg_series, setup):
     return len(samples) == setup.calm_checks and bool(np.all(samples < setup.ke_stop))
 
 
-def measure_thickness(columns, setup):
-    """Settled thickness counted vertically: mean free-surface height above the base's top. [d]
+def column_heights(columns, setup):
+    """Free-surface height above the base's top in each 1 d x 1 d column of the footprint. [d]
 
-    The surface is the top of the highest grain in each 1 d x 1 d column of the footprint; the base's
-    top is at one diameter.
+    The surface is the top of the highest grain in the column; the base's top is at one diameter.
+    Columns without a grain are NaN.
     """
     d = setup.diameter
-    x, y, z = (np.asarray(columns[k]) / d for k in ("x", "y", "z"))
-    edges = np.linspace(0.0, setup.length, max(1, int(setup.length)) + 1)
-    return float(np.nanmean(column_tops(x, y, z, edges, setup.width)) - 1.0)
+    x, y, z = (np.asarray(columns[k], dtype=float) / d for k in ("x", "y", "z"))
+    nx, ny = max(1, int(setup.length)), max(1, int(round(setup.width)))
+    ix = np.floor(x / setup.length * nx).astype(int)
+    iy = np.floor(y / setup.width * ny).astype(int)
+    keep = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    top = np.full(nx * ny, np.nan)
+    np.fmax.at(top, ix[keep] * ny + iy[keep], z[keep] + 0.5)
+    return top - 1.0
+
+
+def measure_thickness(columns, setup):
+    """Settled thickness (measured at 0 deg: normal to the plane, and vertical): mean column height. [d]"""
+    return float(np.nanmean(column_heights(columns, setup)))
 
 
 def _decelerating(ends, setup):
@@ -226,7 +303,7 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
     end_state = str((folder / restart_out).resolve())
     result = Probe(theta=float(theta), stopped=stopped, simulated_time=steps * setup.dt, wall_time=wall,
                    ke_final=float(ends[-1]), run_dir=str(run_dir), end_state=end_state,
-                   still_decelerating=bool(not stopped and _decelerating(ends, setup)))
+                   still_decelerating=bool(not stopped and _decelerating(ends, setup)), dwell=float(dwell))
     write_json(run_dir / "result.json", dataclasses.asdict(result))
     return result
 
@@ -234,20 +311,194 @@ def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_o
 #: Finest bisection bracket accepted: below it the bracket would chase rounding, not physics. [deg]
 MIN_PRECISION = 1e-3
 
+#: The stop-angle measurements a campaign can run (see the module's docstring); the first is the default.
+PROTOCOLS = ("converged", "bisection", "descent")
 
-def check_bisection(low, precision, flow_angle):
-    """Raise ConfigError unless `low` and `precision` make a bisection that starts and ends."""
-    for name, value in (("low", low), ("precision", precision)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f"{name} = {value!r} must be a finite number of degrees")
-    if not MIN_PRECISION <= precision < 90.0:
-        raise ConfigError(f"precision = {precision!r} is outside its allowed range [{MIN_PRECISION:g}, 90) deg")
+#: Longest dwell a converging measurement doubles up to, by default. [s]
+LONGEST_DWELL = 4.0
+
+#: Fastest descent accepted. [deg/s]
+MAX_RATE = 100.0
+
+
+def _finite_number(name, value, unit):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{name} = {value!r} must be a finite number{unit}")
+
+
+def check_low(low, flow_angle):
+    """Raise ConfigError unless `low` is an angle in [0, flow_angle). [deg]"""
+    _finite_number("low", low, " of degrees")
     if not 0.0 <= low < flow_angle:
         raise ConfigError(f"low = {low!r} is outside its allowed range [0, flow_angle = {flow_angle:g}) deg")
 
 
+def check_bisection(low, precision, flow_angle):
+    """Raise ConfigError unless `low` and `precision` make a bisection that starts and ends."""
+    _finite_number("low", low, " of degrees")
+    _finite_number("precision", precision, " of degrees")
+    if not MIN_PRECISION <= precision < 90.0:
+        raise ConfigError(f"precision = {precision!r} is outside its allowed range [{MIN_PRECISION:g}, 90) deg")
+    check_low(low, flow_angle)
+
+
+def check_convergence(longest_dwell, margin, dwell):
+    """Raise ConfigError unless `longest_dwell` (>= dwell) and `margin` (> 0, or None) are usable. [s, deg]"""
+    for name, value in (("longest_dwell", longest_dwell), ("margin", margin)):
+        if value is None and name == "margin":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"{name} = {value!r} must be a positive number")
+    if longest_dwell < dwell:
+        raise ConfigError(f"longest_dwell = {longest_dwell:g} s must be >= dwell = {dwell:g} s")
+
+
+def check_rate(rate):
+    """Raise ConfigError unless `rate` is a usable descent rate: finite, in (0, MAX_RATE]. [deg/s]"""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) \
+            or not 0 < rate <= MAX_RATE:
+        raise ConfigError(f"rate = {rate!r} is outside its allowed range (0, {MAX_RATE:g}] deg/s")
+
+
+def check_protocol(protocol):
+    """Raise ConfigError unless `protocol` is one of :data:`PROTOCOLS`."""
+    if protocol not in PROTOCOLS:
+        raise ConfigError(f"protocol = {protocol!r} must be one of {PROTOCOLS}")
+
+
+class _Prober:
+    """Probes of one bisection pass: each starts from the flowing state closest above its angle (the
+    end of the lowest probe of the pass that flowed; the saved state at flow_angle before any did), as a
+    descent would, without the steps. Calling it with an angle runs a probe and says whether it stopped."""
+
+    def __init__(self, setup, folder, profile, restart, log, probes):
+        self.setup, self.folder, self.profile, self.restart, self.log = setup, folder, profile, restart, log
+        self.probes = probes
+
+    def __call__(self, theta):
+        folder = self.folder / f"probe-{len(self.probes) + 1:02d}-{theta:07.3f}"
+        p = probe(self.setup, folder, theta, self.restart, self.profile)
+        if not p.stopped and theta < self.setup.flow_angle:
+            self.restart = p.end_state
+        self.probes.append(p)
+        self.log(f"probe {theta:.3f} deg (dwell {self.setup.dwell:g} s): {'stopped' if p.stopped else 'flowing'} "
+                 f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated)")
+        return p.stopped
+
+
+def _bisect(run_probe, lo, hi, precision):
+    """Halve [lo (stops), hi (flows)] until it is at most `precision` wide; returns the bracket. [deg]"""
+    while hi - lo > precision:
+        mid = 0.5 * (lo + hi)
+        if run_probe(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
+
+
+def _rebracket(run_probe, lo, hi, margin, low, flow_angle, run_dir=None):
+    """A bracket for the next pass from the last one's [lo, hi]: [lo - margin, hi + margin], each end
+    checked and moved out, by a step that doubles, while it is on the wrong side. [deg]
+
+    The high end is probed first, so that the low end's probe starts from a flow just above it. A high
+    end that stops is a valid low end: the bracket moves up from it (the flow angle counts as flowing,
+    :func:`prepare` checked it). Otherwise the low end is probed and moved down while it flows, down to
+    `low`; a layer still flowing at `low` is a ConfigError.
+    """
+    new_lo, step, b = None, margin, min(flow_angle, hi + margin)
+    while b < flow_angle and run_probe(b):  # stops at the high end: a valid low end, move up
+        new_lo, step = b, 2.0 * step
+        b = min(flow_angle, b + step)
+    if new_lo is not None:
+        return new_lo, b
+    step, a = margin, max(low, lo - margin)
+    while not run_probe(a):  # flows at the low end: a valid high end, move down
+        if a <= low:
+            raise ConfigError(f"the layer still flows at low = {low:g} deg; lower it", run_dir)
+        b, step = a, 2.0 * step
+        a = max(low, a - step)
+    return a, b
+
+
+def _converge(pass_prober, dwell, *, low, flow_angle, precision, longest_dwell, margin, log, run_dir=None):
+    """The observation-time loop of :func:`converged_stop_angle`, free of the engine.
+
+    `pass_prober(dwell, factor)` returns the probe function of one pass (angle -> stopped?) at that
+    dwell (`factor` = dwell over the first pass's). The first pass brackets [low, flow_angle] (checking
+    `low` first), each later one the last bracket by :func:`_rebracket`; the dwell doubles until
+    theta_stop moves by less than `precision` or the next dwell would pass `longest_dwell`.
+
+    Returns
+    -------
+    dict
+        bracket_low, bracket_high (the last pass's), passes (per pass: dwell, factor, theta_stop, bracket),
+        converged, systematic_error (the last change; None after a single pass), dwell_final. [deg, s]
+    """
+    passes, factor, lo, hi, change = [], 1.0, None, None, None
+    while True:
+        run_probe = pass_prober(dwell, factor)
+        if lo is None:
+            lo, hi = float(low), float(flow_angle)
+            if not run_probe(lo):
+                raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
+        else:
+            lo, hi = _rebracket(run_probe, lo, hi, margin, float(low), float(flow_angle), run_dir)
+        lo, hi = _bisect(run_probe, lo, hi, precision)
+        passes.append({"dwell": dwell, "factor": factor, "theta_stop": 0.5 * (lo + hi),
+                       "bracket_low": lo, "bracket_high": hi})
+        log(f"dwell {dwell:g} s: theta_stop in [{lo:.3f}, {hi:.3f}]")
+        if len(passes) > 1:
+            change = abs(passes[-1]["theta_stop"] - passes[-2]["theta_stop"])
+        if (change is not None and change < precision) or 2.0 * dwell > longest_dwell * (1.0 + 1e-9):
+            break
+        dwell, factor = 2.0 * dwell, 2.0 * factor
+    return {"bracket_low": lo, "bracket_high": hi, "passes": passes,
+            "converged": change is not None and change < precision, "systematic_error": change,
+            "dwell_final": dwell}
+
+
+def _prepared(setup, run_dir, profile, log):
+    prep = prepare(setup, run_dir / "prepare", profile)
+    log(f"prepared R={prep['measured_thickness']:.2f} d ({prep['n_grains']} grains), "
+        f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d")
+    if not prep["flowing_at_flow_angle"]:
+        raise ConfigError(f"the layer stopped at flow_angle = {setup.flow_angle:g} deg; raise it", run_dir)
+    return prep
+
+
+def _result(setup, prep, probes, lo, hi, precision, start, protocol="bisection"):
+    """The record every protocol writes: theta_stop the bracket's centre, statistical_error its
+    half-width, systematic_error None (unknown: a protocol that measures it sets it)."""
+    theta = 0.5 * (lo + hi)
+    return {
+        "protocol": protocol,
+        "theta_stop": theta,
+        "bracket_low": lo,
+        "bracket_high": hi,
+        "statistical_error": 0.5 * (hi - lo),
+        "systematic_error": None,
+        "converged": None,
+        "measured_thickness": prep["measured_thickness"],
+        "thickness_std": prep.get("thickness_std"),
+        "R_vertical": vertical_thickness(prep["measured_thickness"], theta),
+        "base": prep.get("base", setup.base),
+        "base_fraction": prep.get("base_fraction"),
+        "n_grains": prep["n_grains"],
+        "n_base": prep["n_base"],
+        "probes": [dataclasses.asdict(p) for p in probes],
+        "probe_angles": [p.theta for p in probes],
+        "simulated_time_probes": sum(p.simulated_time for p in probes),
+        "simulated_time_prepare": prep["simulated_time"],
+        "wall_time": time.perf_counter() - start,
+        "engine_version": prep["engine_version"],
+        "setup": setup.to_dict(),
+        "precision": precision,
+    }
+
+
 def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, log=None):
-    """Bracket theta_stop by bisection on probes restarted from one flowing state.
+    """Bracket theta_stop by bisection on probes restarted from one flowing state, at one dwell.
 
     Parameters
     ----------
@@ -264,61 +515,192 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     Returns
     -------
     dict
-        theta_stop (bracket centre), bracket [last stopped, first flowing], the probes, the measured
-        thickness, wall and simulated times, the engine version.
+        protocol "bisection", theta_stop (bracket centre), bracket [last stopped, first flowing],
+        statistical_error (its half-width), systematic_error None (not measured), the probes, the
+        measured thickness (mean, spread over the footprint, and R_vertical at theta_stop), the base,
+        wall and simulated times, the engine version.
     """
     check_bisection(low, precision, setup.flow_angle)
     log = log or (lambda line: None)
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
-    prep = prepare(setup, run_dir / "prepare", profile)
-    log(f"prepared R={prep['measured_thickness']:.2f} d ({prep['n_grains']} grains), "
-        f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d")
-    if not prep["flowing_at_flow_angle"]:
-        raise ConfigError(f"the layer stopped at flow_angle = {setup.flow_angle:g} deg; raise it", run_dir)
+    prep = _prepared(setup, run_dir, profile, log)
     probes = []
-    state = {"restart": prep["restart"]}
-
-    def run_probe(theta):
-        # Each probe starts from the flowing state closest above it: the end of the lowest probe that
-        # flowed (the saved state at flow_angle before any did), as a descent would, without the steps.
-        p = probe(setup, run_dir / f"probe-{len(probes) + 1:02d}-{theta:07.3f}", theta, state["restart"], profile)
-        if not p.stopped and theta < setup.flow_angle:
-            state["restart"] = p.end_state
-        probes.append(p)
-        log(f"probe {theta:.3f} deg: {'stopped' if p.stopped else 'flowing'} "
-            f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated)")
-        return p.stopped
-
+    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes)
     lo, hi = float(low), float(setup.flow_angle)
     if not run_probe(lo):
         raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
-    while hi - lo > precision:
-        mid = 0.5 * (lo + hi)
-        if run_probe(mid):
-            lo = mid
-        else:
-            hi = mid
-    spread = [p.theta for p in probes]
-    result = {
-        "theta_stop": 0.5 * (lo + hi),
-        "bracket_low": lo,
-        "bracket_high": hi,
-        "measured_thickness": prep["measured_thickness"],
-        "n_grains": prep["n_grains"],
-        "n_base": prep["n_base"],
-        "probes": [dataclasses.asdict(p) for p in probes],
-        "probe_angles": spread,
-        "simulated_time_probes": sum(p.simulated_time for p in probes),
-        "simulated_time_prepare": prep["simulated_time"],
-        "wall_time": time.perf_counter() - start,
-        "engine_version": prep["engine_version"],
-        "setup": setup.to_dict(),
-        "precision": precision,
-    }
+    lo, hi = _bisect(run_probe, lo, hi, precision)
+    result = _result(setup, prep, probes, lo, hi, precision, start)
     write_json(run_dir / "stop_angle.json", result)
     return result
+
+
+def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, longest_dwell=LONGEST_DWELL,
+                         margin=None, log=None):
+    """theta_stop as the limit in observation time: bisections with the dwell doubled until it holds.
+
+    The first pass is :func:`find_stop_angle`'s bisection at `setup.dwell`. Each later pass doubles
+    the dwell and `max_dwell`, restarts from the same prepared flowing state, and starts from the last
+    bracket widened by `margin` on each side (checked and widened further where wrong) instead of from
+    [low, flow_angle]. It ends when theta_stop moved by less than `precision` between two passes
+    (converged), or when the next dwell would pass `longest_dwell` (not converged).
+
+    Parameters
+    ----------
+    setup : PlaneSetup
+        Its dwell is the first pass's. [s]
+    run_dir : path
+        Holds prepare/, the first pass's probes, and dwell-<s>/ per later pass.
+    low, precision : float
+        As :func:`find_stop_angle`. [deg]
+    longest_dwell : float
+        The longest dwell a pass may have. [s]
+    margin : float, optional
+        Widening of the last bracket on each side; default: `precision`. [deg]
+    log : callable, optional
+
+    Returns
+    -------
+    dict
+        As :func:`find_stop_angle`, for the last pass, plus protocol "converged", `passes` (per pass:
+        dwell, max_dwell, theta_stop, bracket, number of probes, simulated time), `theta_by_dwell`,
+        `converged`, `systematic_error` (the last change of theta_stop between passes; None after a
+        single pass, i.e. longest_dwell < 2 dwell), `dwell_final`, `longest_dwell`, `margin`;
+        `simulated_time_probes` and `probes` cover every pass.
+
+    Notes
+    -----
+    The statistical part (the last bracket's half-width) is what the bisection leaves; the systematic
+    part is what the observation time still moves: the last change. If theta_stop drifts with the
+    dwell like a creep law (steadily with log dwell) the change does not fall below the precision and
+    `converged` is False: the value is then the last pass's, with the last change as its systematic
+    error, not a limit.
+    """
+    check_bisection(low, precision, setup.flow_angle)
+    check_convergence(longest_dwell, margin, setup.dwell)
+    margin = precision if margin is None else float(margin)
+    log = log or (lambda line: None)
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    start = time.perf_counter()
+    prep = _prepared(setup, run_dir, profile, log)
+    per_pass = []
+
+    def pass_prober(dwell, factor):
+        pass_setup = dataclasses.replace(setup, dwell=dwell, max_dwell=setup.max_dwell * factor)
+        folder = run_dir if not per_pass else run_dir / f"dwell-{dwell:g}"
+        per_pass.append(_Prober(pass_setup, folder, profile, prep["restart"], log, []))
+        return per_pass[-1]
+
+    outcome = _converge(pass_prober, setup.dwell, low=low, flow_angle=setup.flow_angle, precision=precision,
+                        longest_dwell=longest_dwell, margin=margin, log=log, run_dir=run_dir)
+    for record, prober in zip(outcome["passes"], per_pass):
+        record.update({"max_dwell": prober.setup.max_dwell, "n_probes": len(prober.probes),
+                       "simulated_time": sum(p.simulated_time for p in prober.probes)})
+    all_probes = [p for prober in per_pass for p in prober.probes]
+    result = _result(setup, prep, all_probes, outcome["bracket_low"], outcome["bracket_high"], precision, start,
+                     protocol="converged")
+    result.update({
+        "passes": outcome["passes"], "converged": bool(outcome["converged"]),
+        "theta_by_dwell": {f"{p['dwell']:g}": p["theta_stop"] for p in outcome["passes"]},
+        "systematic_error": outcome["systematic_error"], "dwell_final": outcome["dwell_final"],
+        "longest_dwell": float(longest_dwell), "margin": margin,
+    })
+    write_json(run_dir / "stop_angle.json", result)
+    return result
+
+
+def descent_stop(theta, ke, ke_stop, calm_checks, start_angle):
+    """Where a descent stopped, from its checks: the bracket [angle at the first of the final
+    `calm_checks` calm checks, angle at the check before it] (the flowing start angle if the first check
+    was already calm), or None when the descent did not end calm. [deg]
+
+    Parameters
+    ----------
+    theta, ke : array-like
+        Angle [deg] and kinetic energy per grain [m g d] at each check, in order.
+    """
+    theta, ke = np.asarray(theta, dtype=float), np.asarray(ke, dtype=float)
+    n = calm_checks
+    if len(ke) < n or not np.all(ke[-n:] < ke_stop):
+        return None
+    calm = ke < ke_stop
+    first = len(ke) - n
+    while first > 0 and calm[first - 1]:  # the calm run that ended the descent may be longer than n
+        first -= 1
+    return float(theta[first]), float(theta[first - 1]) if first > 0 else float(start_angle)
+
+
+def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=None):
+    """The paper's protocol: from the flowing state at `flow_angle`, lower the angle at `rate` until
+    the layer is calm.
+
+    The deck checks the kinetic energy every `check_interval` (as a probe does) and ends at the
+    `calm_checks`-th calm check in a row, or when the angle reaches `low`.
+
+    Parameters
+    ----------
+    setup : PlaneSetup
+    run_dir : path
+        Holds prepare/ and descent/.
+    rate : float
+        How fast the angle falls. [deg/s]
+    low : float
+        The descent gives up here: a layer still flowing at `low` is a ConfigError (lower it). [deg]
+    log : callable, optional
+
+    Returns
+    -------
+    dict
+        As :func:`find_stop_angle`'s, with protocol "descent" and `rate`: the bracket is
+        [angle at the first check of the calm run that ended the descent, angle at the check before it]
+        (:func:`descent_stop`), theta_stop its centre, statistical_error its half-width
+        (rate * check_interval / 2), precision its width; systematic_error None (the rate's lag is what
+        a second, slower descent measures); the angle and kinetic energy per check (`descent_theta`,
+        `descent_ke`, with the translational and rotational parts `descent_kef`, `descent_ker` when the
+        log has them).
+    """
+    check_low(low, setup.flow_angle)
+    check_rate(rate)
+    log = log or (lambda line: None)
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    start = time.perf_counter()
+    prep = _prepared(setup, run_dir, profile, log)
+    run = DESCENT.execute(setup, run_dir / "descent", profile, rate=rate, low=low, restart_in=prep["restart"])
+    last = {name: np.array([block[name][-1] for block in run.thermo]) for name in ("kpg", "th", "kef", "ker")
+            if all(name in block for block in run.thermo)}
+    steps = sum(int(block["Step"][-1] - block["Step"][0]) for block in run.thermo)
+    found = descent_stop(last["th"], last["kpg"], setup.ke_stop, setup.calm_checks, setup.flow_angle)
+    if found is None:
+        raise ConfigError(f"the layer still flows at low = {low:g} deg after a descent at {rate:g} deg/s; "
+                          "lower it", run_dir)
+    lo, hi = found
+    result = _result(setup, prep, [], lo, hi, hi - lo, start, protocol="descent")
+    result.update({
+        "rate": float(rate), "low": float(low), "simulated_time_probes": steps * setup.dt,
+        "descent_theta": last["th"].tolist(), "descent_ke": last["kpg"].tolist(),
+        "descent_dir": str((run_dir / "descent").resolve()),
+    } | {f"descent_{name}": last[name].tolist() for name in ("kef", "ker") if name in last})
+    log(f"descent at {rate:g} deg/s: calm at {result['theta_stop']:.3f} deg ({steps * setup.dt:.2f} s simulated)")
+    write_json(run_dir / "stop_angle.json", result)
+    return result
+
+
+def measure(setup, run_dir, profile=None, *, protocol=PROTOCOLS[0], low=15.0, precision=0.25,
+            longest_dwell=LONGEST_DWELL, rate=1.0, log=None):
+    """One stop-angle measurement by name: "converged" (:func:`converged_stop_angle`), "bisection"
+    (:func:`find_stop_angle`) or "descent" (:func:`descend_at_rate`); the options a protocol does not
+    use are ignored (`precision` by the descent, whose bracket is set by its rate)."""
+    check_protocol(protocol)
+    if protocol == "converged":
+        return converged_stop_angle(setup, run_dir, profile, low=low, precision=precision,
+                                    longest_dwell=longest_dwell, log=log)
+    if protocol == "bisection":
+        return find_stop_angle(setup, run_dir, profile, low=low, precision=precision, log=log)
+    return descend_at_rate(setup, run_dir, profile, rate=rate, low=low, log=log)
 
 
 def descend(setup, run_dir, profile=None, *, step=0.25, low=15.0, log=None):
