@@ -1,6 +1,7 @@
 """The depth-averaged erosion-deposition solver: conservation, invariants, convergence, analytic limits."""
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -318,3 +319,61 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv, match, tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "x"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0]
+
+
+RECORDED_HEAP_TABLE = pathlib.Path(__file__).parent / "data" / "heap_hysteresis.csv"
+
+
+def test_heap_points_are_read_from_the_usable_rows_of_a_heap_table():
+    # tests/data/heap_hysteresis.csv: five runs in the hysteresis campaigns' format, written for this test;
+    # Q = 2000/s two usable seeds, Q = 4000/s one usable and one not (interface not parallel), Q = 1000/s unsteady
+    from granflow.continuum.dem import flux_per_width, read_heap_points
+
+    points = read_heap_points(RECORDED_HEAP_TABLE)
+    assert list(points["rate"]) == [2000.0, 4000.0] and list(points["seeds"]) == [2, 1]
+    np.testing.assert_allclose(points["theta"], [25.3, 24.6], atol=1e-12)  # theta_heap, seed mean
+    np.testing.assert_allclose(points["R"], [6.0, 8.8], atol=1e-12)  # R_vertical, not the normal R
+    # errors: time blocks (mean over seeds) and seeds (sample std) in quadrature
+    np.testing.assert_allclose(points["theta_err"], [math.hypot(0.5, math.sqrt(0.08)), 0.5], rtol=1e-12)
+    np.testing.assert_allclose(points["R_err"], [math.hypot(0.25, math.sqrt(0.02)), 0.3], rtol=1e-12)
+    np.testing.assert_allclose(points["flux"], [flux_per_width(2000.0, 5.0), flux_per_width(4000.0, 5.0)])
+
+
+def test_hysteresis_points_take_both_campaigns_or_the_opened_box_as_from_above(tmp_path):
+    from granflow.continuum.dem import hysteresis_points
+
+    def place(folder, text=None):
+        (tmp_path / folder).mkdir(parents=True, exist_ok=True)
+        (tmp_path / folder / "heap.csv").write_text(text or RECORDED_HEAP_TABLE.read_text())
+
+    place("dem/heap-rates")
+    got = hysteresis_points(tmp_path)
+    assert got["above_source"] == "dem/heap-rates" and got["below"] is None and got["below_source"] is None
+    # a hysteresis campaign with no usable run yet does not hide the stand-in
+    header, *rows = RECORDED_HEAP_TABLE.read_text().splitlines()
+    place("dem/heap-hysteresis-above", "\n".join([header, rows[2], rows[4]]) + "\n")
+    assert hysteresis_points(tmp_path)["above_source"] == "dem/heap-rates"
+    place("dem/heap-hysteresis-above", "\n".join([header, rows[3]]) + "\n")
+    place("dem/heap-hysteresis-below")
+    got = hysteresis_points(tmp_path)
+    assert got["above_source"] == "dem/heap-hysteresis-above" and got["below_source"] == "dem/heap-hysteresis-below"
+    assert list(got["above"]["rate"]) == [4000.0] and list(got["below"]["rate"]) == [2000.0, 4000.0]
+    # drawn with their sources in the legend, beside the model's curves
+    from granflow.continuum.figures import plot_hysteresis
+
+    hyst = {"R": np.array([4.0, 8.0]), "theta_sed": np.array([21.0, 20.8]), "theta_ero": np.array([26.0, 25.0]),
+            "two_above": np.array([25.5, 24.8]), "two_below": np.array([21.5, 20.9]), "theta_star": 22.4,
+            "single_above": np.array([22.4, 22.4]), "single_below": np.array([22.4, 22.4])}
+    ax = plot_hysteresis(hyst, got)
+    drawn = {c.get_label(): c for c in ax.containers}
+    assert set(drawn) == {"DEM from above (heap-hysteresis-above)", "DEM from below (heap-hysteresis-below)"}
+    np.testing.assert_allclose(drawn["DEM from below (heap-hysteresis-below)"].lines[0].get_ydata(), [25.3, 24.6])
+
+
+def test_a_table_that_is_no_heap_table_is_refused(tmp_path):
+    from granflow.continuum.dem import read_heap_points
+
+    bad = tmp_path / "heap.csv"
+    bad.write_text("R_nominal,seed,theta_stop\n10,1,25.0\n")
+    with pytest.raises(ValueError, match="not a heap table"):
+        read_heap_points(bad)

@@ -12,9 +12,9 @@ import pytest
 from granflow import ModelParameters, critical_angles, plotting
 from granflow.fitting import fit
 from granflow.report import JOINT
-from granflow.reproduce import (PRODUCTS, build_box_length_study, build_dynamics, build_heap_snapshot,
-                                build_phase_diagram, build_plane_snapshot, build_report, build_velocity_profile,
-                                collect, datasets, reproduce)
+from granflow.reproduce import (PRODUCTS, build_box_length_study, build_continuum, build_dynamics,
+                                build_heap_snapshot, build_phase_diagram, build_plane_snapshot, build_report,
+                                build_velocity_profile, collect, datasets, reproduce)
 
 #: The checkout's committed DEM results.
 DATA_DIR = pathlib.Path(__file__).resolve().parents[1] / "data"
@@ -142,11 +142,62 @@ def test_reproduce_writes_what_the_results_hold(results, tmp_path):
     written = reproduce(tmp_path, results, log=lambda line: None)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["files"] == [p.name for p in written] and manifest["parameters"]["xi"] == 4.7
-    assert len(written) == 11 and len(PRODUCTS) == 10
+    assert len(written) == 12 and len(PRODUCTS) == 11
     assert (tmp_path / "report.md").read_text() == results.confrontation.markdown()
     image = matplotlib.image.imread(tmp_path / "fig3_phase_diagram.png")
     assert image.shape[0] > 500 and image.std() > 0.05  # a drawn figure, not a blank canvas
     assert not list(tmp_path.glob(".tmp-*"))  # atomic writes leave no temporary file
+
+
+def test_continuum_figure_draws_the_solver_and_the_dem_heaps(results):
+    # the continuum-vs-DEM figure: its curves are the solver's, run here, and its points the DEM tables'
+    from granflow.continuum import dem
+    from granflow.continuum.closures import Closure, steady_thickness
+    from granflow.continuum.figures import single_angle_closure
+    from granflow.continuum.scenarios import fed_heap
+
+    fig = build_continuum(results)["continuum_heap.png"]
+    hyst_ax, transient_ax = fig.axes
+    lines = _lines(hyst_ax)
+    closure = Closure(params=results.params)
+    runs = [r for r in dem.load_heap_runs(DATA_DIR) if r["length"] == 45.0]
+    points = dem.hysteresis_points(DATA_DIR)
+    fluxes = {round(dem.flux_per_width(r["rate"], r["width"]), 12) for r in runs}
+    fluxes = sorted(fluxes.union(*(np.round(points[s]["flux"], 12) for s in ("above", "below") if points[s])))
+    r_q = steady_thickness(fluxes, closure.velocity, closure.exponent)
+    theta_star = results.continuum.hysteresis["theta_star"]
+    for label, c, start in (("two angles, from above", closure, 34.0), ("two angles, from below", closure, 16.0),
+                            ("one angle, from below", single_angle_closure(theta_star, closure), 16.0)):
+        line = lines[label]
+        np.testing.assert_allclose(line.get_xdata(), r_q, rtol=1e-12)
+        for i in (0, len(fluxes) - 1):  # the smallest and largest flux, re-run here
+            run = fed_heap(fluxes[i], length=60.0, closure=c, start_angle=start, t_end=1500.0, saves=2)
+            assert line.get_ydata()[i] == pytest.approx(run.slope_angle((15.0, 45.0), surface=False), abs=1e-9)
+    above, below = lines["two angles, from above"].get_ydata(), lines["two angles, from below"].get_ydata()
+    sed, ero = critical_angles(r_q, results.params)
+    assert np.all(below < above) and np.all(above <= ero + 1e-6) and np.all(below >= sed - 1e-6)  # hysteresis
+    # the DEM points of each side, with their source; without the hysteresis campaigns the opened-box
+    # heaps stand in as "from above", labelled so
+    if not (DATA_DIR / "dem" / "heap-hysteresis-above" / "heap.csv").exists():
+        assert points["above_source"] == "dem/heap-rates"
+    drawn = {c.get_label(): c for c in hyst_ax.containers}
+    expected = {"DEM heap-rates: opened box (from above)" if points[f"{s}_source"] == "dem/heap-rates"
+                else f"DEM from {s} ({points[f'{s}_source'].split('/')[-1]})": points[s]
+                for s in ("above", "below") if points[s]}
+    assert set(drawn) == set(expected) and expected
+    for label, want in expected.items():
+        np.testing.assert_allclose(drawn[label].lines[0].get_xdata(), want["R"])
+        np.testing.assert_allclose(drawn[label].lines[0].get_ydata(), want["theta"])
+    if points["above_source"] == "dem/heap-rates":  # the same heap points as Fig. 3's confrontation
+        fig3 = datasets(results.plane_summary, results.heap_rates)["DEM heap"]
+        shown = drawn["DEM heap-rates: opened box (from above)"].lines[0]
+        np.testing.assert_allclose(sorted(shown.get_ydata()), sorted(fig3.theta), rtol=1e-12)
+        np.testing.assert_allclose(sorted(shown.get_xdata()), sorted(fig3.R), rtol=1e-12)
+    # the transient: the continuum box's grain count, re-run here for the first run
+    model = [line for line in transient_ax.get_lines() if line.get_linestyle() == "-"]
+    assert len(model) == len(runs)
+    grains, _ = dem.model_series(runs[0], closure)
+    np.testing.assert_allclose(model[0].get_ydata(), grains, rtol=1e-12)
 
 
 def test_collect_uses_the_parameters_given(tmp_path):

@@ -75,6 +75,9 @@ class PaperResults:
     plane_frame, heap_frame : dict or None
         The last frame of each snapshot dump (columns by name).
     confrontation : granflow.report.Confrontation
+    continuum : granflow.continuum.figures.ContinuumResults or None
+        The depth-averaged model's heap hysteresis at the DEM fluxes, the DEM points from above and
+        below, and the opened box's transients (None where collect was told to leave it out).
     """
 
     params: object
@@ -86,6 +89,7 @@ class PaperResults:
     plane_frame: dict | None
     heap_frame: dict | None
     confrontation: object
+    continuum: object = None
 
 
 def _read_table(path):
@@ -196,7 +200,7 @@ def _last_frame(path):
     return parse_dump(path)[-1]["columns"] if path.exists() else None
 
 
-def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=print):
+def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=print, continuum=True):
     """Read the DEM results under `data_dir` and compute what the products need, fits included.
 
     Parameters
@@ -210,7 +214,9 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     bootstrap : int
         Bootstrap refits per fit in the confrontation.
     log : callable
-        Gets one line saying what was read and how long the fits took.
+        Gets one line saying what was read and how long the fits took (and one for the continuum runs).
+    continuum : bool
+        Run the depth-averaged model for the continuum-vs-DEM figure (a few seconds).
 
     Returns
     -------
@@ -236,7 +242,21 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
                         heap_lengths=heap_lengths, heap_profile=_heap_profile(data_dir),
                         plane_frame=_last_frame(data_dir / PLANE_SNAPSHOT),
-                        heap_frame=_last_frame(data_dir / HEAP_SNAPSHOT), confrontation=confrontation)
+                        heap_frame=_last_frame(data_dir / HEAP_SNAPSHOT), confrontation=confrontation,
+                        continuum=_continuum(data_dir, params, log) if continuum else None)
+
+
+def _continuum(data_dir, params, log):
+    """The continuum model's heap hysteresis and transients at the DEM's fluxes (granflow.continuum)."""
+    from granflow.continuum.figures import continuum_results
+
+    start = time.perf_counter()
+    out = continuum_results(params, data_dir)
+    sides = [f"{side} ({out.dem_points[side + '_source']})" for side in ("above", "below") if out.dem_points[side]]
+    log(f"[continuum] heap hysteresis at {len(out.hysteresis['flux'])} fluxes, two angles and one, "
+        f"{len(out.transients)} transients; DEM points from {', '.join(sides) or 'nowhere'} "
+        f"({time.perf_counter() - start:.1f} s)")
+    return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -366,6 +386,15 @@ def build_angle_table(results):
     return {"critical_angles.csv": to_text(columns, "csv"), "critical_angles.json": to_text(columns, "json", meta)}
 
 
+def build_continuum(results):
+    """Beyond the paper: the depth-averaged model (two angles vs one) against the DEM heaps."""
+    if results.continuum is None:
+        return {}
+    from granflow.continuum.figures import draw_continuum_figure
+
+    return {"continuum_heap.png": draw_continuum_figure(results.continuum)}
+
+
 PRODUCTS = {
     "Fig. 1 inset: potential over one cycle": build_potential_profile,
     "Fig. 2 (bottom): inclined-plane snapshot": build_plane_snapshot,
@@ -377,6 +406,7 @@ PRODUCTS = {
     "dynamics: layer histories and a grain's cycles": build_dynamics,
     "table of critical angles": build_angle_table,
     "report: fits and the paper's claims": build_report,
+    "continuum vs DEM: heap hysteresis and transients": build_continuum,
 }
 
 

@@ -176,3 +176,97 @@ def fit_dem(data_dir, closure=Closure(), *, dx=0.5):
         "time_unit_s": time_unit(),
         "deposition": f"{closure.deposition}, k_dep = {closure.deposition_rate:g} (not fitted)",
     }
+
+
+#: The DEM hysteresis campaigns: the heap approached from a steeper and from a shallower start.
+HYSTERESIS_CAMPAIGNS = {"above": "dem/heap-hysteresis-above", "below": "dem/heap-hysteresis-below"}
+#: Stand-in for the "from above" points where that campaign is absent: the opened box drains down to its
+#: steady angle, i.e. approaches it from above.
+OPENED_BOX_CAMPAIGN = "dem/heap-rates"
+
+
+def _usable_rows(rows):
+    """Rows the DEM analysis marked usable; tables from before that column: report.usable_heap_rows."""
+    from granflow.report import usable_heap_rows
+
+    if any(r.get("usable") is not None for r in rows):
+        return [r for r in rows if r.get("usable") is True]
+    return usable_heap_rows(rows)
+
+
+def read_heap_points(path):
+    """Steady heap points of one DEM heap table (``heap.csv``), one per (box length, rate). dict of arrays
+
+    Only usable rows count: those with ``usable`` true, or, in tables from before that column, the
+    rows :func:`granflow.report.usable_heap_rows` keeps. Angles and thicknesses follow the project's
+    convention (:func:`granflow.report.heap_measurements`, the points of Fig. 3): theta is the
+    interface angle (``theta_heap``; ``theta_interface`` in older tables), R the vertical thickness
+    (``R_vertical``, or R converted with the surface angle); errors combine the time-block spread with
+    the spread over seeds.
+
+    Parameters
+    ----------
+    path : path
+        A heap campaign's table.
+
+    Returns
+    -------
+    dict
+        ``length`` [d], ``width`` [d], ``rate`` [grains/s], ``flux`` (:func:`flux_per_width`,
+        [d sqrt(g d)]), ``theta``, ``theta_err`` [deg], ``R``, ``R_err`` [d], ``seeds`` (usable runs
+        per point), sorted by length then rate; every array empty when no row is usable.
+
+    Raises
+    ------
+    ValueError
+        The file cannot be read as a heap table (named with the line).
+    """
+    from granflow.dem.campaign import read_table
+    from granflow.report import heap_measurements
+
+    rows = read_table(path)
+    missing = [c for c in ("length", "width", "rate", "steady", "intermittent", "theta_heap", "R")
+               if rows and c not in rows[0]]
+    if missing:
+        raise ValueError(f"{path}: not a heap table (no column {', '.join(missing)})")
+    groups = {}
+    for row in _usable_rows(rows):
+        groups.setdefault((float(row["length"]), float(row["rate"])), []).append(row)
+    names = ("length", "width", "rate", "flux", "theta", "theta_err", "R", "R_err", "seeds")
+    out = {name: [] for name in names}
+    for (length, rate), group in sorted(groups.items()):
+        point = heap_measurements(group)
+        if point is None:
+            continue
+        width = float(group[0]["width"])
+        for name, value in (("length", length), ("width", width), ("rate", rate),
+                            ("flux", flux_per_width(rate, width)), ("theta", point.theta[0]),
+                            ("theta_err", point.theta_err[0]), ("R", point.R[0]), ("R_err", point.R_err[0]),
+                            ("seeds", len(group))):
+            out[name].append(value)
+    return {name: np.asarray(values, dtype=float) for name, values in out.items()}
+
+
+def hysteresis_points(data_dir):
+    """DEM heap points approached from above and from below, with where each set came from. dict
+
+    Reads ``data/dem/heap-hysteresis-above/heap.csv`` and ``.../heap-hysteresis-below/heap.csv``
+    where present. Without the "above" campaign, the opened-box heaps of ``dem/heap-rates`` stand in
+    as the from-above points (their source says so). Returns ``{"above": points or None, "below":
+    points or None, "above_source": str or None, "below_source": str or None}``, points as
+    :func:`read_heap_points` gives them (None where absent or without a usable row).
+    """
+    data_dir = pathlib.Path(data_dir)
+    out = {}
+    for side, campaign in HYSTERESIS_CAMPAIGNS.items():
+        sources = [campaign] if side == "below" else [campaign, OPENED_BOX_CAMPAIGN]
+        out[side] = out[f"{side}_source"] = None
+        for source in sources:
+            table = data_dir / source / "heap.csv"
+            if not table.exists():
+                continue
+            points = read_heap_points(table)
+            if points["theta"].size:
+                out[side], out[f"{side}_source"] = points, source
+                break
+    return out

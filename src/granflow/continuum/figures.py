@@ -4,6 +4,8 @@ hysteresis against the DEM, and a released mass under two angles and under one.
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import math
 import pathlib
 
@@ -11,6 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from granflow.angles import critical_angles, large_thickness_limits
+from granflow.continuum import dem as dem_module
 from granflow.continuum.closures import Closure, steady_thickness
 from granflow.continuum.scenarios import fed_heap, front_position, released_mass, rolling_mass
 from granflow.parameters import DEFAULT_PARAMETERS
@@ -113,68 +116,145 @@ def release_comparison(closure=Closure(), *, slope=None, t_end=1500.0, **kwargs)
     return out
 
 
+#: Markers and labels of the DEM hysteresis points, by side.
+_DEM_STYLE = {"above": ("v", "C3"), "below": ("^", "C0")}
+
+
+def _dem_label(side, source):
+    if source == dem_module.OPENED_BOX_CAMPAIGN:
+        return f"DEM {source.split('/')[-1]}: opened box (from above)"
+    return f"DEM from {side} ({source.split('/')[-1]})"
+
+
 def plot_hysteresis(hyst, dem_points=None, *, ax=None):
-    """Steady heap angle against R_Q: from above and below, two angles and one, DEM points. Axes"""
+    """Steady heap angle against R: the continuum from above and from below with two angles and with one,
+    and the DEM points from each side. Axes
+
+    Parameters
+    ----------
+    hyst : dict
+        From :func:`heap_hysteresis`.
+    dem_points : dict, optional
+        From :func:`granflow.continuum.dem.hysteresis_points`: the DEM points (open markers, at their
+        measured vertical R) beside the model's (at R_Q).
+    """
     ax = _axes(ax)
     r = hyst["R"]
     ax.fill_between(r, hyst["theta_sed"], hyst["theta_ero"], color="0.9", label=r"band $\theta_{sed}$–$\theta_{ero}$")
     ax.plot(r, hyst["two_above"], "v-", color="C3", label="two angles, from above")
     ax.plot(r, hyst["two_below"], "^-", color="C0", label="two angles, from below")
-    ax.plot(r, hyst["single_above"], "k--", label=rf"one angle $\theta^*$ (either side)")
-    if dem_points is not None:
-        ax.errorbar(dem_points["R"], dem_points["theta"], yerr=dem_points["theta_err"], fmt="s", color="C2",
-                    label="DEM heap (opened box, from above)")
-    ax.set_xlabel(r"steady rolling thickness $R_Q$ [d]")
+    ax.plot(r, hyst["single_above"], "kv--", mfc="none", label=rf"one angle $\theta^*$ = {hyst['theta_star']:.2f}, from above")
+    ax.plot(r, hyst["single_below"], "k^:", mfc="none", label="one angle, from below")
+    for side in ("above", "below"):
+        points = (dem_points or {}).get(side)
+        if points is None:
+            continue
+        marker, colour = _DEM_STYLE[side]
+        ax.errorbar(points["R"], points["theta"], xerr=points["R_err"], yerr=points["theta_err"], fmt=marker, ms=7,
+                    mfc="white", color=colour, capsize=2, label=_dem_label(side, dem_points[f"{side}_source"]))
+    ax.set_xlabel(r"steady rolling thickness $R$ (vertical) [d]")
     ax.set_ylabel(r"steady heap angle [deg]")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6.5)
     return ax
 
 
-def make_continuum_figure(out_dir, params=DEFAULT_PARAMETERS, data_dir=None):
-    """The continuum-vs-DEM figure for ``granflow reproduce``: heap hysteresis and the heap transient.
+@dataclasses.dataclass(frozen=True)
+class ContinuumResults:
+    """What the continuum-vs-DEM figure draws, computed once (:func:`continuum_results`).
 
-    Writes ``continuum_heap.png``. DEM points come from ``data_dir`` when it holds the heap
-    campaigns (skipped otherwise). Returns the list of written paths.
+    Attributes
+    ----------
+    closure : Closure
+        The two-angle closure of the curves (its single-angle counterpart: :func:`single_angle_closure`).
+    hysteresis : dict
+        :func:`heap_hysteresis` at the DEM fluxes.
+    dem_points : dict
+        :func:`granflow.continuum.dem.hysteresis_points` (None entries where absent).
+    transients : list of dict
+        Per opened-box DEM run at L = 45 d: ``key``, ``rate`` [grains/s], ``times`` [s], ``dem`` and
+        ``model`` grain counts in the box.
     """
-    from granflow.continuum import dem
 
-    out_dir = pathlib.Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    closure = Closure(params=params)
-    runs = []
+    closure: Closure
+    hysteresis: dict
+    dem_points: dict
+    transients: list
+
+
+def continuum_results(params=DEFAULT_PARAMETERS, data_dir=None, *, closure=None):
+    """Compute the continuum-vs-DEM comparison: hysteresis at the DEM fluxes, DEM points, transients.
+
+    Parameters
+    ----------
+    params : ModelParameters
+        The model behind the two angles.
+    data_dir : path, optional
+        Folder holding ``dem/``; without it (or without heap campaigns there) the curves are drawn at
+        Q = 0.5, 1, 2, 4 d sqrt(g d) and no DEM point.
+    closure : Closure, optional
+        Default: ``Closure(params=params)`` (the fitted defaults).
+
+    Returns
+    -------
+    ContinuumResults
+    """
+    closure = Closure(params=params) if closure is None else closure.replace(params=params)
+    runs, dem_points = [], {"above": None, "below": None, "above_source": None, "below_source": None}
     if data_dir is not None:
         try:
-            runs = dem.load_heap_runs(data_dir)
+            runs = dem_module.load_heap_runs(data_dir)
         except ValueError:
             runs = []
+        dem_points = dem_module.hysteresis_points(data_dir)
     rate_runs = [r for r in runs if r["length"] == 45.0]
-    fluxes = [dem.flux_per_width(r["rate"], r["width"]) for r in rate_runs] or [0.5, 1.0, 2.0, 4.0]
-    hyst = heap_hysteresis(sorted(fluxes), closure)
-    fig = Figure(figsize=(10, 4))
+    fluxes = {round(dem_module.flux_per_width(r["rate"], r["width"]), 12) for r in rate_runs}
+    for side in ("above", "below"):
+        if dem_points[side] is not None:
+            fluxes.update(round(float(q), 12) for q in dem_points[side]["flux"])
+    hyst = heap_hysteresis(sorted(fluxes) or [0.5, 1.0, 2.0, 4.0], closure)
+    transients = []
+    for run in rate_runs:
+        grains, _ = dem_module.model_series(run, closure)
+        transients.append({"key": run["key"], "rate": float(run["rate"]), "times": np.asarray(run["times"], float),
+                           "dem": np.asarray(run["grains"], float), "model": grains})
+    return ContinuumResults(closure=closure, hysteresis=hyst, dem_points=dem_points, transients=transients)
+
+
+def draw_continuum_figure(results):
+    """The continuum-vs-DEM figure from :func:`continuum_results` alone: heap hysteresis (left), the
+    opened box's transient (right). Figure"""
+    fig = Figure(figsize=(11, 4.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
-    points = None
-    if rate_runs:
-        points = {"R": [r["R"] for r in rate_runs], "theta": [r["theta_heap"] for r in rate_runs],
-                  "theta_err": [r["theta_heap_std"] for r in rate_runs]}
-    plot_hysteresis(hyst, points, ax=ax1)
-    ax1.set_title("fed heap: steady angle, approached from above and below")
-    if rate_runs:
-        for i, run in enumerate(rate_runs):
-            grains, _ = dem.model_series(run, closure)
-            t = np.asarray(run["times"])
-            ax2.plot(t, run["grains"], "o", ms=2, color=f"C{i}", label=f"DEM Q = {run['rate']:.0f}/s")
-            ax2.plot(t, grains, "-", color=f"C{i}")
+    plot_hysteresis(results.hysteresis, results.dem_points, ax=ax1)
+    ax1.set_title("fed heap: steady angle approached from above and from below", fontsize="small")
+    if results.transients:
+        for i, run in enumerate(results.transients):
+            ax2.plot(run["times"], run["dem"], "o", ms=2, color=f"C{i}", label=f"DEM Q = {run['rate']:.0f}/s")
+            ax2.plot(run["times"], run["model"], "-", color=f"C{i}")
         ax2.set_xlabel("t after opening [s]")
         ax2.set_ylabel("grains in the box")
-        ax2.set_title(f"transient: DEM (points), continuum v_ero = {closure.erosion_rate:g} (lines)")
+        ax2.set_title(f"opened box: DEM (points), continuum v_ero = {results.closure.erosion_rate:g} (lines)",
+                      fontsize="small")
         ax2.legend(fontsize=7)
     else:
         ax2.set_axis_off()
-    fig.tight_layout()
-    path = out_dir / "continuum_heap.png"
-    fig.savefig(path, dpi=120)
-    return [path]
+    return fig
 
 
-__all__ = ["heap_hysteresis", "make_continuum_figure", "plot_hysteresis", "plot_profiles", "plot_spacetime",
+def make_continuum_figure(out_dir, params=DEFAULT_PARAMETERS, data_dir=None):
+    """Compute and write the continuum-vs-DEM figure, ``continuum_heap.png``, into out_dir. list of paths
+
+    :func:`continuum_results` then :func:`draw_continuum_figure`; ``granflow reproduce`` does the
+    same in its two steps.
+    """
+    from granflow.continuum.io import write_bytes
+
+    fig = draw_continuum_figure(continuum_results(params, data_dir))
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120)
+    return [write_bytes(buffer.getvalue(), pathlib.Path(out_dir) / "continuum_heap.png")]
+
+
+__all__ = ["ContinuumResults", "continuum_results", "draw_continuum_figure", "fields_figure", "heap_hysteresis",
+           "make_continuum_figure", "plot_hysteresis", "plot_profiles", "plot_spacetime",
            "release_comparison", "single_angle_closure"]
