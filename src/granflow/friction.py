@@ -14,13 +14,34 @@ xi and D is then made at that mu_eff, instead of silently at the glass beads' va
 saturated, so that a fit of (xi, D, mu_eff) together, otherwise singular on stop angles alone, is
 pinned by the material's own large-R limit (see :func:`granflow.fitting.fit`).
 
-Limits of the method: the law's form carries the extrapolation, so the data need points thick enough
-that theta_stop is close to its limit (at least one at R >= :data:`MIN_LIMIT_THICKNESS`; for glass,
-L ~ 1.7 d and theta_stop(10 d) is still ~1.5 deg above theta1); theta1 and L are correlated, and
-theta1's error grows fast when the thickest point is below a few L. The model's own theta_sed(inf)
-lies ~0.7 deg above arctan(mu_eff) at the paper's parameters (it depends on phi_sol, a and xi), so
-"mu_eff = tan theta_stop(inf)" is the paper's rule, not an identity of the model; the joint fit
-(mode "joint" of a study) makes the model's theta_sed(inf) itself match the limit instead.
+Why this choice: it is the paper's own rule, so xi and D fitted at it are comparable with the paper's
+(xi = 4.7, D = 0.94 at tan 20 deg); it uses only the material's stop angles, which a study measures
+anyway; and it gives mu_eff an uncertainty of its own, which the study carries into xi and D by
+refitting them at mu_eff -+ one sigma. A free mu_eff in the (xi, D) fit is singular on stop angles
+alone (the thick points fix theta_sed(inf), which mu_eff, xi and phi_sol move together); the limit
+point removes that degeneracy instead of fixing mu_eff by hand.
+
+Limits of the method:
+
+- The law's form carries the extrapolation. The data need points thick enough that theta_stop is
+  close to its limit: at least one at R >= :data:`MIN_LIMIT_THICKNESS`, and a fitted L well below the
+  thickest R (for the paper's grains on the 20 d x 10 d plane, L = 2.5 d and theta_stop(20.5 d) is
+  still 1.5 deg above theta1). theta1 and L are strongly correlated (-0.92 there), and theta1's error
+  grows fast when the thickest point is below a few L. A fit that ends at a bound of theta1, or at L's upper bound (a
+  limit the points never approach), measures no limit: :func:`check_limit` refuses it.
+- A material whose theta_stop(R) does not follow the Pouliquen form (a plateau at small R, a
+  non-monotonic curve) gets a theta1 that is the law's, not the data's limit; read chi2/dof.
+- The errors are the points' own when given (bracket half-widths and seed spread, which for
+  bisection brackets overstate a Gaussian sigma); they are scaled up by sqrt(chi2/dof) when the
+  points scatter more, never down, so mu_eff_err is conservative when chi2/dof < 1. On synthetic data
+  drawn from the law with Gaussian errors, the recovered mu_eff lies within one sigma of the truth in
+  ~72 % of draws and within two in ~97 % (tests/test_friction.py).
+- The model's own theta_sed(inf) lies ~0.7 deg above arctan(mu_eff) at the paper's parameters (it
+  depends on phi_sol, a and xi), so "mu_eff = tan theta_stop(inf)" is the paper's rule, not an
+  identity of the model; the joint fit (mode "joint" of a study) makes the model's theta_sed(inf)
+  itself match the limit instead. It is well-posed only where the model can meet the limit and the
+  thin layers at once: on the paper-grain table (phi_sol = 23.4 deg, a = 0.5) it runs xi to its
+  bound and is refused as singular, one reason the stop limit is the default.
 
 References
 ----------
@@ -132,9 +153,12 @@ def fit_stop_law(data, *, min_thickness=MIN_LIMIT_THICKNESS):
 
     Notes
     -----
-    Least squares in the angle (degrees), weighted by theta_err. Standard errors from the Jacobian;
-    when the points scatter more than their errors say (chi2/dof > 1) the errors are scaled up by
-    sqrt(chi2/dof), never down.
+    Least squares in the angle (degrees), weighted by theta_err, with the law's parameters bounded by
+    :data:`LAW_BOUNDS`. Standard errors from the Jacobian at the optimum (linearised, so read them as
+    such when theta1 and L are strongly correlated); when the points scatter more than their errors say
+    (chi2/dof > 1) the errors are scaled up by sqrt(chi2/dof), never down. Without theta_err the scatter
+    alone sets them (errors scaled by sqrt(chi2/dof) either way). See the module's notes for the choice
+    of the method and its limits, and :func:`check_limit` for a fit that ends at a bound.
     """
     stop = data.select("stop")
     n = len(stop)
@@ -174,6 +198,19 @@ def fit_stop_law(data, *, min_thickness=MIN_LIMIT_THICKNESS):
     return StopLawFit(values=dict(zip(names, map(float, sol.x))), errors=dict(zip(names, map(float, err))),
                       covariance=cov, chi2=chi2_value, dof=dof, n_points=n, absolute_sigma=absolute,
                       scale=scale if absolute else 1.0, R_max=float(stop.R.max()), at_bound=at_bound)
+
+
+def check_limit(law):
+    """Raise FitError unless `law` measures theta_stop(R -> inf): theta1 free of its bounds, and L not at
+    its upper bound (a limit the points never approach). L at its lower bound (a flat law: the points
+    are at their plateau already) is accepted."""
+    bad = [k for k in law.at_bound if k == "theta1" or
+           (k == "L" and math.isclose(law.values["L"], LAW_BOUNDS["L"][1], rel_tol=1e-6))]
+    if bad:
+        raise FitError(f"the stop law's fit ends at a bound of {', '.join(bad)} "
+                       f"({', '.join(f'{k} = {law.values[k]:.4g}' for k in bad)}): theta_stop(R -> inf) is not "
+                       "measured by these points; add thicker layers")
+    return law
 
 
 def limit_point(law, thickness=LIMIT_THICKNESS):
