@@ -106,8 +106,8 @@ def test_closed_silo_uphill_wave_speed_and_step():
         if behind.sum() > 40:
             steps.append(np.median(eta[behind] + res.R[k][behind]))
     speed = -np.polyfit(res.times[2:], fronts, 1)[0]
-    assert abs(speed / v_up - 1.0) < 0.01  # measured 1e-4 at dx = 0.25 d
-    assert len(steps) >= 3 and np.max(np.abs(np.array(steps) / step - 1.0)) < 0.01  # measured 4e-3 to 6e-3
+    assert abs(speed / v_up - 1.0) < 0.01  # measured 1e-15 at dx = 0.25 d (a whole number of cells per save)
+    assert len(steps) >= 3 and np.max(np.abs(np.array(steps) / step - 1.0)) < 0.01  # measured 4.1e-3 to 5.0e-3
 
 
 def _convergence_errors(cells):
@@ -143,7 +143,7 @@ def test_grid_convergence_is_first_order():
     errors = _convergence_errors(cells)
     order = np.log2(errors[:-1] / errors[1:])
     # Godunov (first-order upwind, forward Euler): expected order 1 on smooth data, reached from
-    # above the coarsest grid (measured 0.86, 0.95, 1.04)
+    # above the coarsest grid (measured 0.88, 0.97, 1.05)
     assert np.all((order > 0.75) & (order < 1.2)), order
     assert abs(order[-1] - 1.0) < 0.1, order
 
@@ -263,7 +263,7 @@ def test_cli_heap_writes_fields_and_figure(command, tmp_path, capsys):
     ref = fed_heap(1.0, length=20.0, t_end=50.0, saves=3)
     assert np.array_equal(data["h"], ref.h) and np.array_equal(data["R"], ref.R) and np.array_equal(data["x"], ref.x)
     assert np.array_equal(data["t"], ref.times) and np.array_equal(data["outflow"], ref.outflow)
-    assert attrs["closure_angles"] == "two" and attrs["closure_erosion_rate"] == 2.0 and attrs["model_xi"] == 4.7
+    assert attrs["closure_angles"] == "two" and attrs["closure_erosion_rate"] == Closure().erosion_rate and attrs["model_xi"] == 4.7
     assert attrs["steps"] == ref.steps and attrs["bottom"] == "edge"
     assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporary file
     # the figure: space-time diagrams of R and h, profiles of h and of R
@@ -377,3 +377,46 @@ def test_a_table_that_is_no_heap_table_is_refused(tmp_path):
     bad.write_text("R_nominal,seed,theta_stop\n10,1,25.0\n")
     with pytest.raises(ValueError, match="not a heap table"):
         read_heap_points(bad)
+
+
+def test_velocity_fit_counts_the_dem_thickness_vertically():
+    # synthetic steady heaps: q = u0 R_v^(n+1) with the recorded R normal to a 24 deg surface
+    from granflow.continuum.dem import GRAIN_VOLUME, PACKING, fit_velocity, flux_per_width
+
+    u0, n, theta, width = 0.15, 0.8, 24.0, 5.0
+    runs = []
+    for r_v in (4.0, 6.0, 9.0, 11.0):
+        q = u0 * r_v ** (n + 1.0)
+        rate = q / flux_per_width(1.0, width)  # grains/s giving q
+        runs.append({"steady": True, "length": 45.0, "rate": rate, "width": width, "theta_surface": theta,
+                     "R": r_v * math.cos(math.radians(theta))})
+    fit = fit_velocity(runs, length=45.0)
+    assert fit.u0 == pytest.approx(u0, rel=1e-9) and fit.exponent == pytest.approx(n, abs=1e-9)
+    held = fit_velocity(runs, length=45.0, exponent=n)
+    assert held.u0 == pytest.approx(u0, rel=1e-9) and held.exponent_err == 0.0
+    assert flux_per_width(1.0, width) == pytest.approx(GRAIN_VOLUME / (PACKING * width) * math.sqrt(1e-3 / 9.81))
+
+
+DATA_DIR = pathlib.Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.mark.skipif(not (DATA_DIR / "dem" / "heap-rates" / "results").is_dir(), reason="no DEM heap results")
+def test_committed_dem_fit_is_what_the_fit_gives_on_the_committed_runs():
+    import json
+
+    from granflow.continuum.dem import fit_erosion_rate, fit_velocity, load_heap_runs
+
+    recorded = json.loads((DATA_DIR / "continuum" / "dem_fit.json").read_text())
+    runs = load_heap_runs(DATA_DIR)
+    held = fit_velocity(runs, length=45.0, exponent=Closure().exponent)
+    assert held.u0 == pytest.approx(recorded["velocity_at_exponent"]["u0"], rel=1e-9)
+    assert Closure().velocity == pytest.approx(held.u0, abs=0.005)  # the default is the fit, rounded
+    free = fit_velocity(runs, length=45.0)
+    assert free.exponent == pytest.approx(recorded["velocity"]["exponent"], rel=1e-9)
+    assert abs(free.exponent - Closure().exponent) < free.exponent_err  # the default n within the free fit's error
+    run = next(r for r in runs if r["key"] == "L45-Q2000-s1")
+    closure = Closure(velocity=held.u0, exponent=held.exponent, erosion_rate=3.0)
+    rate = fit_erosion_rate(run, closure)
+    want = next(r for r in recorded["runs"] if r["key"] == "L45-Q2000-s1")
+    assert rate.erosion_rate == pytest.approx(want["erosion_rate"], rel=1e-6)  # least squares' own tolerance
+    assert abs(Closure().erosion_rate - recorded["erosion_rate_weighted_mean"]) < recorded["erosion_rate_scaled_err"]

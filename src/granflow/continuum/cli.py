@@ -100,7 +100,9 @@ def _cmd_compare(args):
     fig.savefig(out / "release.png", dpi=120)
     numbers = {"hysteresis": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in hyst.items()},
                "release": {"slope": rel["slope"], **{n: {"final_over_initial": c["final_over_initial"],
-                                                        "front_final": float(c["front"][-1])}
+                                                        "front_final": float(c["front"][-1]),
+                                                        **{k: c[k] for k in ("half_life", "stop_time", "run_out",
+                                                                             "outflow")}}
                                                     for n, c in rel["cases"].items()}}}
     write_json(numbers, out / "compare.json")
     for i, q in enumerate(hyst["flux"]):
@@ -108,7 +110,9 @@ def _cmd_compare(args):
               f"{hyst['two_below'][i]:.2f} (band {hyst['theta_sed'][i]:.2f}-{hyst['theta_ero'][i]:.2f}); one angle "
               f"{hyst['single_above'][i]:.2f} / {hyst['single_below'][i]:.2f}")
     for name, c in rel["cases"].items():
-        print(f"release on {rel['slope']:.2f} deg, {name}: rolling mass (incl. outflow) x{c['final_over_initial']:.3g}")
+        print(f"release on {rel['slope']:.2f} deg, {name}: rolling mass (incl. outflow) x{c['final_over_initial']:.3g}, "
+              f"half-life {c['half_life']:.4g}, stopped (< 1 %) at {c['stop_time']:.4g} sqrt(d/g), "
+              f"run-out {c['run_out']:.4g} d")
     print(f"wrote heap_hysteresis.png, release.png, compare.json into {out}/")
 
 
@@ -118,12 +122,15 @@ def _cmd_fit_dem(args):
 
     result = fit_dem(args.data, _closure(args))
     write_json(result, args.out)
-    v = result["velocity"]
-    print(f"u(R) = u0 R^n: u0 = {v['u0']:.3f} +- {v['u0_err']:.3f}, n = {v['exponent']:.3f} +- {v['exponent_err']:.3f}")
+    v, w = result["velocity"], result["velocity_at_exponent"]
+    print(f"u(R) = u0 R^n (R vertical): u0 = {v['u0']:.3f} +- {v['u0_err']:.3f}, n = {v['exponent']:.3f} +- "
+          f"{v['exponent_err']:.3f}; at n = {w['exponent']:g}: u0 = {w['u0']:.4f} +- {w['u0_err']:.4f}")
     for r in result["runs"]:
         print(f"{r['key']}: v_ero = {r['erosion_rate']:.3f} +- {r['erosion_rate_err']:.3f} (chi2/pt {r['chi2_per_point']:.2f})")
-    print(f"v_ero = {result['erosion_rate_weighted_mean']:.3f} +- {result['erosion_rate_weighted_err']:.3f} "
-          f"(spread {result['erosion_rate_spread']:.3f}) sqrt(g d); wrote {args.out}")
+    print(f"v_ero = {result['erosion_rate_weighted_mean']:.3f} +- {result['erosion_rate_scaled_err']:.3f} "
+          f"(statistical {result['erosion_rate_weighted_err']:.3f} scaled by sqrt(chi2/dof = "
+          f"{result['erosion_rate_chi2_per_dof']:.2f}); spread {result['erosion_rate_spread']:.3f}) sqrt(g d); "
+          f"wrote {args.out}")
 
 
 def add_parser(subparsers, parents):

@@ -74,19 +74,22 @@ class Closure:
 
     Notes
     -----
-    Defaults: the velocity law fitted to this project's DEM heaps (``granflow.continuum.dem``):
-    u0 = 0.18, n = 0.75 (R and Q of the four steady heaps at L = 45 d); erosion_rate = 2.0 sqrt(g d),
-    fitted to the DEM heap transients (2.06 +- 0.03, run-to-run spread 0.25; ``data/continuum/dem_fit.json``).
+    Defaults: the velocity law fitted to this project's DEM heaps (``granflow.continuum.dem``, R counted
+    vertically): n = 0.75 (the free fit gives 0.79 +- 0.09; a whole number of quarters keeps the
+    compiled solver on its fast power) and u0 = 0.155 fitted at that n (0.155 +- 0.004; R and Q of the
+    four steady heaps at L = 45 d); erosion_rate = 2.1 sqrt(g d), fitted to the six DEM heap transients
+    (2.14 +- 0.05, the weighted mean's error scaled by sqrt(chi^2/dof) = 1.6; run-to-run spread 0.42,
+    Q = 6000/s an outlier at 3.2; ``data/continuum/dem_fit.json``).
     """
 
     params: ModelParameters = DEFAULT_PARAMETERS
     angles: str = TWO_ANGLES
     theta_star: float | None = None
-    erosion_rate: float = 2.0
+    erosion_rate: float = 2.1
     deposition: str = "cycles"
     deposition_rate: float = 1.0
     scaling: str = "brdg"
-    velocity: float = 0.18
+    velocity: float = 0.155
     exponent: float = 0.75
     r_floor: float = 1.0
 
@@ -120,7 +123,7 @@ class Closure:
         return "two angles"
 
 
-def rolling_velocity(thickness, velocity=0.18, exponent=0.75):
+def rolling_velocity(thickness, velocity=0.155, exponent=0.75):
     """Depth-averaged velocity of the rolling layer, u(R) = u0 R^n. [sqrt(g d)]
 
     Parameters
@@ -141,13 +144,13 @@ def rolling_velocity(thickness, velocity=0.18, exponent=0.75):
     return velocity * np.power(r, exponent)
 
 
-def rolling_flux(thickness, velocity=0.18, exponent=0.75):
+def rolling_flux(thickness, velocity=0.155, exponent=0.75):
     """Flux of the rolling layer q(R) = u(R) R = u0 R^(n+1) per unit width. [d sqrt(g d)]"""
     r = np.asarray(thickness, dtype=float)
     return velocity * np.power(r, exponent + 1.0)
 
 
-def steady_thickness(flux, velocity=0.18, exponent=0.75):
+def steady_thickness(flux, velocity=0.155, exponent=0.75):
     """R that carries a flux q: the inverse of :func:`rolling_flux`. [d]"""
     q = np.asarray(flux, dtype=float)
     return np.power(q / velocity, 1.0 / (exponent + 1.0))

@@ -20,6 +20,7 @@ from scipy.optimize import least_squares
 
 from granflow.continuum.closures import Closure
 from granflow.continuum.scenarios import dem_box
+from granflow.units import vertical_thickness
 
 PACKING = 0.6
 GRAIN_VOLUME = math.pi / 6.0  # [d^3]
@@ -61,8 +62,12 @@ class VelocityFit:
     points: int
 
 
-def fit_velocity(runs, *, length=None):
+def fit_velocity(runs, *, length=None, exponent=None):
     """Fit u0 and n of the velocity law to the (q, R) of steady DEM heaps. VelocityFit
+
+    R is each run's flowing thickness (normal to the surface in the profile) counted vertically,
+    R / cos(theta_surface), the model's convention (:func:`granflow.units.vertical_thickness`).
+    Least squares in log q = log u0 + (n + 1) log R.
 
     Parameters
     ----------
@@ -70,17 +75,26 @@ def fit_velocity(runs, *, length=None):
         From :func:`load_heap_runs`.
     length : float, optional
         Use only runs with this box length [d] (the rate study is at 45 d).
+    exponent : float, optional
+        Hold n at this value and fit u0 alone (``exponent_err`` is then 0).
     """
     sel = [r for r in runs if r.get("steady") and (length is None or r["length"] == length)]
     if len(sel) < 3:
         raise ValueError(f"fit_velocity needs at least 3 steady runs, got {len(sel)}")
     q = np.array([flux_per_width(r["rate"], r["width"]) for r in sel])
-    big_r = np.array([r["R"] for r in sel])
+    # the model's R is counted vertically; the DEM profile's R is normal to the surface
+    big_r = np.array([float(vertical_thickness(r["R"], r["theta_surface"])) for r in sel])
+    if exponent is not None:
+        log_u0 = np.log(q) - (exponent + 1.0) * np.log(big_r)
+        u0 = math.exp(float(np.mean(log_u0)))
+        return VelocityFit(u0=u0, u0_err=u0 * float(np.std(log_u0, ddof=1)) / math.sqrt(len(sel)),
+                           exponent=float(exponent), exponent_err=0.0, points=len(sel))
     coef, cov = np.polyfit(np.log(big_r), np.log(q), 1, cov=True)
     slope, icpt = coef
     err = np.sqrt(np.diag(cov))
     u0 = math.exp(icpt)
-    return VelocityFit(u0=u0, u0_err=u0 * err[1], exponent=slope - 1.0, exponent_err=err[0], points=len(sel))
+    return VelocityFit(u0=u0, u0_err=u0 * float(err[1]), exponent=float(slope - 1.0), exponent_err=float(err[0]),
+                       points=len(sel))
 
 
 def model_series(run, closure, *, dx=0.5):
@@ -157,21 +171,36 @@ def fit_erosion_rate(run, closure, *, dx=0.5, window=1.5):
 
 
 def fit_dem(data_dir, closure=Closure(), *, dx=0.5):
-    """Velocity law from the steady states, then v_ero run by run, and their weighted mean. dict"""
+    """Velocity law from the steady states, then v_ero run by run, and their weighted mean. dict
+
+    The velocity law is fitted twice: u0 and n free (``velocity``), and u0 at the closure's exponent
+    (``velocity_at_exponent``; the default n = 0.75 lies within the free fit's error and keeps the
+    compiled solver on its fast power). The transients are fitted with the latter, so the rate found
+    belongs to the closure's velocity law. ``erosion_rate_weighted_err`` is the weighted mean's
+    statistical error; ``erosion_rate_scaled_err`` scales it by sqrt(chi^2/dof) of the runs about
+    that mean (the runs disagree by more than their errors), the uncertainty to quote.
+    """
     runs = load_heap_runs(data_dir)
-    vel = fit_velocity(runs, length=45.0)
+    free = fit_velocity(runs, length=45.0)
+    vel = fit_velocity(runs, length=45.0, exponent=closure.exponent)
     closure = closure.replace(velocity=vel.u0, exponent=vel.exponent)
     fits = [fit_erosion_rate(run, closure.replace(erosion_rate=3.0), dx=dx) for run in runs]
     v = np.array([f.erosion_rate for f in fits])
     e = np.array([f.erosion_rate_err for f in fits])
     w = 1.0 / e ** 2
     mean = float(np.sum(w * v) / np.sum(w))
+    err = float(1.0 / math.sqrt(np.sum(w)))
+    chi2 = float(np.sum(w * (v - mean) ** 2) / (v.size - 1)) if v.size > 1 else math.nan
     return {
-        "velocity": dataclasses.asdict(vel),
+        "velocity": dataclasses.asdict(free),
+        "velocity_at_exponent": dataclasses.asdict(vel),
         "runs": [dataclasses.asdict(f) for f in fits],
         "erosion_rate_weighted_mean": mean,
-        "erosion_rate_weighted_err": float(1.0 / math.sqrt(np.sum(w))),
+        "erosion_rate_weighted_err": err,
+        "erosion_rate_chi2_per_dof": chi2,
+        "erosion_rate_scaled_err": err * math.sqrt(max(chi2, 1.0)) if math.isfinite(chi2) else err,
         "erosion_rate_spread": float(np.std(v, ddof=1)) if v.size > 1 else math.nan,
+        "thickness": "vertical, R / cos(theta_surface) of each run's normal R",
         "packing": PACKING,
         "time_unit_s": time_unit(),
         "deposition": f"{closure.deposition}, k_dep = {closure.deposition_rate:g} (not fitted)",

@@ -100,8 +100,21 @@ def heap_hysteresis(fluxes, closure=Closure(), *, theta_star=None, length=60.0, 
     return out
 
 
+def _first_time_below(times, values, level):
+    """First saved time at which values < level (NaN if never). [sqrt(d/g)]"""
+    below = np.nonzero(np.asarray(values) < level)[0]
+    return float(times[below[0]]) if below.size else math.nan
+
+
 def release_comparison(closure=Closure(), *, slope=None, t_end=1500.0, **kwargs):
-    """A released mass at a slope inside the band, two angles against single angles at both ends. dict"""
+    """A released mass at a slope inside the band, two angles against single angles at both ends. dict
+
+    Per case: the result, the rolling mass and front position over time, ``final_over_initial``
+    (rolling mass plus outflow at t_end over the released mass: > 1 grew, ~0 died), ``half_life`` and
+    ``stop_time`` (first saved time with less than 1/2 and 1/100 of the released mass rolling, NaN if
+    never) [sqrt(d/g)], ``run_out`` (farthest front position minus the initial one) [d] and
+    ``outflow`` (mass that left the slope) [d^2].
+    """
     sed_inf, ero_inf = large_thickness_limits(closure.params)
     slope = 0.5 * (sed_inf + ero_inf) if slope is None else slope
     cases = {"two angles": closure,
@@ -111,8 +124,12 @@ def release_comparison(closure=Closure(), *, slope=None, t_end=1500.0, **kwargs)
     for name, c in cases.items():
         res = released_mass(closure=c, slope=slope, t_end=t_end, **kwargs)
         mass = rolling_mass(res)
-        out["cases"][name] = {"result": res, "rolling_mass": mass, "front": front_position(res),
-                              "final_over_initial": float((mass[-1] + res.outflow[-1]) / mass[0])}
+        front = front_position(res)
+        out["cases"][name] = {"result": res, "rolling_mass": mass, "front": front,
+                              "final_over_initial": float((mass[-1] + res.outflow[-1]) / mass[0]),
+                              "half_life": _first_time_below(res.times, mass, 0.5 * mass[0]),
+                              "stop_time": _first_time_below(res.times, mass, 0.01 * mass[0]),
+                              "run_out": float(np.nanmax(front) - front[0]), "outflow": float(res.outflow[-1])}
     return out
 
 
