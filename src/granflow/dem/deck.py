@@ -146,7 +146,7 @@ def base_commands(centres, diameter):
 
 
 #: Grid spacing of the saturated monolayer's candidate points. [grain diameters]
-SATURATION_SPACING = 0.05
+SATURATION_SPACING = 0.025
 
 
 def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
@@ -156,8 +156,9 @@ def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
     Candidate centres are the points of a grid of about `spacing` (fitted to the periodic box), taken
     once each in a random order and kept when no kept disc is closer than one diameter: RSA on a fine
     lattice, whose saturation coverage tends to the continuum's jamming limit, 0.5472 (Hinrichsen,
-    Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), as the spacing falls; at 0.05 d it comes out
-    about 0.54-0.55.
+    Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), from below as the spacing falls (a gap smaller
+    than the grid stays empty). At 0.025 d the mean over seeds is 0.543 on 40 d x 20 d (0.536 at 0.05 d);
+    one footprint of 20 d x 10 d scatters by about 0.01 (a disc or two) from seed to seed.
 
     Parameters
     ----------
