@@ -144,7 +144,9 @@ def fit_erosion_rate(run, closure, *, dx=0.5, window=1.5):
     normalised by its own steady value N_ss (the model's and the DEM's steady masses differ by the
     packing and angle offsets, which would otherwise swamp the transient), over the first
     ``window`` seconds. Residuals are weighted by the DEM count's scatter in its steady part; the
-    standard error comes from the Jacobian, scaled by the reduced chi^2.
+    standard error comes from the Jacobian, scaled by the reduced chi^2. The surface angle is not
+    used: in the DEM it reaches its steady value within 0.15 s (three frames) and then fluctuates by
+    about 1 deg, which leaves v_ero nearly unconstrained.
     """
     sigma_n, _ = _noise(run)
     t = np.asarray(run["times"])
