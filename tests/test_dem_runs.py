@@ -86,9 +86,11 @@ def test_engine_error_is_raised_with_run_dir_and_tail(tmp_path):
     assert info.value.run_dir == tmp_path and "no/such/style" in info.value.log_tail
 
 
-def test_missing_engine_is_a_setup_error(tmp_path):
-    with pytest.raises(SetupError, match="not found"):
+def test_missing_engine_is_a_setup_error_that_says_how_to_install_that_engine(tmp_path):
+    with pytest.raises(SetupError, match=r"liggghts \('no-such-liggghts'\) not found; .*Debian package liggghts"):
         run_deck(EngineProfile(binary="no-such-liggghts"), tmp_path, "units si\n")
+    with pytest.raises(SetupError, match=r"lammps \('no-such-lmp'\) not found; .*lammps\[mpi\] wheel"):
+        EngineProfile(engine="lammps", binary="no-such-lmp").check()
 
 
 def test_bad_parameter_is_refused_before_running(tmp_path):

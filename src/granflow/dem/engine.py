@@ -58,6 +58,8 @@ class EngineFamily:
         was found: each engine is launched by the MPI its binary links.
     launcher_hint : str
         How to install that launcher (for the error when it is missing).
+    binary_hint : str
+        How to install the engine itself (for the error when it is missing).
     """
 
     name: str
@@ -69,6 +71,7 @@ class EngineFamily:
     lost_marker: str = "Lost atoms"
     launcher: tuple = ("mpirun", "-np", "{ranks}")
     launcher_hint: str = "install the MPI the engine was built with"
+    binary_hint: str = "install the engine"
 
 
 def _which_outside_venv(name):
@@ -103,12 +106,14 @@ ENGINES = {
             re.compile(r"time step too large or skin too small", re.IGNORECASE),
         ),
         launcher=openmpi_launcher(), launcher_hint="install openmpi-bin (Debian), the MPI the liggghts package links",
+        binary_hint="install it with `bash scripts/setup.sh` (Debian package liggghts)",
     ),
     # LAMMPS from the `lammps[mpi]` wheel (granflow.dem.lammps: binary, decks/lammps, contact mapping).
     "lammps": EngineFamily(
         name="lammps", binary=_lammps.default_binary(), deck_dir=_lammps.DECK_DIR, log_name=_lammps.LOG_NAME,
         version=_lammps.VERSION_PATTERN, launcher=_lammps.default_launcher(),
         launcher_hint="install the lammps[mpi] wheel (bash scripts/setup.sh), which ships MPICH's mpiexec beside lmp",
+        binary_hint="install it with `bash scripts/setup.sh` (the lammps[mpi] wheel, into the virtual environment)",
     ),
 }
 
@@ -279,8 +284,8 @@ class EngineProfile:
         """Raise SetupError unless the engine (and the launcher, for ranks > 1) can be found."""
         if shutil.which(self.binary) is None:
             raise SetupError(
-                f"DEM engine {self.binary!r} not found on PATH; install it with `bash scripts/setup.sh` "
-                "(Debian package liggghts) or pass the path of your build"
+                f"DEM engine {self.family.name} ({self.binary!r}) not found; {self.family.binary_hint}, "
+                "or pass the path of your build (--binary, GRANFLOW_ENGINE_BINARY)"
             )
         if self.ranks > 1 and shutil.which(self.launcher[0]) is None:
             raise SetupError(
