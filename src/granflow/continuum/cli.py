@@ -71,8 +71,9 @@ def _cmd_release(args):
                         t_end=args.t_end, dx=args.dx, saves=args.saves, progress=not args.quiet)
     _, written = _write_outputs(res, args.out, f"released mass on {args.slope:g} deg, {closure.label()}")
     m = rolling_mass(res)
-    print(f"rolling mass {m[0]:.4g} -> {m[-1]:.4g} d^2 (+ {res.outflow[-1]:.4g} left), front at "
-          f"{front_position(res)[-1]:.4g} d")
+    front = front_position(res)[-1]
+    print(f"rolling mass {m[0]:.4g} -> {m[-1]:.4g} d^2 (+ {res.outflow[-1]:.4g} left), "
+          + (f"front at {front:.4g} d" if front == front else "no rolling layer left (R < 0.1 d everywhere)"))
     print(f"wrote {len(written)} files into {args.out}/")
 
 
