@@ -353,6 +353,12 @@ def test_hysteresis_points_take_both_campaigns_or_the_opened_box_as_from_above(t
     header, *rows = RECORDED_HEAP_TABLE.read_text().splitlines()
     place("dem/heap-hysteresis-above", "\n".join([header, rows[2], rows[4]]) + "\n")
     assert hysteresis_points(tmp_path)["above_source"] == "dem/heap-rates"
+    # the L = 60 d pilot: the equivalence study's reduced heaps from above, its own runs from below
+    place("dem/heap-wedge-equivalence", "\n".join([header, rows[1]]) + "\n")
+    place("dem/heap-hysteresis-pilot-below", "\n".join([header, rows[0]]) + "\n")
+    got = hysteresis_points(tmp_path)
+    assert got["above_source"] == "dem/heap-wedge-equivalence" and got["below_source"] == "dem/heap-hysteresis-pilot-below"
+    # the full campaign, where present, before the pilot
     place("dem/heap-hysteresis-above", "\n".join([header, rows[3]]) + "\n")
     place("dem/heap-hysteresis-below")
     got = hysteresis_points(tmp_path)

@@ -178,7 +178,7 @@ def test_continuum_figure_draws_the_solver_and_the_dem_heaps(results):
     assert np.all(below < above) and np.all(above <= ero + 1e-6) and np.all(below >= sed - 1e-6)  # hysteresis
     # the DEM points of each side, with their source; without the hysteresis campaigns the opened-box
     # heaps stand in as "from above", labelled so
-    if not (DATA_DIR / "dem" / "heap-hysteresis-above" / "heap.csv").exists():
+    if not any((DATA_DIR / folder / "heap.csv").exists() for folder in dem.HYSTERESIS_CAMPAIGNS["above"]):
         assert points["above_source"] == "dem/heap-rates"
     drawn = {c.get_label(): c for c in hyst_ax.containers}
     expected = {"DEM heap-rates: opened box (from above)" if points[f"{s}_source"] == "dem/heap-rates"

@@ -209,10 +209,14 @@ def fit_dem(data_dir, closure=Closure(), *, dx=0.5):
     }
 
 
-#: The DEM hysteresis campaigns: the heap approached from a steeper and from a shallower start.
-HYSTERESIS_CAMPAIGNS = {"above": "dem/heap-hysteresis-above", "below": "dem/heap-hysteresis-below"}
-#: Stand-in for the "from above" points where that campaign is absent: the opened box drains down to its
-#: steady angle, i.e. approaches it from above.
+#: The DEM hysteresis campaigns: the heap approached from a steeper and from a shallower start. Per side,
+#: the first present folder with a usable row is taken: the full campaign (issue 10, L >= 120 d), then
+#: the L = 60 d pilot (whose "above" runs are the reduced heaps of the equivalence study, started at
+#: 28 deg; its "below" runs the same set-up started at 19 deg).
+HYSTERESIS_CAMPAIGNS = {"above": ("dem/heap-hysteresis-above", "dem/heap-wedge-equivalence"),
+                        "below": ("dem/heap-hysteresis-below", "dem/heap-hysteresis-pilot-below")}
+#: Stand-in for the "from above" points where no such campaign is present: the opened box drains down to
+#: its steady angle, i.e. approaches it from above.
 OPENED_BOX_CAMPAIGN = "dem/heap-rates"
 
 
@@ -281,16 +285,16 @@ def read_heap_points(path):
 def hysteresis_points(data_dir):
     """DEM heap points approached from above and from below, with where each set came from. dict
 
-    Reads ``data/dem/heap-hysteresis-above/heap.csv`` and ``.../heap-hysteresis-below/heap.csv``
-    where present. Without the "above" campaign, the opened-box heaps of ``dem/heap-rates`` stand in
-    as the from-above points (their source says so). Returns ``{"above": points or None, "below":
+    Reads, per side, the first of :data:`HYSTERESIS_CAMPAIGNS` present with a usable row. Without any
+    "above" campaign, the opened-box heaps of ``dem/heap-rates`` stand in as the from-above points
+    (their source says so). Returns ``{"above": points or None, "below":
     points or None, "above_source": str or None, "below_source": str or None}``, points as
     :func:`read_heap_points` gives them (None where absent or without a usable row).
     """
     data_dir = pathlib.Path(data_dir)
     out = {}
     for side, campaign in HYSTERESIS_CAMPAIGNS.items():
-        sources = [campaign] if side == "below" else [campaign, OPENED_BOX_CAMPAIGN]
+        sources = [*campaign] if side == "below" else [*campaign, OPENED_BOX_CAMPAIGN]
         out[side] = out[f"{side}_source"] = None
         for source in sources:
             table = data_dir / source / "heap.csv"
