@@ -6,23 +6,27 @@ value and refuses a malformed file with its line and key. :func:`run_study` runs
 (:class:`~granflow.dem.campaign.Campaign`, :class:`~granflow.dem.campaign.HeapCampaign`: resumable,
 progress shown), then :func:`analyse` determines mu_eff from the material's own stop angles
 (:mod:`granflow.friction`), fits xi and D at it and writes the phase diagram, the angle table and the
-report into the study folder. :func:`plan` gives the cost before anything runs.
+report into the study folder. :func:`plan` and :func:`describe_plan` give the cost before anything runs.
 
 Sections and keys (all but ``[plane]`` optional)::
 
     [study]     name, out (folder, relative to the study file; default: the file's folder)
     [material]  diameter [m], density [kg/m^3], youngs [Pa], poisson, restitution, friction, rolling,
                 rolling_model, gravity [m/s^2], dt [s]          (defaults: the paper's grains)
-    [plane]     R (list, d), seeds, length, width [d], base_coverage, dwell, max_dwell [s], ke_stop,
-                flow_angle, low, precision [deg]
+    [plane]     R (list, d), seeds, protocol ("converged", "bisection", "descent"), low, precision
+                [deg], longest_dwell [s] (converged), rate [deg/s] (descent), length, width [d], base
+                ("rsa", "jammed"), base_coverage, flow_angle, kick_angle [deg], settle_time, kick_time,
+                flow_time, dwell, max_dwell, check_interval [s], calm_checks, ke_stop [m g d]
     [heap]      rates (list, grains/s), lengths (list, d), seeds, geometry ("box" or "wedge"), width,
-                flow_time, feed_length, bed_depth, wedge_angle, initial_angle, exit_height
+                feed_length, bed_depth, exit_height [d], base_coverage, settle_time, flow_time [s],
+                wedge_angle, initial_angle [deg]
     [engine]    engine, binary, ranks, launcher, timeout, line_buffered
-    [executor]  kind ("local", "submitit", "dask"), workers (local), [executor.options]
+    [executor]  kind ("local", "submitit", "dask"), workers (local only), [executor.options]
     [fit]       mu_eff ("stop-limit", "joint", or a number), bootstrap
 
-A cluster executor is chosen by name from :data:`EXECUTORS`, a fixed registry; nothing named in the
-file is imported or evaluated.
+The engine is the file's alone (the GRANFLOW_* variables of the `dem` commands are not read), so that
+the file is the record of the study. A cluster executor is chosen by name from :data:`EXECUTORS`, a
+fixed registry; nothing named in the file is imported or evaluated.
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ from granflow.dem.errors import ConfigError
 THROUGHPUT_PER_CORE = 4.0e6
 #: Modes of the [fit] mu_eff key besides a fixed number.
 MU_EFF_MODES = ("stop-limit", "joint")
+#: Largest fixed mu_eff a study file may give. [-]
+MAX_MU_EFF = 5.0
 STUDY_NAME = "study.toml"
 
 _NUMBER, _POSITIVE, _COUNT, _WHOLE, _ANGLE, _TEXT, _BOOL = ("number", "positive number", "integer >= 1",
@@ -52,16 +58,22 @@ _NUMBER, _POSITIVE, _COUNT, _WHOLE, _ANGLE, _TEXT, _BOOL = ("number", "positive 
 _MATERIAL = {"diameter": _POSITIVE, "density": _POSITIVE, "youngs": _POSITIVE, "poisson": _NUMBER,
              "restitution": _NUMBER, "friction": _NUMBER, "rolling": _NUMBER, "rolling_model": _TEXT,
              "gravity": _POSITIVE, "dt": _POSITIVE}
-_PLANE_SETUP = {"length": _POSITIVE, "width": _POSITIVE, "base_coverage": _POSITIVE, "dwell": _POSITIVE,
-                "max_dwell": _POSITIVE, "ke_stop": _POSITIVE, "flow_angle": _ANGLE}
-_HEAP_SETUP = {"geometry": _TEXT, "width": _POSITIVE, "flow_time": _POSITIVE, "feed_length": _POSITIVE,
-               "bed_depth": _POSITIVE, "wedge_angle": _ANGLE, "initial_angle": _ANGLE, "exit_height": _POSITIVE}
+#: [plane] keys that go to the PlaneSetup as they are (the grains come from [material]).
+_PLANE_SETUP = {"length": _POSITIVE, "width": _POSITIVE, "base": _TEXT, "base_coverage": _POSITIVE,
+                "settle_time": _POSITIVE,
+                "kick_angle": _ANGLE, "kick_time": _POSITIVE, "flow_angle": _ANGLE, "flow_time": _POSITIVE,
+                "dwell": _POSITIVE, "max_dwell": _POSITIVE, "check_interval": _POSITIVE, "calm_checks": _COUNT,
+                "ke_stop": _POSITIVE}
+#: [heap] keys that go to the HeapSetup as they are.
+_HEAP_SETUP = {"geometry": _TEXT, "width": _POSITIVE, "base_coverage": _POSITIVE, "settle_time": _POSITIVE,
+               "flow_time": _POSITIVE, "feed_length": _POSITIVE, "bed_depth": _POSITIVE, "wedge_angle": _ANGLE,
+               "initial_angle": _ANGLE, "exit_height": _POSITIVE}
 #: Every key a study file may hold: section -> key -> kind of value ("list of ..." for lists).
 SCHEMA = {
     "study": {"name": _TEXT, "out": _TEXT},
     "material": _MATERIAL,
-    "plane": {"R": "list of positive number", "seeds": "list of integer >= 1", "low": _ANGLE,
-              "precision": _POSITIVE} | _PLANE_SETUP,
+    "plane": {"R": "list of positive number", "seeds": "list of integer >= 1", "protocol": _TEXT, "low": _ANGLE,
+              "precision": _POSITIVE, "longest_dwell": _POSITIVE, "rate": _POSITIVE} | _PLANE_SETUP,
     "heap": {"rates": "list of positive number", "lengths": "list of positive number",
              "seeds": "list of integer >= 1"} | _HEAP_SETUP,
     "engine": {"engine": _TEXT, "binary": _TEXT, "ranks": _COUNT, "launcher": "list of string",
@@ -70,6 +82,8 @@ SCHEMA = {
     "fit": {"mu_eff": "number or string", "bootstrap": _WHOLE},
 }
 REQUIRED = {"plane": ("R",), "heap": ("rates",)}
+#: Names the set-ups' and campaigns' own messages use for a study file's keys (the first one the file holds).
+_ALIASES = {"thicknesses": ("R",), "footprint": ("length", "width")}
 
 
 class StudyError(ConfigError):
@@ -80,10 +94,27 @@ class StudyError(ConfigError):
 # Executors: a fixed registry of names, never an import by a name read from a file.
 
 
-def _local(options, workers):
+def _check_local(options):
     if options:
-        raise StudyError(f"executor.options: the local executor takes none (got {sorted(options)}); "
-                         "use executor.workers")
+        return f"the local executor takes none (got {sorted(options)}); use executor.workers"
+    return None
+
+
+def _check_submitit(options):
+    folder = options.get("folder")
+    if not isinstance(folder, str) or not folder:
+        return "submitit needs options.folder, a folder for its logs (a string)"
+    return None
+
+
+def _check_dask(options):
+    unknown = sorted(set(options) - {"address"})
+    if unknown or not isinstance(options.get("address"), str):
+        return f"dask takes one key, address (a scheduler address string); got {sorted(options)}"
+    return None
+
+
+def _local(options, workers):
     return None
 
 
@@ -91,11 +122,7 @@ def _submitit(options, workers):
     import submitit
 
     options = dict(options)
-    folder = options.pop("folder", None)
-    if not isinstance(folder, str) or not folder:
-        raise StudyError("executor.options.folder: submitit needs a folder for its logs (a string)")
-    cluster = options.pop("cluster", None)
-    executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
+    executor = submitit.AutoExecutor(folder=options.pop("folder"), cluster=options.pop("cluster", None))
     executor.update_parameters(**options)
     return executor
 
@@ -103,26 +130,50 @@ def _submitit(options, workers):
 def _dask(options, workers):
     from distributed import Client
 
-    unknown = sorted(set(options) - {"address"})
-    if unknown or not isinstance(options.get("address"), str):
-        raise StudyError(f"executor.options: dask takes one key, address (a scheduler address string); got {sorted(options)}")
     return Client(options["address"]).get_executor()
 
 
-#: Executor kinds a study may name: name -> (builder(options, workers) -> Executor or None, description).
+@dataclasses.dataclass(frozen=True)
+class ExecutorKind:
+    """One entry of :data:`EXECUTORS`: how to check a study's options (without importing or connecting
+    anything) and how to build the executor."""
+
+    check: object  # options -> None, or what is wrong with them
+    build: object  # (options, workers) -> concurrent.futures.Executor, or None for the local pool
+    package: str  # what build imports ("" for none)
+    description: str
+
+
+#: Executor kinds a study may name.
 EXECUTORS = {
-    "local": (_local, "a process pool on this machine, executor.workers runs at once"),
-    "submitit": (_submitit, "submitit's AutoExecutor (Slurm, or cluster = \"local\"); options: folder, cluster, "
-                            "and any of its update_parameters (timeout_min, slurm_partition, cpus_per_task, ...)"),
-    "dask": (_dask, "a dask.distributed scheduler at options.address"),
+    "local": ExecutorKind(_check_local, _local, "",
+                          "a process pool on this machine, executor.workers runs at once"),
+    "submitit": ExecutorKind(_check_submitit, _submitit, "submitit",
+                             "submitit's AutoExecutor (Slurm, or cluster = \"local\"); options: folder, cluster, "
+                             "and any of its update_parameters (timeout_min, slurm_partition, cpus_per_task, ...)"),
+    "dask": ExecutorKind(_check_dask, _dask, "distributed", "a dask.distributed scheduler at options.address"),
 }
 
 
 def make_executor(kind, options=None, workers=1):
-    """The executor a study names, from :data:`EXECUTORS` (None for the local pool)."""
+    """The executor a study names, from :data:`EXECUTORS` (None for the local pool).
+
+    Raises
+    ------
+    StudyError
+        An unknown kind, options the kind does not take, or its package not installed.
+    """
     if kind not in EXECUTORS:
         raise StudyError(f"executor.kind = {kind!r} must be one of {sorted(EXECUTORS)}")
-    return EXECUTORS[kind][0](dict(options or {}), workers)
+    entry, options = EXECUTORS[kind], dict(options or {})
+    problem = entry.check(options)
+    if problem:
+        raise StudyError(f"executor.options: {problem}")
+    try:
+        return entry.build(options, workers)
+    except ImportError as exc:
+        raise StudyError(f"executor.kind = {kind!r} needs the {entry.package} package ({exc}); "
+                         f"install it, or use kind = \"local\"") from None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -150,28 +201,78 @@ class Study:
         return [c for c in (self.plane, self.heap) if c is not None]
 
 
+_HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]")
+_KEY = re.compile(r"^\s*\"?([A-Za-z0-9_.-]+?)\"?\s*=")
+
+
 def _line_of(text, section, key=None):
-    """Line number of `[section]` (or of `key = ` inside it) in the file's text, or None."""
-    lines = text.splitlines()
-    header = re.compile(rf"^\s*\[\s*{re.escape(section)}\s*\]")
-    start = next((i for i, line in enumerate(lines) if header.match(line)), None)
-    if start is None:
-        return None
+    """Line number of `[section]` (or of `key` inside it) in the file's text, or None.
+
+    A key is found as ``key = ...``, as a table header ``[section.key]``, as a dotted key
+    (``options.folder = ...`` under ``[executor]``) or inside an inline table; a key not found (a
+    nested table's, or one tomllib built from dotted keys elsewhere) falls back to its section's header.
+    """
+    lines = [line.split("#", 1)[0] for line in text.splitlines()]
+    headers = {}
+    for i, line in enumerate(lines):
+        match = _HEADER.match(line)
+        if match:
+            headers.setdefault(match.group(1).replace(" ", "").replace('"', ""), i)
+    if key is not None and f"{section}.{key}" in headers:
+        return headers[f"{section}.{key}"] + 1
+    start, prefix = headers.get(section), ""
+    if start is None and "." in section:  # [executor] with options.folder = ..., or options = {folder = ...}
+        start, prefix = headers.get(section.split(".")[0]), section.split(".", 1)[1]
     if key is None:
-        return start + 1
-    pattern = re.compile(rf"^\s*\"?{re.escape(key)}\"?\s*=")
-    for i in range(start + 1, len(lines)):
-        if re.match(r"^\s*\[", lines[i]):
-            break
-        if pattern.match(lines[i]):
+        return None if start is None else start + 1
+    names = [re.escape(key)] + ([re.escape(f"{prefix}.{key}")] if prefix else [])
+    pattern = re.compile(rf"(^|[{{,\s.])\"?({'|'.join(names)})\"?\s*[=.]")
+    for i in range(0 if start is None else start + 1, len(lines)):
+        if _HEADER.match(lines[i]):
+            if start is not None:
+                break
+            continue
+        if pattern.search(lines[i]):
             return i + 1
-    return start + 1
+    return None if start is None else start + 1
 
 
 def _where(path, text, section, key=None):
     line = _line_of(text, section, key)
     name = f"{section}.{key}" if key else f"[{section}]"
     return f"{path}" + (f", line {line}" if line else "") + f": {name}"
+
+
+def _toml_error(path, text, exc):
+    """One line for a file tomllib cannot read: the line, the key being written there, tomllib's words."""
+    message = str(exc)
+    lines = text.splitlines()
+    found = re.search(r"at line (\d+), column (\d+)", message)
+    if found:
+        line, column = int(found.group(1)), int(found.group(2))
+    elif "end of document" in message and lines:
+        line, column = len(lines), 2
+    else:
+        return f"{path}: not valid TOML: {message}"
+    # The key whose value is being read: on the error's line, or above it when the error is at the start
+    # of a line (an unfinished value on the lines before); never across a section header.
+    key, section = None, None
+    i = line - 1 if column > 1 else line - 2
+    own = lines[line - 1] if 0 < line <= len(lines) else ""
+    if _HEADER.match(own):
+        section = _HEADER.match(own).group(1)
+    else:
+        while 0 <= i < len(lines) and not _HEADER.match(lines[i]):
+            match = _KEY.match(lines[i]) or (re.match(r"^\s*([A-Za-z0-9_-]+)\s*(?!=)\S", lines[i]) if i == line - 1 else None)
+            if match:
+                key = match.group(1)
+                break
+            i -= 1
+        section = next((_HEADER.match(lines[j]).group(1) for j in range(min(i, len(lines) - 1), -1, -1)
+                        if _HEADER.match(lines[j])), None)
+    name = ".".join(p for p in (section, key) if p) or "top level"
+    at = i + 1 if key is not None else line  # the key's own line; tomllib's position stays in its message
+    return f"{path}, line {at}: {name}: not valid TOML: {message}"
 
 
 def _kind_ok(kind, value):
@@ -187,31 +288,74 @@ def _kind_ok(kind, value):
     }[kind]
 
 
+def _label(kind):
+    """A kind of value in words: "a positive number", "a non-empty list of integers >= 1"."""
+    if kind.startswith("list of "):
+        item = kind[8:]
+        plural = {"integer >= 1": "integers >= 1", "string": "strings"}.get(item, item + "s")
+        return f"a non-empty list of {plural}"
+    return ("an " if kind[0] in "aeiou" else "a ") + kind
+
+
 def _validate(raw, path, text):
     unknown = sorted(set(raw) - set(SCHEMA))
     if unknown:
         raise StudyError(f"{_where(path, text, unknown[0])} is not a section of a study; known: {sorted(SCHEMA)}")
     for section, table in raw.items():
         if not isinstance(table, dict):
-            raise StudyError(f"{path}: {section} must be a [{section}] table")
+            line = next((i for i, row in enumerate(text.splitlines(), start=1)
+                         if re.match(rf"^\s*\"?{re.escape(section)}\"?\s*=", row)), None)
+            raise StudyError(f"{path}" + (f", line {line}" if line else "") + f": [{section}]: {section} must be a "
+                             f"[{section}] table, not a value")
         for key, value in table.items():
             kind = SCHEMA[section].get(key)
             if kind is None:
                 raise StudyError(f"{_where(path, text, section, key)} is not a key of [{section}]; known: "
                                  f"{sorted(SCHEMA[section])}")
             if not _kind_ok(kind, value):
-                raise StudyError(f"{_where(path, text, section, key)} = {value!r} must be a {kind}")
+                raise StudyError(f"{_where(path, text, section, key)} = {value!r} must be {_label(kind)}")
     if "plane" not in raw:
         raise StudyError(f"{path}: no [plane] section: a study needs stop angles (plane.R) for mu_eff, xi and D")
     for section, keys in REQUIRED.items():
         for key in keys:
             if section in raw and key not in raw[section]:
                 raise StudyError(f"{_where(path, text, section)} lacks {section}.{key}")
-    options = raw.get("executor", {}).get("options", {})
-    for key, value in options.items():
+    executor = raw.get("executor", {})
+    for key, value in executor.get("options", {}).items():
         if not isinstance(value, (str, int, float, bool)):
             raise StudyError(f"{_where(path, text, 'executor.options', key)} = {value!r} must be a string, number "
                              "or boolean")
+    kind = executor.get("kind", "local")
+    if kind not in EXECUTORS:
+        raise StudyError(f"{_where(path, text, 'executor', 'kind')} = {kind!r} must be one of {sorted(EXECUTORS)}")
+    if kind != "local" and "workers" in executor:
+        raise StudyError(f"{_where(path, text, 'executor', 'workers')}: only the local executor takes workers "
+                         f"(a {kind} executor runs every run as its own job)")
+    problem = EXECUTORS[kind].check(executor.get("options", {}))
+    if problem:
+        raise StudyError(f"{_where(path, text, 'executor', 'options')}: {problem}")
+    mu_eff = raw.get("fit", {}).get("mu_eff", "stop-limit")
+    if isinstance(mu_eff, str) and mu_eff not in MU_EFF_MODES:
+        raise StudyError(f"{_where(path, text, 'fit', 'mu_eff')} = {mu_eff!r} must be one of {MU_EFF_MODES} or a number")
+    if not isinstance(mu_eff, str) and not 0 < mu_eff <= MAX_MU_EFF:
+        raise StudyError(f"{_where(path, text, 'fit', 'mu_eff')} = {mu_eff!r} is outside (0, {MAX_MU_EFF:g}]")
+    bootstrap = raw.get("fit", {}).get("bootstrap", 0)
+    from granflow.fitting import MAX_BOOTSTRAP
+
+    if bootstrap > MAX_BOOTSTRAP:
+        raise StudyError(f"{_where(path, text, 'fit', 'bootstrap')} = {bootstrap!r} is above {MAX_BOOTSTRAP}")
+
+
+def _faulty_key(message, raw, sections):
+    """(section, key) of the study file a set-up's message is about: the first of `sections` that holds
+    the key the message starts with; (sections[0], None) when the file holds no such key."""
+    words = re.match(r"(run \S+: )?([A-Za-z_]+)\b", message)
+    names = _ALIASES.get(words.group(2), (words.group(2),)) if words else ()
+    for section in sections:
+        for name in names:
+            if name in raw.get(section, {}):
+                return section, name
+    return sections[0], None
 
 
 def loads(text, path="<study>"):
@@ -219,62 +363,57 @@ def loads(text, path="<study>"):
     from granflow.dem.campaign import Campaign, HeapCampaign
     from granflow.dem.engine import EngineProfile
     from granflow.dem.heap import HeapSetup
-    from granflow.dem.plane import PlaneSetup
+    from granflow.dem.plane import LONGEST_DWELL, PROTOCOLS, PlaneSetup
 
     path = pathlib.Path(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+        raise StudyError(_toml_error(path, text, exc)) from None
     _validate(raw, path, text)
 
-    def build(section, make):
+    def build(sections, make):
         try:
             return make()
         except ConfigError as exc:
             message = str(exc).splitlines()[0]
-            key = next((k for k in raw.get(section, {}) if re.match(rf"(run \S+: )?{re.escape(k)}\b", message)), None)
+            section, key = _faulty_key(message, raw, sections)
             raise StudyError(f"{_where(path, text, section, key)}: {message}") from None
 
     material = raw.get("material", {})
-    build("material", lambda: PlaneSetup(**material))
+    build(("material",), lambda: PlaneSetup(**material))
     plane = raw["plane"]
-    setup = build("plane", lambda: PlaneSetup(**material, **{k: plane[k] for k in _PLANE_SETUP if k in plane},
-                                              **({} if "max_dwell" in plane else
-                                                 {"max_dwell": max(PlaneSetup.max_dwell, plane.get("dwell", 1.0))})))
+    setup = build(("plane", "material"), lambda: PlaneSetup(
+        **material, **{k: plane[k] for k in _PLANE_SETUP if k in plane},
+        **({} if "max_dwell" in plane else {"max_dwell": max(PlaneSetup.max_dwell, plane.get("dwell", 1.0))})))
     base = raw.get("study", {})
     out_dir = (path.parent / base.get("out", ".")).resolve()
     engine = dict(raw.get("engine", {}))
     if "launcher" in engine:
         engine["launcher"] = tuple(engine["launcher"])
-    profile = build("engine", lambda: EngineProfile(**engine))
-    plane_campaign = build("plane", lambda: Campaign(out_dir / "plane", tuple(plane["R"]), tuple(plane.get("seeds", [1])),
-                                                     setup, profile, low=plane.get("low", 15.0),
-                                                     precision=plane.get("precision", 0.5)))
+    profile = build(("engine",), lambda: EngineProfile(**engine))
+    plane_campaign = build(("plane",), lambda: Campaign(
+        out_dir / "plane", tuple(plane["R"]), tuple(plane.get("seeds", [1])), setup, profile,
+        low=plane.get("low", 15.0), precision=plane.get("precision", 0.5), protocol=plane.get("protocol", PROTOCOLS[0]),
+        longest_dwell=plane.get("longest_dwell", max(LONGEST_DWELL, setup.dwell)), rate=plane.get("rate", 1.0)))
     heap_campaign = None
     if "heap" in raw:
         heap = raw["heap"]
-        heap_setup = build("heap", lambda: HeapSetup(**material, **{k: heap[k] for k in _HEAP_SETUP if k in heap}))
-        heap_campaign = build("heap", lambda: HeapCampaign(out_dir / "heap", tuple(heap.get("lengths", [45.0])),
-                                                           tuple(heap["rates"]), tuple(heap.get("seeds", [1])),
-                                                           heap_setup, profile))
+        heap_setup = build(("heap", "material"), lambda: HeapSetup(
+            **material, **{k: heap[k] for k in _HEAP_SETUP if k in heap}))
+        heap_campaign = build(("heap",), lambda: HeapCampaign(
+            out_dir / "heap", tuple(heap.get("lengths", [45.0])), tuple(heap["rates"]),
+            tuple(heap.get("seeds", [1])), heap_setup, profile))
     executor = raw.get("executor", {})
-    kind = executor.get("kind", "local")
-    if kind not in EXECUTORS:
-        raise StudyError(f"{_where(path, text, 'executor', 'kind')} = {kind!r} must be one of {sorted(EXECUTORS)}")
     fit = raw.get("fit", {})
     mu_eff = fit.get("mu_eff", "stop-limit")
-    if isinstance(mu_eff, str) and mu_eff not in MU_EFF_MODES:
-        raise StudyError(f"{_where(path, text, 'fit', 'mu_eff')} = {mu_eff!r} must be one of {MU_EFF_MODES} or a number")
-    if not isinstance(mu_eff, str) and not 0 < mu_eff <= 5:
-        raise StudyError(f"{_where(path, text, 'fit', 'mu_eff')} = {mu_eff!r} is outside (0, 5]")
     study = Study(path=path, name=base.get("name", path.parent.name), out_dir=out_dir, plane=plane_campaign,
-                  heap=heap_campaign, profile=profile, executor=kind, executor_options=dict(executor.get("options", {})),
-                  workers=executor.get("workers", 1), mu_eff=mu_eff if isinstance(mu_eff, str) else float(mu_eff),
-                  bootstrap=fit.get("bootstrap", 200))
-    for campaign, section in ((plane_campaign, "plane"), (heap_campaign, "heap")):
+                  heap=heap_campaign, profile=profile, executor=executor.get("kind", "local"),
+                  executor_options=dict(executor.get("options", {})), workers=executor.get("workers", 1),
+                  mu_eff=mu_eff if isinstance(mu_eff, str) else float(mu_eff), bootstrap=fit.get("bootstrap", 200))
+    for campaign, sections in ((plane_campaign, ("plane", "material")), (heap_campaign, ("heap", "material"))):
         if campaign is not None:
-            build(section, campaign.check)  # every set-up against its decks
+            build(sections, campaign.check)  # every set-up against its decks
     return study
 
 
@@ -301,6 +440,7 @@ class PlannedRun:
     grains: int  # flowing and glued grains the engine integrates
     steps: int  # time steps (plane: preparation plus the bisection's probes at one dwell each)
     max_steps: int  # with every probe at max_dwell (plane); = steps for a heap
+    done: bool = False  # a readable result is in the study folder already
 
     @property
     def grain_steps(self):
@@ -311,27 +451,66 @@ def _base_grains(length, width, coverage):
     return round(coverage * length * width / (math.pi / 4.0))
 
 
+def bisection_probes(low, high, precision):
+    """Probes of one bisection from [low, high] to a bracket at most `precision` wide, the first one at
+    `low` included: 1 + ceil(log2((high - low) / precision)). [-]"""
+    return 1 + max(0, math.ceil(math.log2((high - low) / precision) - 1e-12))
+
+
+def _is_done(campaign, spec):
+    from granflow.dem.files import read_result
+
+    return read_result(spec["result_path"], campaign.table.required) is not None
+
+
+def plane_steps(campaign, setup):
+    """(estimate, upper) of the time steps of one plane run: its preparation plus its probes. [-]
+
+    - bisection: :func:`bisection_probes` probes of one dwell each (upper: each at max_dwell);
+    - converged: the first pass as a bisection, then one pass at twice the dwell, the least that the
+      stopping rule takes (its probes: the two ends of the previous bracket widened by the margin,
+      then the bisection of that bracket); upper: every pass up to longest_dwell, at max_dwell each;
+    - descent: the whole descent from flow_angle to low at the rate (both).
+
+    A probe that stops ends early, at its calm checks, so the estimate errs high for probes that stop
+    and low for a decelerating layer that gets more dwells.
+    """
+    prepare = setup.steps(setup.settle_time + setup.kick_time + setup.flow_time)
+    if campaign.protocol == "descent":
+        steps = prepare + setup.steps((setup.flow_angle - campaign.low) / campaign.rate)
+        return steps, steps
+    first = bisection_probes(campaign.low, setup.flow_angle, campaign.precision)
+    if campaign.protocol == "bisection":
+        return prepare + first * setup.steps(setup.dwell), prepare + first * setup.steps(setup.max_dwell)
+    later = 2 + max(0, math.ceil(math.log2(3.0) - 1e-12))  # the ends, then [lo - m, hi + m] (m = precision) halved
+    dwells = [setup.dwell * 2.0**k for k in range(1, 64) if setup.dwell * 2.0**k <= campaign.longest_dwell * (1 + 1e-9)]
+    estimate = prepare + first * setup.steps(setup.dwell) + (later * setup.steps(dwells[0]) if dwells else 0)
+    upper = prepare + first * setup.steps(setup.max_dwell) + sum(
+        later * setup.steps(setup.max_dwell * d / setup.dwell) for d in dwells)
+    return estimate, upper
+
+
 def plan(study):
     """Every run of the study with its grains and steps (estimates from the set-ups' own counts).
 
-    Plane: grains poured plus the glued base; steps of the preparation (settle, kick, flow) plus
-    1 + ceil(log2((flow_angle - low) / precision)) bisection probes of one dwell each (up to
-    max_dwell each for a decelerating layer). Heap: the initial fill plus the glued base; settle
-    and flow steps.
+    Plane: grains poured plus the glued base; steps from :func:`plane_steps` (by protocol). Heap: the
+    initial fill plus the glued base; settle and flow steps (and the wedge's relaxation). `done` says
+    which runs have a readable result already; nothing is written or moved.
     """
     out = []
+    specs = {c.kind: {s["key"]: s for s in c.specs()} for c in study.campaigns}
     if study.plane is not None:
         c = study.plane
-        probes = 1 + max(0, math.ceil(math.log2((c.setup.flow_angle - c.low) / c.precision)))
         for key, s in c.setups.items():
-            prepare = s.steps(s.settle_time + s.kick_time + s.flow_time)
-            grains = s.n_grains + _base_grains(s.length, s.width, s.base_coverage)
-            out.append(PlannedRun("plane", key, grains, prepare + probes * s.steps(s.dwell),
-                                  prepare + probes * s.steps(s.max_dwell)))
+            grains = s.n_grains + len(s.base_centres())  # the base the run will glue, drawn as it will be
+            steps, upper = plane_steps(c, s)
+            out.append(PlannedRun("plane", key, grains, steps, upper, _is_done(c, specs["plane"][key])))
     if study.heap is not None:
-        for key, s in study.heap.setups.items():
+        c = study.heap
+        for key, s in c.setups.items():
             steps = s.steps(s.settle_time + s.flow_time + (s.relax_time if s.geometry == "wedge" else 0.0))
-            out.append(PlannedRun("heap", key, s.n_grains + _base_grains(s.length, s.width, s.base_coverage), steps, steps))
+            out.append(PlannedRun("heap", key, s.n_grains + _base_grains(s.length, s.width, s.base_coverage),
+                                  steps, steps, _is_done(c, specs["heap"][key])))
     return out
 
 
@@ -343,21 +522,35 @@ def cores():
         return os.cpu_count() or 1
 
 
-def wall_estimate(runs, workers, ranks, throughput=THROUGHPUT_PER_CORE, n_cores=None):
-    """Wall time of `runs` on this machine: grain-steps over the throughput of the cores in use. [s]"""
-    used = max(1, min(workers * ranks, n_cores or cores()))
-    return sum(r.grain_steps for r in runs) / (throughput * used)
+def wall_estimate(runs, workers, ranks, throughput=THROUGHPUT_PER_CORE, n_cores=None, *, upper=False):
+    """Wall time of `runs` on this machine: the runs taken in order by `workers` slots. [s]
+
+    Each run takes its grain-steps over `throughput` times its `ranks` cores, slowed in proportion when
+    the runs at once ask for more cores than `n_cores` (default: this machine's). `upper` uses every
+    run's max_steps. Runs are assumed to scale perfectly with ranks; the result is an estimate.
+    """
+    import heapq
+
+    runs = list(runs)
+    if not runs:
+        return 0.0
+    n_cores = n_cores or cores()
+    slots = max(1, min(workers, len(runs)))
+    rate = throughput * ranks * min(1.0, n_cores / (slots * ranks))
+    free = [0.0] * slots
+    for r in runs:
+        start = heapq.heappop(free)
+        heapq.heappush(free, start + r.grains * (r.max_steps if upper else r.steps) / rate)
+    return max(free)
 
 
 def calibrate(study, folder):
     """Measured throughput of this machine with the study's grains and engine: one tiny timed preparation
     (a 6 d x 6 d, R = 2 layer, 0.12 s simulated) in `folder`. [grain-steps/s per rank]"""
-    import dataclasses as dc
-
     from granflow.dem.plane import PREPARE
 
-    setup = dc.replace(study.plane.setup, thickness=2.0, length=6.0, width=6.0, settle_time=0.05, kick_time=0.02,
-                       flow_time=0.05)
+    setup = dataclasses.replace(study.plane.setup, thickness=2.0, length=6.0, width=6.0, settle_time=0.05,
+                                kick_time=0.02, flow_time=0.05)
     start = time.perf_counter()
     info = PREPARE.execute(setup, pathlib.Path(folder), study.profile)
     wall = info.get("wall_time") or (time.perf_counter() - start)
@@ -365,8 +558,74 @@ def calibrate(study, folder):
     return grains * setup.steps(setup.settle_time + setup.kick_time + setup.flow_time) / wall / study.profile.ranks
 
 
+#: Per kind of campaign, the set-up fields that differ between its runs (not compared by folder_conflicts).
+_PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
+
+
+def _differs(a, b):
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    return a != b
+
+
+def folder_conflicts(study):
+    """What the study folder's campaigns were run with that the study file now says otherwise.
+
+    Reads each campaign's campaign.json (nothing is written): the grains and protocol of its set-up,
+    the plane's low and precision, the engine. A campaign whose results came from other grains or
+    another protocol must not be resumed or fitted as this study's; returns one line per difference.
+    """
+    lines = []
+    for campaign in study.campaigns:
+        path = campaign.out_dir / "campaign.json"
+        try:
+            before = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if not isinstance(before, dict):
+            continue
+        now = campaign.describe() | {"profile": dataclasses.asdict(campaign.profile)}
+        pairs = [(f"{name}", before.get("setup", {}).get(name), value) for name, value in now["setup"].items()
+                 if name not in _PER_RUN[campaign.kind] and name in before.get("setup", {})]
+        pairs += [(name, before.get(name), now[name]) for name in ("low", "precision", "pile_slope")
+                  if name in now and name in before]  # the engine and the protocol: the campaign's own check
+        for name, old, new in pairs:
+            if old is not None and _differs(old, new):
+                lines.append(f"{path}: the runs there were made with {name} = {old!r}, the study file says {new!r}; "
+                             "give this study another [study] out, or restore the value")
+        try:
+            campaign._check_folder()  # the campaign's own: the engine, and a plane's protocol and its options
+        except ConfigError as exc:
+            lines.append(re.sub(r"--protocol (\w+)", r'plane.protocol = "\1"', str(exc))
+                         .replace("another --out", "another [study] out"))
+    return lines
+
+
+def check_folder(study):
+    """Raise StudyError when the study folder holds runs of other grains or another protocol."""
+    conflicts = folder_conflicts(study)
+    if conflicts:
+        raise StudyError(f"{conflicts[0]}" + (f" (and {len(conflicts) - 1} more)" if len(conflicts) > 1 else ""))
+
+
+def _protocol_words(campaign):
+    """The plane protocol in a few words, for the plan."""
+    c, s = campaign, campaign.setup
+    if c.protocol == "descent":
+        return f"descent from {s.flow_angle:g} deg at {c.rate:g} deg/s, down to {c.low:g} deg at most"
+    words = (f"bisection [{c.low:g}, {s.flow_angle:g}] deg to {c.precision:g} deg: "
+             f"{bisection_probes(c.low, s.flow_angle, c.precision)} probes of {s.dwell:g} s (up to {s.max_dwell:g} s)")
+    if c.protocol == "converged":
+        words = (f"converged: {words}, then passes at twice the dwell until theta_stop moves by less than "
+                 f"{c.precision:g} deg (dwell up to {c.longest_dwell:g} s)")
+    return words
+
+
 def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
-    """The plan as lines of text: what runs, what is done already, the cost in grain-steps and wall time."""
+    """The plan as lines of text: what runs, what is done already, the cost in grain-steps and wall time.
+
+    Reads the study folder, writes nothing.
+    """
     runs = plan(study)
     lines = [f"study {study.name!r} from {study.path}", f"  output folder: {study.out_dir}",
              f"  engine: {study.profile.engine} ({' '.join(study.profile.argv())}), {study.profile.ranks} rank(s) per run",
@@ -378,22 +637,33 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
     lines.append(f"  fit: mu_eff {study.mu_eff if isinstance(study.mu_eff, str) else f'fixed at {study.mu_eff:g}'}, "
                  f"{study.bootstrap} bootstrap refits")
     for campaign in study.campaigns:
-        done = len(campaign.setups) - len(campaign.pending(warn=lambda message: None)) if campaign.out_dir.exists() else 0
         mine = [r for r in runs if r.campaign == campaign.kind]
-        lines.append(f"  {campaign.kind}: {len(mine)} runs ({done} done already) in {campaign.out_dir}")
+        extra = f"; {_protocol_words(campaign)}" if campaign.kind == "plane" else ""
+        lines.append(f"  {campaign.kind}: {len(mine)} runs ({sum(r.done for r in mine)} done already) in "
+                     f"{campaign.out_dir}{extra}")
         for r in mine:
             lines.append(f"    {r.key:<16} {r.grains:>7d} grains x {r.steps:>8d} steps = {r.grain_steps:.3g} grain-steps"
-                         + (f" (up to {r.grains * r.max_steps:.3g})" if r.max_steps != r.steps else ""))
+                         + (f" (up to {r.grains * r.max_steps:.3g})" if r.max_steps != r.steps else "")
+                         + (" done" if r.done else ""))
     total = sum(r.grain_steps for r in runs)
     upper = sum(r.grains * r.max_steps for r in runs)
+    todo = [r for r in runs if not r.done]
     workers = study.workers if study.executor == "local" else 1
+    used = min(max(1, min(workers, len(runs))) * study.profile.ranks, cores())
     wall = wall_estimate(runs, workers, study.profile.ranks, throughput)
+    wall_max = wall_estimate(runs, workers, study.profile.ranks, throughput, upper=True)
     source = "measured now (--calibrate)" if measured else "THROUGHPUT_PER_CORE, LIGGGHTS at the paper's grains"
     lines.append(f"  cost: {total:.3g} grain-steps (up to {upper:.3g}); at {throughput:.3g} grain-steps/s per core "
-                 f"({source}) on {min(workers * study.profile.ranks, cores())} of {cores()} core(s): about "
-                 f"{wall / 3600:.2g} h wall ({wall:.0f} s), up to {wall * upper / total / 3600:.2g} h")
+                 f"({source}) on {used} of {cores()} core(s): about {wall / 3600:.2g} h wall ({wall:.0f} s), "
+                 f"up to {wall_max / 3600:.2g} h")
+    if len(todo) != len(runs):
+        left = wall_estimate(todo, workers, study.profile.ranks, throughput)
+        lines.append(f"  left to run: {len(todo)} runs, {sum(r.grain_steps for r in todo):.3g} grain-steps, "
+                     f"about {left / 3600:.2g} h wall ({left:.0f} s)")
     if study.executor != "local":
         lines.append(f"  (on a cluster: {total / throughput / 3600:.2g} core-hours in all, spread over its jobs)")
+    for conflict in folder_conflicts(study):
+        lines.append(f"  REFUSED: {conflict}")
     return lines
 
 
@@ -403,14 +673,28 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
 
 def run_study(study, log=print):
     """Run the study's campaigns (resumable), then :func:`analyse`. Returns the exit status: 0, or 1
-    when some run failed (the others are kept and analysed; rerun to retry the failed ones)."""
+    when some run failed (the others are kept and analysed; rerun to retry the failed ones).
+
+    Raises
+    ------
+    StudyError
+        The study folder holds runs of other grains or another protocol (:func:`folder_conflicts`), the
+        executor cannot be built, or (when every run succeeded) the analysis is refused.
+    """
+    check_folder(study)
     executor = make_executor(study.executor, study.executor_options, study.workers)
     failed = []
     for campaign in study.campaigns:
         campaign.run(executor=executor, workers=study.workers if executor is None else None, log=log)
         failed += [f"{campaign.kind}/{key}" for key in campaign.failed]
-    written = analyse(study, log=log)
-    log(f"wrote {', '.join(p.name for p in written)} into {study.out_dir}")
+    try:
+        written = analyse(study, log=log)
+    except StudyError as exc:
+        if not failed:
+            raise
+        log(f"no analysis: {exc}")
+    else:
+        log(f"wrote {', '.join(p.name for p in written)} into {study.out_dir}")
     if failed:
         log(f"{len(failed)} runs failed ({', '.join(failed)}); rerun the same command to retry them")
         return 1
@@ -434,6 +718,62 @@ class StudyFit:
     confrontation: object
 
 
+def study_rows(campaign, rows, table="the table"):
+    """The rows of a campaign table that are this study's runs, checked against the study's set-up.
+
+    Rows of runs the study file no longer asks for (another thickness, rate or seed) are left out.
+    A row whose grains or protocol columns differ from the study's set-up is refused: its run was made
+    with other grains and cannot be fitted as theirs.
+
+    Raises
+    ------
+    StudyError
+        A row made with other grains or another protocol, naming the column and both values.
+    """
+    base = campaign.setup.to_dict()
+    if campaign.kind == "plane":
+        wanted = {(float(r), int(s)) for r in campaign.thicknesses for s in campaign.seeds}
+        keep = [row for row in rows if (float(row["R_nominal"]), int(row["seed"])) in wanted]
+    else:
+        wanted = {(float(length), float(rate), int(s)) for length in campaign.lengths for rate in campaign.rates
+                  for s in campaign.seeds}
+        keep = [row for row in rows if (float(row["length"]), float(row["rate"]), int(row["seed"])) in wanted]
+    skip = _PER_RUN[campaign.kind]
+    for row in keep:
+        for name, value in row.items():
+            if name in base and name not in skip and value is not None and _differs(value, base[name]):
+                key = row.get("R_nominal", row.get("length"))
+                raise StudyError(f"{table}: the run at {key:g} d (seed {row['seed']}) was made with {name} = "
+                                 f"{value!r}, the study file says {base[name]!r}; give this study another "
+                                 "[study] out, or restore the value")
+    return keep
+
+
+def plane_points(summary, source="granflow study, inclined plane"):
+    """The study's stop points from a plane summary: :func:`granflow.report.plane_measurements`'s, with
+    each point's systematic error (what the observation time still moved, converged protocol) added
+    in quadrature to its statistical one where the summary knows it. [deg, d]"""
+    from granflow import measurements, report
+
+    points = report.plane_measurements(summary, source=source)
+    systematic = [row.get("systematic_error") for row in summary]
+    extra = [float(v) if v is not None and math.isfinite(float(v)) else 0.0 for v in systematic]
+    err = [math.hypot(e, x) for e, x in zip(points.theta_err, extra)]
+    return measurements.make(points.theta, points.R, "stop", err, material=points.material[0], source=source)
+
+
+def _limit_refusal(law):
+    """The FitError of :func:`granflow.friction.check_limit` for `law`, or None."""
+    from granflow import friction
+    from granflow.fitting import FitError
+
+    try:
+        friction.check_limit(law)
+    except FitError as exc:
+        return exc
+    return None
+
+
 def fit_study(study, bootstrap=None):
     """Read the study's tables, determine mu_eff and fit xi and D (see :mod:`granflow.friction`)."""
     from granflow import friction, report
@@ -443,14 +783,15 @@ def fit_study(study, bootstrap=None):
 
     bootstrap = study.bootstrap if bootstrap is None else bootstrap
     table = study.plane.out_dir / study.plane.table.name
-    rows = read_table(table) if table.exists() else []
+    rows = study_rows(study.plane, read_table(table) if table.exists() else [], table)
     if not rows:
-        raise StudyError(f"{table}: no stop angles yet; run the study first")
+        raise StudyError(f"{table}: no stop angles of this study's runs yet; run the study first")
     summary = summarize(rows)
-    datasets = {"DEM plane": report.plane_measurements(summary, source=f"{study.name}: inclined plane")}
+    datasets = {"DEM plane": plane_points(summary, source=f"{study.name}: inclined plane")}
     if study.heap is not None:
         heap_table = study.heap.out_dir / study.heap.table.name
-        heap = report.heap_measurements(read_table(heap_table)) if heap_table.exists() else None
+        heap_rows = study_rows(study.heap, read_table(heap_table), heap_table) if heap_table.exists() else []
+        heap = report.heap_measurements(heap_rows) if heap_rows else None
         if heap is not None:
             datasets["DEM heap"] = heap
     data = datasets["DEM plane"] + datasets["DEM heap"] if "DEM heap" in datasets else datasets["DEM plane"]
@@ -463,11 +804,13 @@ def fit_study(study, bootstrap=None):
     elif isinstance(law, Exception):
         raise StudyError(f"mu_eff: the stop law cannot be fitted to the stop angles ({law}); add thicker layers "
                          "or fix [fit] mu_eff to a number") from None
+    elif isinstance(_limit_refusal(law), Exception):
+        raise StudyError(f"mu_eff: {_limit_refusal(law)}, or fix [fit] mu_eff to a number") from None
     else:
         mu, mu_err, source = law.mu_eff, law.mu_eff_err, "tan theta_stop(R -> inf), from the fitted stop law"
     start = DEFAULT_PARAMETERS.replace(mu_eff=mu)
     joint = None
-    if not isinstance(law, Exception):
+    if not isinstance(law, Exception) and _limit_refusal(law) is None:
         try:
             joint = fit(data + friction.limit_point(law), ("xi", "D", "mu_eff"), start, bootstrap=0)
         except FitError as exc:
@@ -508,11 +851,20 @@ def study_markdown(study, result):
              f"Grains: d = {m.diameter:g} m, density {m.density:g} kg/m³, E = {m.youngs:g} Pa, ν = {m.poisson:g}, "
              f"restitution {m.restitution:g}, sliding friction {m.friction:g}, rolling friction {m.rolling:g} "
              f"({m.rolling_model}); plane {m.length:g} d × {m.width:g} d, engine {study.profile.engine}.", "",
-             "## Stop angles", "", "| R nominal [d] | R measured (normal) [d] | θ_stop [deg] | ± [deg] | seeds |",
-             "|---|---|---|---|---|"]
-    for row in result.summary:
-        lines.append(f"| {row['R_nominal']:g} | {row['R_measured']:.2f} | {row['theta_stop']:.2f} | "
-                     f"{math.hypot(row['error'], row['seed_std']):.2f} | {row['n_seeds']} |")
+             "## Stop angles", "",
+             "| R nominal [d] | R measured (normal) [d] | R vertical [d] | θ_stop [deg] | ± statistical [deg] | "
+             "± systematic [deg] | ± in the fit [deg] | converged | seeds |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    points = result.datasets["DEM plane"]
+    for row, vertical, err in zip(result.summary, points.R, points.theta_err):
+        systematic = row.get("systematic_error")
+        lines.append(f"| {row['R_nominal']:g} | {row['R_measured']:.2f} | {vertical:.2f} | {row['theta_stop']:.2f} | "
+                     f"{math.hypot(row['error'], row['seed_std']):.2f} | "
+                     f"{'unknown' if systematic is None else f'{systematic:.2f}'} | {err:.2f} | "
+                     f"{'unknown' if row.get('converged') is None else ('yes' if row['converged'] else 'no')} | "
+                     f"{row['n_seeds']} |")
+    lines += ["", f"Protocol: {study.plane.protocol}; an unknown systematic part (bisection, descent) counts as 0 "
+              "in the fit."]
     lines += ["", "## mu_eff", ""]
     if isinstance(law, Exception):
         lines.append(f"Stop law: refused ({law}).")
@@ -526,10 +878,13 @@ def study_markdown(study, result):
     err = f" ± {result.mu_eff_err:.3f}" if math.isfinite(result.mu_eff_err) else ""
     lines += ["", f"**mu_eff = {result.mu_eff:.4f}{err}** (arctan = {math.degrees(math.atan(result.mu_eff)):.2f}°), "
               f"{result.mu_eff_source}. The paper's glass beads: tan 20° = {math.tan(math.radians(20)):.4f}.", ""]
-    if result.joint is not None:
-        lines.append(f"Cross-check, (xi, D, mu_eff) fitted together with the limit as one more point: "
-                     f"mu_eff {_value(result.joint, 'mu_eff')}, xi {_value(result.joint, 'xi')}, D {_value(result.joint, 'D')}.")
-        lines.append("")
+    if isinstance(result.joint, Exception):
+        lines += [f"Cross-check, (xi, D, mu_eff) fitted together with the limit as one more point: refused "
+                  f"({result.joint}).", ""]
+    elif result.joint is not None:
+        lines += [f"Cross-check, (xi, D, mu_eff) fitted together with the limit as one more point: "
+                  f"mu_eff {_value(result.joint, 'mu_eff')}, xi {_value(result.joint, 'xi')}, "
+                  f"D {_value(result.joint, 'D')}.", ""]
     lines += ["## xi and D at that mu_eff", "",
               f"xi = {_value(result.fit, 'xi')}, D = {_value(result.fit, 'D')}"
               + ("" if isinstance(result.fit, Exception) else
@@ -545,7 +900,8 @@ def analyse(study, log=print, bootstrap=None):
     """Fit the study's results and write its products into the study folder; returns the paths written.
 
     Products: ``phase_diagram.png`` (the model at the fitted parameters with the points and the stop law),
-    ``critical_angles.csv`` (theta_sed, theta_ero on a grid of R at the fitted parameters, phi_sol band),
+    ``critical_angles.csv`` (theta_sed, theta_ero on a grid of R at the fitted parameters: the columns
+    ``@phi_sol=<the fit's>`` first, then the other end of the paper's phi_sol band at the same xi and D),
     ``report.md`` and ``fit.json`` (the numbers).
     """
     from matplotlib.figure import Figure
@@ -559,7 +915,10 @@ def analyse(study, log=print, bootstrap=None):
     study.out_dir.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(6.4, 5.2), layout="constrained")
     ax = plotting.plot_phase_diagram(result.params, ax=fig.add_subplot())
-    plotting.plot_stop_angles(result.summary, ax=ax, label=rf"DEM $\theta_{{stop}}$, {study.name}")
+    # The points at their vertical R, the model's and the stop law's convention (the summary's R_measured
+    # is the settled layer's, normal to the plane).
+    vertical = [row | {"R_measured": float(r)} for row, r in zip(result.summary, result.datasets["DEM plane"].R)]
+    plotting.plot_stop_angles(vertical, ax=ax, label=rf"DEM $\theta_{{stop}}$ (vertical R), {study.name}")
     if not isinstance(result.law, Exception):
         r = FIT_CURVE_THICKNESSES
         ax.plot(r, result.law.theta(r), color="0.3", ls="-.", lw=1, label=rf"stop law, $\theta_1$ = {result.law.theta_limit:.2f}°")
@@ -568,14 +927,15 @@ def analyse(study, log=print, bootstrap=None):
         from granflow.report import usable_heap_rows
 
         heap_table = study.heap.out_dir / study.heap.table.name
-        heap_rows = usable_heap_rows(read_table(heap_table)) if heap_table.exists() else []
+        heap_rows = usable_heap_rows(study_rows(study.heap, read_table(heap_table), heap_table)) if heap_table.exists() else []
         if heap_rows:
             plotting.plot_heap_angles(heap_rows, ax=ax, label=rf"DEM $\theta_{{heap}}$, {study.name}")
     if not isinstance(result.fit, Exception):
         plotting.plot_fit_curves(result.fit, FIT_CURVE_THICKNESSES, ax=ax)
     ax.set_title(f"{study.name}: mu_eff = {result.mu_eff:.3f}", fontsize="small")
     ax.legend(loc="upper right", fontsize="x-small")
-    table = to_text(angle_table(TABLE_THICKNESSES, result.params, phi_sols=PHI_SOL_BAND), "csv")
+    phi_sols = (result.params.phi_sol,) + tuple(p for p in PHI_SOL_BAND if p != result.params.phi_sol)
+    table = to_text(angle_table(TABLE_THICKNESSES, result.params, phi_sols=phi_sols), "csv")
     numbers = {
         "study": study.name, "material": study.plane.setup.to_dict(),
         "mu_eff": result.mu_eff, "mu_eff_err": result.mu_eff_err if math.isfinite(result.mu_eff_err) else None,
@@ -585,6 +945,11 @@ def analyse(study, log=print, bootstrap=None):
         "fit": None if isinstance(result.fit, Exception) else {"values": result.fit.values, "errors": result.fit.errors,
                                                               "reduced_chi2": result.fit.reduced_chi2,
                                                               "n_points": result.fit.n_points},
+        "params": {name: getattr(result.params, name) for name in ("mu_eff", "a", "phi_sol", "xi", "D")}
+        | {"ansatz": result.params.ansatz if isinstance(result.params.ansatz, str) else repr(result.params.ansatz)},
+        "sensitivity": {label: None if isinstance(res, Exception) else {"mu_eff": res.params.mu_eff, "values": res.values,
+                                                                        "errors": res.errors}
+                        for label, res in result.sensitivity.items()},
         "stop_angles": result.summary,
     }
     products = {"phase_diagram.png": _encode(fig), "critical_angles.csv": table.encode(),
@@ -628,6 +993,7 @@ def cmd_study(args):
             with tempfile.TemporaryDirectory(prefix="granflow-calibrate-") as folder:
                 throughput, measured = calibrate(study, folder), True
         print("\n".join(describe_plan(study, throughput, measured)))
+        check_folder(study)
         return 0
     if args.analyse:
         analyse(study)
