@@ -1,17 +1,70 @@
 #!/usr/bin/env bash
 # The inclined-plane DEM results shipped in data/dem/, each folder made by one command below, run from
 # the repository root after `bash scripts/setup.sh` (2 cores: about 15 min for the campaign and 15 min
-# for the checks). Rerunning a command resumes it; delete a folder to redo it.
+# for the checks). Rerunning a command resumes it; delete a folder to redo it. These shipped folders hold
+# one bisection at one dwell each (`--protocol bisection`, the measurement before issue 11); the default
+# protocol is now `converged`, and a folder refuses to be resumed with another protocol.
+# `bash data/dem/run_plane.sh --issue11` runs the studies of issue 11 instead (not run yet; below).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
+if [[ "${1:-}" == "--issue11" ]]; then
+    # Issue 11, a stop angle that converges: the studies below are NOT run yet. Each writes its own folder
+    # (results per run, stop_angles.csv); rerun to resume. Every run here counts rotational kinetic energy
+    # in "stopped" (kpg = translational + rotational); the shipped folders above counted translation only.
+    # Costs are wall-time estimates on 2 cores with 2 workers, from the shipped campaign's (about 6e6
+    # grain-steps/s per core; a converged run, passes at 1, 2 and 4 s, taken as 4 to 5 one-dwell bisections).
+
+    # (1) Observation time: one-dwell bisections at dwells 0.5, 1, 2, 4 s (the maximum extension 3 x the
+    # dwell, as the converged passes scale it), R = 2, 6, 14, seeds 1 and 2, 20 d x 10 d. About 2 h.
+    for pair in 0.5:1.5 1:3 2:6 4:12; do
+        dwell=${pair%%:*} max_dwell=${pair##*:}
+        $gf dem plane --protocol bisection --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
+            --dwell "$dwell" --max-dwell "$max_dwell" --out "data/dem/issue11/dwell-$dwell"
+    done
+    # (1b) The converged definition (the default protocol) on the main campaign's thicknesses: the table
+    # Fig. 3 and the report take, with statistical and systematic parts. About 3 h.
+    $gf dem plane --R 2 4 6 10 14 20 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
+        --longest-dwell 4 --out data/dem/issue11/converged-20x10
+
+    # (2) The paper's descent at 1 and 0.25 deg/s, R = 2, 6, 14, seeds 1 and 2 (compare with (1b): does the
+    # descent reach the converged angle as the rate falls?). About 1 h.
+    for rate in 1 0.25; do
+        $gf dem plane --protocol descent --rate "$rate" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 \
+            --out "data/dem/issue11/descent-$rate"
+    done
+
+    # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2;
+    # about 20 CPU-hours (10 h here): run it in the background and commit each result as it lands.
+    $gf dem plane --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --length 100 --width 20 \
+        --out data/dem/issue11/converged-100x20
+
+    # (4) Base: RSA coverage 0.3 and a jammed (saturated) monolayer at R = 6, 14, converged; coverage 0.5 is
+    # (1b)'s R6 and R14 rows. About 2 h.
+    $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base-coverage 0.3 \
+        --out data/dem/issue11/base-0.3
+    $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base jammed \
+        --out data/dem/issue11/base-jammed
+
+    # (5) The stopping criterion: ke_stop a decade below and above its 1e-4 m g d, R = 6, 14, converged;
+    # 1e-4 is (1b). About 2 h.
+    for ke in 1e-5 1e-3; do
+        $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop "$ke" \
+            --out "data/dem/issue11/ke-stop-$ke"
+    done
+
+    # (6) Cost: converged bisection vs the descent reaching the same precision, R = 4, side by side.
+    .venv/bin/python benchmarks/bench_plane_protocols.py --R 4 --precision 0.5
+    exit 0
+fi
+
 # Main campaign: theta_stop(R), 6 thicknesses x 2 seeds, footprint 20 d x 10 d.
-$gf dem plane --R 2 4 6 10 14 20 --seeds 1 2 --out data/dem/plane-20x10 --workers 2 --flow-angle 30 --precision 0.5
+$gf dem plane --protocol bisection --R 2 4 6 10 14 20 --seeds 1 2 --out data/dem/plane-20x10 --workers 2 --flow-angle 30 --precision 0.5
 
 # Protocol checks at R = 6, seed 1 (compare with R6-s1 of the campaign): each changes one knob.
-$gf dem plane --R 6 --seeds 1 --out data/dem/checks/dwell-0.5 --workers 2 --flow-angle 30 --precision 0.5 --dwell 0.5
-$gf dem plane --R 6 --seeds 1 --out data/dem/checks/dwell-2 --workers 2 --flow-angle 30 --precision 0.5 --dwell 2
-$gf dem plane --R 6 --seeds 1 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
+$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/dwell-0.5 --workers 2 --flow-angle 30 --precision 0.5 --dwell 0.5
+$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/dwell-2 --workers 2 --flow-angle 30 --precision 0.5 --dwell 2
+$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
 # Footprint: 40 d x 20 d, four times the area.
-$gf dem plane --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
+$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
