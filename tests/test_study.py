@@ -529,6 +529,10 @@ def test_a_table_of_other_grains_is_not_fitted_as_these(tmp_path):
     other = loads(study.path.read_text().replace("[fit]", "[material]\nfriction = 0.3\n[fit]"), study.path)
     with pytest.raises(StudyError, match="the run at 2 d \\(seed 1\\) was made with friction = 0.5, the study file says 0.3"):
         fit_study(other)
+    converged = loads(study.path.read_text().replace('protocol = "bisection"', 'protocol = "converged"'), study.path)
+    with pytest.raises(StudyError, match="the run at 2 d \\(seed 1\\) is a bisection measurement, the study file asks "
+                                         "for converged: give plane.protocol = \"bisection\""):
+        fit_study(converged)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -739,6 +739,15 @@ def study_rows(campaign, rows, table="the table"):
                   for s in campaign.seeds}
         keep = [row for row in rows if (float(row["length"]), float(row["rate"]), int(row["seed"])) in wanted]
     skip = _PER_RUN[campaign.kind]
+    if campaign.kind == "plane":
+        from granflow.dem.campaign import plane_defaults
+
+        for row in keep:
+            protocol = plane_defaults(row)["protocol"]
+            if protocol != campaign.protocol:
+                raise StudyError(f"{table}: the run at {row['R_nominal']:g} d (seed {row['seed']}) is a {protocol} "
+                                 f"measurement, the study file asks for {campaign.protocol}: give plane.protocol = "
+                                 f"\"{protocol}\" to fit these runs, or another [study] out")
     for row in keep:
         for name, value in row.items():
             if name in base and name not in skip and value is not None and _differs(value, base[name]):
