@@ -12,5 +12,6 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError("CI=true but the liggghts engine is not installed: run scripts/setup.sh")
     skip = pytest.mark.skip(reason="liggghts not installed (bash scripts/setup.sh installs it)")
     for item in items:
-        if "liggghts" in item.keywords:
+        # the mark, not the keywords: a parameter id "liggghts" of an engine-free test is a keyword too
+        if item.get_closest_marker("liggghts") is not None:
             item.add_marker(skip)
