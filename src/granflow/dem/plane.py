@@ -630,7 +630,8 @@ def descent_stop(theta, ke, ke_stop, calm_checks, start_angle):
     first = len(ke) - n
     while first > 0 and calm[first - 1]:  # the calm run that ended the descent may be longer than n
         first -= 1
-    return float(theta[first]), float(theta[first - 1]) if first > 0 else float(start_angle)
+    above = float(theta[first - 1]) if first > 0 else float(start_angle)
+    return float(theta[first]), above
 
 
 def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=None):
@@ -682,7 +683,6 @@ def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=Non
     result.update({
         "rate": float(rate), "low": float(low), "simulated_time_probes": steps * setup.dt,
         "descent_theta": last["th"].tolist(), "descent_ke": last["kpg"].tolist(),
-        "descent_dir": str((run_dir / "descent").resolve()),
     } | {f"descent_{name}": last[name].tolist() for name in ("kef", "ker") if name in last})
     log(f"descent at {rate:g} deg/s: calm at {result['theta_stop']:.3f} deg ({steps * setup.dt:.2f} s simulated)")
     write_json(run_dir / "stop_angle.json", result)
