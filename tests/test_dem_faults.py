@@ -185,6 +185,7 @@ def test_engine_free_tests_are_not_marked_as_engine_tests():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert not any(m.name == "liggghts" for m in getattr(module, "pytestmark", []))
-    for name in ("test_missing_engine_is_a_setup_error", "test_bad_parameter_is_refused_before_running",
+    for name in ("test_missing_engine_is_a_setup_error_that_says_how_to_install_that_engine",
+                 "test_bad_parameter_is_refused_before_running",
                  "test_heap_refill_beyond_the_feed_region_is_refused"):
         assert not any(m.name == "liggghts" for m in getattr(getattr(module, name), "pytestmark", [])), name
