@@ -784,7 +784,7 @@ class Campaign(Runner):
 
     @staticmethod
     def headline(result):
-        extra = ""
+        extra = f" at {result['rate']:g} deg/s" if result.get("protocol") == "descent" else ""
         if result.get("protocol") == "converged":
             extra = (f", dwell {result['dwell_final']:g} s, systematic "
                      + ("unknown" if result.get("systematic_error") is None else f"{result['systematic_error']:.3f} deg")

@@ -242,7 +242,8 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops (descent: where it "
                    "gives up) [%(default)s]")
     p.add_argument("--precision", type=positive, default=0.5, help="final bracket width, deg; converged: also "
-                   "the change between passes that ends it [%(default)s]")
+                   "the change between passes that ends it; descent: unused (its bracket is rate x 0.02 s) "
+                   "[%(default)s]")
     p.set_defaults(func=cmd_plane)
 
     p = dem_sub.add_parser("heap", parents=[campaign], help="heap with refill: heap angle and flowing thickness")

@@ -157,7 +157,7 @@ def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
     once each in a random order and kept when no kept disc is closer than one diameter: RSA on a fine
     lattice, whose saturation coverage tends to the continuum's jamming limit, 0.5472 (Hinrichsen,
     Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), from below as the spacing falls (a gap smaller
-    than the grid stays empty). At 0.025 d the mean over seeds is 0.543 on 40 d x 20 d (0.536 at 0.05 d);
+    than the grid stays empty). At 0.025 d the mean over 12 seeds is 0.542 on 40 d x 20 d (0.538 at 0.05 d);
     one footprint of 20 d x 10 d scatters by about 0.01 (a disc or two) from seed to seed.
 
     Parameters
