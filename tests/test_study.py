@@ -614,3 +614,25 @@ def test_a_tiny_study_runs_end_to_end_and_resumes(tmp_path, capsys):
     out = capsys.readouterr().out
     assert re.search(r"at (\S+) grain-steps/s per core \(measured now \(--calibrate\)\)", out)
     assert float(re.search(r"at (\S+) grain-steps/s per core", out).group(1)) > 1e4
+
+
+def test_heap_points_join_the_fit_when_the_study_has_a_heap(tmp_path):
+    """The shipped heap-rates table (the paper's grains, 45 d box, four rates; read only) as the study's heap
+    campaign: its usable runs (steady, parallel interface) add theta_heap points to the fit of xi and D."""
+    from granflow.report import heap_measurements
+
+    study = paper_study(tmp_path, plane="[heap]\nrates = [1000, 2000, 4000, 6000]\n")
+    (tmp_path / "heap").mkdir()
+    shutil.copy(DATA / "heap-rates" / "heap.csv", tmp_path / "heap" / "heap.csv")
+    heap = heap_measurements(read_table(tmp_path / "heap" / "heap.csv"))
+    result = fit_study(study, bootstrap=0)
+    assert len(result.datasets["DEM heap"]) == len(heap) >= 1
+    assert result.fit.n_points == 6 + len(heap)
+    assert result.mu_eff == pytest.approx(0.3504, abs=5e-4)  # mu_eff from the plane alone
+    analyse(study, log=lambda line: None)
+    assert "| DEM heap | heap |" in (tmp_path / "report.md").read_text()
+    # a heap table of other grains is refused like a plane one
+    other = loads(study.path.read_text().replace("rates = [1000, 2000, 4000, 6000]",
+                                                 "rates = [1000, 2000, 4000, 6000]\nflow_time = 2.0"), study.path)
+    with pytest.raises(StudyError, match="was made with flow_time = 4.0, the study file says 2.0"):
+        fit_study(other)
