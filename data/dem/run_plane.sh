@@ -68,3 +68,8 @@ $gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/dwell-2
 $gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
 # Footprint: 40 d x 20 d, four times the area.
 $gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
+
+# A second material (issue 14): the same protocol with sliding friction 0.3, from its study file; about
+# 45 min to 2 h on 2 cores (`granflow study --check` prints the estimate). Writes the campaign under
+# data/dem/study-friction-0.3/plane/ and the fit's products beside the study file.
+$gf study data/dem/study-friction-0.3/study.toml
