@@ -334,3 +334,70 @@ def test_docs_say_that_rank_counts_give_different_trajectories():
     assert "different trajectory" in page
     assert "At R = 2 on a 6 d × 6 d footprint, 1 and 2 ranks gave" in " ".join(page.split())
     assert "26.0° and 20.9°" in " ".join(page.split())
+
+
+# ---------------------------------------------------------------------------------------------- the README
+
+
+README = ROOT / "README.md"
+
+
+def _fenced(text, lang):
+    """The bodies of the README's ```lang fences, in order."""
+    return re.findall(rf"^```{lang}\n(.*?)^```$", text, flags=re.M | re.S)
+
+
+def test_readme_commands_are_those_ci_and_the_fresh_clone_check_run():
+    text = README.read_text()
+    # the fresh-clone check runs the first two command lines of the first shell fence, comments stripped
+    first = re.search(r"^```(?:bash|sh|console)?\n(.*?)^```$", text, flags=re.M | re.S).group(1)
+    commands = [line.split(" #")[0].strip() for line in first.splitlines() if line.strip()][:2]
+    assert commands == ["bash scripts/setup.sh && .venv/bin/granflow reproduce",
+                        "bash scripts/setup.sh && .venv/bin/python -m pytest"]
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.startswith(("#", "set ", "cd "))]
+    assert ci == [commands[1]], ".ci/run no longer runs the README's test command"
+
+
+def test_readme_links_resolve():
+    links = re.findall(r"\]\(([^)#\s]+)\)", README.read_text())
+    local = [link for link in links if "://" not in link]
+    assert len(local) >= 15, local  # the README points at the docs pages
+    missing = [link for link in local if not (ROOT / link).exists()]
+    assert not missing, f"README links to files that do not exist: {missing}"
+    pages = {str(p.relative_to(ROOT)) for p in DOCS.rglob("*.rst") if "api" not in p.parts and "examples" not in p.parts}
+    unlinked = sorted(pages - set(local) - {"docs/index.rst"})
+    assert not unlinked, f"docs pages the README does not link: {unlinked}"
+
+
+def test_readme_python_example_runs():
+    (code,) = _fenced(README.read_text(), "python")
+    namespace = {}
+    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own README's code
+    assert namespace["theta_sed"].shape == (5,) and np.all(namespace["theta_sed"] < namespace["theta_ero"])
+
+
+def test_readme_study_file_is_a_valid_study(tmp_path):
+    from granflow import study
+
+    text = README.read_text()
+    (toml,) = _fenced(text, "toml")
+    assert "granflow study --check my-grains.toml" in text and "granflow study my-grains.toml" in text
+    loaded = study.loads(toml, tmp_path / "my-grains.toml")
+    assert loaded.plane.setup.friction == 0.3 and loaded.plane.setup.density == 2600.0
+    assert sorted(loaded.plane.thicknesses) == [2, 6, 10, 20] and sorted(loaded.plane.seeds) == [1, 2]
+    assert loaded.heap is None
+
+
+def test_campaigns_page_names_what_the_runner_uses():
+    """The README's campaign section moved to docs/guide/dem_campaigns.rst: it names the runner's real
+    files, exit statuses and engine variables (taken from the code, so a rename shows here)."""
+    from granflow.dem import campaign, engine
+
+    page = " ".join((DOCS / "guide" / "dem_campaigns.rst").read_text().split())
+    for name in (campaign.LOCK_NAME, "results/<key>.json", "results/<key>.error.txt", campaign.CSV_NAME,
+                 campaign.HEAP_CSV_NAME, engine.CONFIG_VARIABLE, *engine.ENV_VARIABLES):
+        assert f"``{name}``" in page, f"docs/guide/dem_campaigns.rst does not name {name}"
+    assert "0 when every run is done; 1 when some failed" in page and "2 for a bad option" in page
+    assert "128 + the signal's number" in page
+    assert set(engine.ENGINES) == {"liggghts", "lammps"} and "``--engine`` (``liggghts``" in page
