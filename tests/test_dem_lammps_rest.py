@@ -1,7 +1,9 @@
 """"Stopped" means the same on both engines: a layer at rest decays far below ke_stop on each.
 
-A probe calls a layer stopped when its translational kinetic energy per grain (`compute ke` in both
-engines, over the flowing grains, in m g d) stays below ke_stop (default 1e-4) for calm_checks checks.
+A probe calls a layer stopped when its kinetic energy per grain, translational plus rotational (thermo
+column kpg: `compute ke` and `compute erotate/sphere` over the flowing grains, in m g d, on both
+engines), stays below ke_stop (default 1e-4) for calm_checks checks. The numbers below were measured
+with the translational part alone, before the rotational part was added.
 That is one criterion for both engines only if neither keeps a resting layer near ke_stop (an
 undamped rolling spring, LAMMPS's ``rolling sds`` with gamma_roll = 0 as LIGGGHTS epsd2, could rock
 grains for ever). Measured: R = 2, 6 d x 4 d at 15 deg, KE/grain 5e-13 (LAMMPS) after 0.22 s; R = 6 at
