@@ -54,6 +54,21 @@ def test_phase_diagram_draws_the_joint_fit_it_reports(results):
     assert [g.get_label() for g in guide] == [plotting.R_ONE_LABEL] and plotting.R_ONE_LABEL in texts
 
 
+def test_phase_diagram_points_are_the_fitted_points_at_vertical_R(results):
+    # The DEM points drawn on Fig. 3 are those the fits see: plane and heap at the model's vertical R.
+    data = datasets(results.plane_summary, results.heap_rates)
+    ax = build_phase_diagram(results)["fig3_phase_diagram.png"].axes[0]
+    drawn = {c.get_label(): c.lines[0] for c in ax.containers}
+    for name, key in (("DEM plane", r"\theta_{stop}"), ("DEM heap", r"\theta_{heap}")):
+        (label,) = [k for k in drawn if key in k]
+        np.testing.assert_allclose(sorted(drawn[label].get_xdata()), sorted(data[name].R), rtol=1e-12)
+        np.testing.assert_allclose(sorted(drawn[label].get_ydata()), sorted(data[name].theta), rtol=1e-12)
+    # vertical, not the settled (normal) thickness of the table: R / cos(theta_stop)
+    measured = np.array([row["R_measured"] for row in results.plane_summary])
+    (label,) = [k for k in drawn if r"\theta_{stop}" in k]
+    assert np.all(np.sort(drawn[label].get_xdata()) > np.sort(measured))
+
+
 def test_report_numbers_are_those_of_a_fit_run_here(results):
     data = datasets(results.plane_summary, results.heap_rates)
     plane = fit(data["DEM plane"], ("xi", "D"), results.params)

@@ -271,14 +271,19 @@ def plot_fit_curves(result, thickness, *, ax=None):
 def plot_stop_angles(summary, *, ax=None, label=r"DEM $\theta_{stop}$ (this project)", **style):
     """Measured stop angles on a phase diagram: one point per thickness, error bar = union of brackets.
 
+    The settled thickness (normal to the plane) is drawn at its vertical value at theta_stop
+    (:func:`granflow.units.vertical_thickness`), the model's R, as the fits see it.
+
     Parameters
     ----------
     summary : list of dict
         As returned by :func:`granflow.dem.campaign.summarize` (R_measured, theta_stop, low, high).
     """
+    from granflow.units import vertical_thickness
+
     ax = _axes(ax)
-    r = np.array([row["R_measured"] for row in summary])
     theta = np.array([row["theta_stop"] for row in summary])
+    r = np.asarray(vertical_thickness(np.array([row["R_measured"] for row in summary]), theta), dtype=float)
     err = np.array([[row["theta_stop"] - row["low"] for row in summary], [row["high"] - row["theta_stop"] for row in summary]])
     kw = {"fmt": "s", "color": SED_COLOUR, "mfc": "white", "ms": 5, "capsize": 2, "lw": 1} | style
     ax.errorbar(r, theta, yerr=err, label=label, **kw)
