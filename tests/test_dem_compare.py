@@ -124,12 +124,14 @@ def test_heap_points_use_the_steady_seeds_and_their_own_errors():
 def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, capsys):
     # Issue 10's equivalence: a filled box (A) against the reduced heap (B) at the same L, W, Q.
     box = [heap_row(45.0, 2000.0, s, t, 0.3) | {"geometry": "box", "pile_height": 26.5, "R": r, "R_std": 0.2,
-                                                "R_vertical": r / math.cos(math.radians(t))}
+                                                "R_vertical": r / math.cos(math.radians(t)),
+                                                "theta_surface": 23.5, "theta_surface_std": 0.1}
            for s, t, r in ((1, 24.0, 5.0), (2, 24.6, 5.4))]
     wedge = [heap_row(45.0, 2000.0, s, t, 0.2) | {"bed_depth": 14.0, "wedge_angle": 20.0, "initial_angle": 28.0,
                                                   "exit_height": 5.0, "R": r, "R_std": 0.1,
-                                                  "R_vertical": r / math.cos(math.radians(t))}
-             for s, t, r in ((1, 24.5, 5.1), (2, 24.9, 5.5))]
+                                                  "R_vertical": r / math.cos(math.radians(t)),
+                                                  "theta_surface": u, "theta_surface_std": 0.05}
+             for s, t, r, u in ((1, 24.5, 5.1, 23.95), (2, 24.9, 5.5, 24.05))]
     # Matched by geometry (the default), the two are different points, each missing on the other side.
     with pytest.raises(ValueError, match="bed_depth"):  # the geometries differ in their set-up columns
         compare.compare_rows(box, wedge)
@@ -150,6 +152,10 @@ def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, c
     errors_b = [0.1 * r_b[0] / 5.1, 0.1 * r_b[1] / 5.5]
     assert row["R_sigma_b"] == pytest.approx(math.sqrt(spread_b ** 2 / 2 + sum(e * e for e in errors_b) / 4), rel=1e-12)
     assert row["delta_R"] == pytest.approx(row["R_b"] - row["R_a"]) and row["agree_R"] is True
+    # The surface angle, the check: means and errors like theta's, from theta_surface and its spread.
+    assert row["surface_a"] == pytest.approx(23.5) and row["surface_b"] == pytest.approx(24.0)
+    assert row["surface_sigma_b"] == pytest.approx(math.sqrt((0.1 / math.sqrt(2)) ** 2 / 2 + 2 * 0.05 ** 2 / 4), rel=1e-12)
+    assert row["delta_surface"] == pytest.approx(0.5) and row["agree_surface"] is (0.5 <= 2 * row["sigma_surface"])
     # The grains must still be the same: a friction difference is refused, geometry columns are not.
     with pytest.raises(ValueError, match="friction"):
         compare.compare_rows(box, [w | {"friction": 0.3} for w in wedge], across_geometry=True)

@@ -48,7 +48,8 @@ _PLANE_SETUP = SETUP_COLUMNS
 _HEAP_SETUP = tuple(c for c in HEAP_SETUP_COLUMNS if c not in HEAP_POINT)
 #: Columns of one side in the comparison table (suffixed _a and _b).
 SIDE_COLUMNS = {"plane": ("R_measured", "theta", "sigma", "seed_std", "low", "high", "n_seeds"),
-                "heap": ("theta", "sigma", "seed_std", "R", "R_sigma", "n_seeds", "n_usable")}
+                "heap": ("theta", "sigma", "seed_std", "surface", "surface_sigma", "R", "R_sigma", "n_seeds",
+                         "n_usable")}
 
 
 def _table_path(path):
@@ -138,12 +139,20 @@ def heap_points(rows, point=HEAP_POINT):
             mean, sigma, spread = _mean_error([float(r["theta_heap"]) for r in good], errors)
         else:
             mean = sigma = spread = math.nan
+        surf = [r for r in good if _finite(r.get("theta_surface"))]
+        if surf:
+            s_mean, s_sigma, _ = _mean_error([float(r["theta_surface"]) for r in surf],
+                                             [float(r["theta_surface_std"]) if _finite(r.get("theta_surface_std")) else 0.0
+                                              for r in surf])
+        else:
+            s_mean = s_sigma = math.nan
         thick = [r for r in good if _finite(r.get("R_vertical"))]
         if thick:
             r_mean, r_sigma, _ = _mean_error([float(r["R_vertical"]) for r in thick], [_vertical_error(r) for r in thick])
         else:
             r_mean = r_sigma = math.nan
-        out[key] = {"theta": mean, "sigma": sigma, "seed_std": spread, "R": r_mean, "R_sigma": r_sigma,
+        out[key] = {"theta": mean, "sigma": sigma, "seed_std": spread, "surface": s_mean, "surface_sigma": s_sigma,
+                    "R": r_mean, "R_sigma": r_sigma,
                     "n_seeds": len(good), "n_usable": sum(1 for r in good if r.get("usable") is True)}
     return out
 
@@ -231,6 +240,10 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         if kind == "heap":
             r = agreement(a["R"], a["R_sigma"], b["R"], b["R_sigma"], floor=0.0)
             row |= {"delta_R": r["delta"], "sigma_R": r["sigma"], "tolerance_R": r["tolerance"], "agree_R": r["agree"]}
+            # The surface angle, theta_heap's check: far more precise than the interface in a short box.
+            f = agreement(a["surface"], a["surface_sigma"], b["surface"], b["surface_sigma"], floor=floor)
+            row |= {"delta_surface": f["delta"], "sigma_surface": f["sigma"], "tolerance_surface": f["tolerance"],
+                    "agree_surface": f["agree"]}
         out.append(row)
     return out
 
@@ -268,7 +281,8 @@ def columns(rows):
     side = SIDE_COLUMNS[kind]
     return (*key, "engine_a", "engine_b", *(("geometry_a", "geometry_b") if across else ()),
             *(f"{c}_a" for c in side), *(f"{c}_b" for c in side), "delta", "sigma", "tolerance", "agree",
-            *(("delta_R", "sigma_R", "tolerance_R", "agree_R") if kind == "heap" else ()))
+            *(("delta_R", "sigma_R", "tolerance_R", "agree_R", "delta_surface", "sigma_surface",
+               "tolerance_surface", "agree_surface") if kind == "heap" else ()))
 
 
 def to_csv(rows):
@@ -305,8 +319,9 @@ def to_markdown(rows):
     head = f"| {point} | {angle} {a} [deg] | {angle} {b} [deg] | Δ = {b} − {a} [deg] | σ [deg] | {floor} [deg] | agree |"
     rule = "|---|---|---|---|---|---|---|"
     if kind == "heap":
-        head += f" R {a} [d] | R {b} [d] | ΔR [d] | 2σ_R [d] | agree R |"
-        rule += "---|---|---|---|---|"
+        head += (f" R {a} [d] | R {b} [d] | ΔR [d] | 2σ_R [d] | agree R | surface {a} [deg] | surface {b} [deg] | "
+                 f"Δ surface [deg] | agree surface |")
+        rule += "---|---|---|---|---|---|---|---|---|"
     lines = [head, rule]
     verdicts = {True: "yes", False: "**no**", None: "missing"}
     for row in rows:
@@ -320,11 +335,14 @@ def to_markdown(rows):
                 f"{_fmt(row['tolerance'])} | {verdicts[row['agree']]} |")
         if kind == "heap":
             line += (f" {_fmt(row['R_a'])} ± {_fmt(row['R_sigma_a'])} | {_fmt(row['R_b'])} ± {_fmt(row['R_sigma_b'])} | "
-                     f"{_fmt(row['delta_R'])} | {_fmt(row['tolerance_R'])} | {verdicts[row['agree_R']]} |")
+                     f"{_fmt(row['delta_R'])} | {_fmt(row['tolerance_R'])} | {verdicts[row['agree_R']]} |"
+                     f" {_fmt(row['surface_a'])} ± {_fmt(row['surface_sigma_a'])} | {_fmt(row['surface_b'])} ± "
+                     f"{_fmt(row['surface_sigma_b'])} | {_fmt(row['delta_surface'])} | {verdicts[row['agree_surface']]} |")
         lines.append(line)
     compared = [r for r in rows if r["agree"] is not None]
     lines.append("")
-    what = "R is the vertical thickness; " if kind == "heap" else ""
+    what = ("θ_heap is the interface angle, the surface angle its check (same tolerance); R is the vertical "
+            "thickness; " if kind == "heap" else "")
     lines.append(f"{sum(r['agree'] for r in compared)} of {len(compared)} compared points agree within "
                  f"{floor}; {len(rows) - len(compared)} not compared (missing on one side). {what}± is the "
                  f"standard error of the mean over seeds (granflow.dem.compare).")
