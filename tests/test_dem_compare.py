@@ -243,3 +243,15 @@ def test_hysteresis_gap_its_error_and_verdict_by_hand(tmp_path, capsys):
     assert (tmp_path / "h.md").read_text() == out.split("wrote")[0]
     assert main(["dem", "hysteresis", str(tmp_path / "below"), str(tmp_path / "above")]) == 2
     assert "not steeper" in capsys.readouterr().err
+
+
+def test_tables_from_before_the_interface_angle_compare_their_interface_angle():
+    # data/dem/heap-rates was analysed when its theta_heap column held the surface angle: the comparison
+    # takes theta_interface there (as the report does), with its error.
+    legacy = read_table(DATA / "heap-rates" / "heap.csv")
+    assert "parallel" not in legacy[0]
+    rows = {r["rate"]: r for r in compare.compare_rows(legacy, legacy)}
+    for r in legacy:
+        assert rows[r["rate"]]["theta_a"] == pytest.approx(r["theta_interface"])
+        assert rows[r["rate"]]["sigma_a"] == pytest.approx(r["theta_interface_err"])
+        assert rows[r["rate"]]["surface_a"] == pytest.approx(r["theta_surface"])

@@ -121,6 +121,15 @@ def _vertical_error(row):
     return 0.0
 
 
+def _theta_heap(row):
+    """theta_heap (the interface angle) and its error; tables from before the interface became theta_heap
+    carry the surface angle in that column and the interface in theta_interface (report.heap_theta). [deg]"""
+    legacy = "parallel" not in row
+    theta = row.get("theta_interface") if legacy else row.get("theta_heap")
+    error = row.get("theta_interface_err") if legacy else row.get("theta_heap_std")
+    return (float(theta) if _finite(theta) else math.nan), (float(error) if _finite(error) else 0.0)
+
+
 def heap_points(rows, point=HEAP_POINT):
     """Per heap point (by default geometry, length, width, rate): mean theta_heap and R over the steady
     seeds and their errors.
@@ -133,10 +142,9 @@ def heap_points(rows, point=HEAP_POINT):
     out = {}
     for key in sorted({_heap_key(r, point) for r in rows}, key=str):
         group = [r for r in rows if _heap_key(r, point) == key]
-        good = [r for r in group if r.get("steady") is True and _finite(r.get("theta_heap"))]
+        good = [r for r in group if r.get("steady") is True and _finite(_theta_heap(r)[0])]
         if good:
-            errors = [float(r["theta_heap_std"]) if _finite(r.get("theta_heap_std")) else 0.0 for r in good]
-            mean, sigma, spread = _mean_error([float(r["theta_heap"]) for r in good], errors)
+            mean, sigma, spread = _mean_error([_theta_heap(r)[0] for r in good], [_theta_heap(r)[1] for r in good])
         else:
             mean = sigma = spread = math.nan
         surf = [r for r in good if _finite(r.get("theta_surface"))]
