@@ -473,6 +473,25 @@ def test_analysis_of_the_paper_grains_writes_consistent_products(tmp_path):
     assert "# The model against this study's data" in report
 
 
+def test_the_phase_diagram_draws_the_stop_points_at_the_fitted_vertical_r(tmp_path, monkeypatch):
+    # plot_stop_angles converts the settled (normal) thickness to vertical itself: the study hands it the
+    # summary as it is, so the points drawn are the points fitted (R / cos theta_stop once, not twice)
+    from granflow import plotting
+
+    study = paper_study(tmp_path)
+    drawn, real = {}, plotting.plot_stop_angles
+
+    def spy(summary, *, ax=None, **style):
+        ax = real(summary, ax=ax, **style)
+        drawn["R"] = np.asarray(ax.containers[-1].lines[0].get_xdata(), dtype=float)
+        return ax
+
+    monkeypatch.setattr(plotting, "plot_stop_angles", spy)
+    analyse(study, log=lambda line: None)
+    fitted = fit_study(study, bootstrap=0).datasets["DEM plane"]
+    assert np.allclose(drawn["R"], fitted.R, rtol=1e-12) and fitted.R.max() == pytest.approx(20.52, abs=0.01)
+
+
 def check_angle_table(path, params):
     """critical_angles.csv holds theta_sed and theta_ero of the model at `params` (its phi_sol first)."""
     import csv

@@ -924,10 +924,8 @@ def analyse(study, log=print, bootstrap=None):
     study.out_dir.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(6.4, 5.2), layout="constrained")
     ax = plotting.plot_phase_diagram(result.params, ax=fig.add_subplot())
-    # The points at their vertical R, the model's and the stop law's convention (the summary's R_measured
-    # is the settled layer's, normal to the plane).
-    vertical = [row | {"R_measured": float(r)} for row, r in zip(result.summary, result.datasets["DEM plane"].R)]
-    plotting.plot_stop_angles(vertical, ax=ax, label=rf"DEM $\theta_{{stop}}$ (vertical R), {study.name}")
+    # plot_stop_angles draws the summary's settled (normal) thickness at its vertical value, the R the fit saw.
+    plotting.plot_stop_angles(result.summary, ax=ax, label=rf"DEM $\theta_{{stop}}$ (vertical R), {study.name}")
     if not isinstance(result.law, Exception):
         r = FIT_CURVE_THICKNESSES
         ax.plot(r, result.law.theta(r), color="0.3", ls="-.", lw=1, label=rf"stop law, $\theta_1$ = {result.law.theta_limit:.2f}°")
