@@ -255,3 +255,16 @@ def test_tables_from_before_the_interface_angle_compare_their_interface_angle():
         assert rows[r["rate"]]["theta_a"] == pytest.approx(r["theta_interface"])
         assert rows[r["rate"]]["sigma_a"] == pytest.approx(r["theta_interface_err"])
         assert rows[r["rate"]]["surface_a"] == pytest.approx(r["theta_surface"])
+
+
+@pytest.mark.parametrize("changes", [{"protocol": "converged", "longest_dwell": 4.0},
+                                     {"protocol": "descent", "rate": 1.0}])
+def test_plane_tables_of_another_measurement_are_refused(tmp_path, changes):
+    # the shipped table is one bisection per run (its rows from before the protocol columns read as such);
+    # a converged or descent table of the same set-up measures another theta_stop and is not compared
+    a = read_table(RECORDED)
+    b = read_table(write_plane(tmp_path / "stop_angles.csv", shifted(a, {}, **changes)))
+    with pytest.raises(ValueError, match=f"differ in their set-up .*protocol: \\['bisection'\\] vs "
+                                         f"\\['{changes['protocol']}'\\]"):
+        compare.compare_rows(a, b)
+    assert compare.compare_rows(a, b, check_setup=False)[0]["agree"] is True

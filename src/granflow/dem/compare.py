@@ -44,7 +44,10 @@ HEAP_POINT = ("geometry", "length", "width", "rate")
 ACROSS_GEOMETRY_POINT = ("length", "width", "rate")
 #: Set-up columns that only one geometry has, or that the geometry sets: not compared across geometries.
 GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height")
-_PLANE_SETUP = SETUP_COLUMNS
+#: A plane table's set-up, and what makes its measurement what it is (a converged theta_stop, a descent at
+#: its rate and one bisection at one dwell are different numbers; rows from before these columns are
+#: bisections, :func:`granflow.dem.campaign.plane_defaults`).
+_PLANE_SETUP = SETUP_COLUMNS + ("protocol", "longest_dwell", "rate")
 _HEAP_SETUP = tuple(c for c in HEAP_SETUP_COLUMNS if c not in HEAP_POINT)
 #: Columns of one side in the comparison table (suffixed _a and _b).
 SIDE_COLUMNS = {"plane": ("R_measured", "theta", "sigma", "seed_std", "low", "high", "n_seeds"),
