@@ -28,7 +28,7 @@ GROUPS = {
             "granflow.dem.deck", "granflow.dem.material", "granflow.dem.bed", "granflow.dem.plane", "granflow.dem.heap",
             "granflow.dem.campaign", "granflow.dem.analysis", "granflow.dem.parsers", "granflow.dem.files",
             "granflow.dem.errors", "granflow.dem.compare", "granflow.dem.cli"],
-    "Internals": ["granflow.checks", "granflow.units"],
+    "Internals": ["granflow.checks", "granflow.units", "granflow.files"],
     "Other modules": [],
 }
 

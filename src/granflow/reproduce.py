@@ -14,9 +14,7 @@ import dataclasses
 import io
 import json
 import math
-import os
 import pathlib
-import tempfile
 import time
 
 import numpy as np
@@ -411,18 +409,10 @@ PRODUCTS = {
 
 
 def _write_atomic(path, data):
-    """Write bytes to `path` through a temporary file in the same folder (fsync, then rename)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write bytes to `path` atomically (:func:`granflow.files.write_atomic`)."""
+    from granflow.files import write_atomic
+
+    return write_atomic(path, data)
 
 
 def _encode(content):

@@ -8,28 +8,15 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import pathlib
-import tempfile
 
 import numpy as np
 
 
 def _atomic_write(path, text):
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    from granflow.files import write_atomic
+
+    return write_atomic(path, text)
 
 
 def write_fields_csv(result, path):
@@ -73,10 +60,10 @@ def write_fields_netcdf(result, path):
     """
     from scipy.io import netcdf_file
 
+    from granflow.files import atomic_target, commit_target
+
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = atomic_target(path)
     try:
         with netcdf_file(tmp, "w", version=2) as nc:
             nc.title = "granflow depth-averaged erosion-deposition fields"
@@ -99,12 +86,9 @@ def write_fields_netcdf(result, path):
                 var[...] = np.asarray(data, dtype=float)
                 var.units = units
                 var.long_name = long_name
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        commit_target(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 

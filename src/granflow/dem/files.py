@@ -8,39 +8,9 @@ reader (or a resumed campaign) sees either the old file or the whole new one, ne
 from __future__ import annotations
 
 import json
-import os
 import pathlib
-import tempfile
 
-#: Prefix of the temporary files `write_atomic` leaves behind only if killed between write and rename.
-TMP_PREFIX = ".tmp-"
-
-
-def write_atomic(path, text):
-    """Write `text` to `path` atomically (temporary file in the same folder, fsync, os.replace)."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # the rename itself is durable once the folder is synced
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return path
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
-    return path
+from granflow.files import TMP_PREFIX, write_atomic  # noqa: F401 (the DEM side's writer, re-exported)
 
 
 def write_json(path, data):
