@@ -300,10 +300,14 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     -------
     dict
         Series (times, grains, surface angles), inflow and outflow counts, steady start, and for the
-        steady part: theta_surface, theta_heap (the interface angle, taken as the surface angle: they are
-        parallel in steady state; theta_interface, from the crossover depths along x, is kept as a
-        check), R (flowing thickness), their
-        spreads over blocks, the time-averaged velocity profile, and the intermittency flag.
+        steady part: theta_heap = theta_interface, the angle of the solid-fluid interface fitted to
+        the crossover depths along x (the paper's theta_heap), with an error combining the fit's and
+        the spread over time blocks; theta_surface, its check; parallel (the two within
+        PARALLEL_SIGMAS combined errors); the guard distance between the flow and the glued base
+        and guard_ok; usable (parallel, guarded, not intermittent); R (flowing thickness, normal to
+        the surface) and R_vertical (the model's convention), the inflection-point thickness where
+        there is one; their spreads over blocks, the time-averaged velocity profile, and the
+        intermittency flag.
     """
     blocks_of_log = parse_thermo(log_text)
     if len(blocks_of_log) < 2:
