@@ -268,3 +268,20 @@ def test_plane_tables_of_another_measurement_are_refused(tmp_path, changes):
                                          f"\\['{changes['protocol']}'\\]"):
         compare.compare_rows(a, b)
     assert compare.compare_rows(a, b, check_setup=False)[0]["agree"] is True
+
+
+def test_a_hysteresis_gap_without_an_error_or_the_wrong_way_round_is_no_verdict_for_two_angles():
+    # One seed a side whose interface fit left no error: sigma = 0, and a gap of any size would pass
+    # "gap > 2 sigma". Unknown is not evidence: no verdict.
+    above = [r | {"theta_heap_std": None} for r in approach(28.0, [(1, 25.0, 0.2, 5.0)])]
+    below = [r | {"theta_heap_std": None} for r in approach(19.0, [(1, 24.99, 0.1, 5.0)])]
+    (row,) = compare.hysteresis_rows(above, below)
+    assert row["sigma"] == 0.0 and row["gap"] == pytest.approx(0.01)
+    assert row["two_angles"] is None and math.isnan(row["significance"])
+    assert "no error known" in compare.hysteresis_markdown([row])
+    # From below settling higher than from above, by more than 2 sigma: neither picture, said so.
+    (turned,) = compare.hysteresis_rows(approach(28.0, [(1, 23.0, 0.1, 5.0), (2, 23.2, 0.1, 5.0)]),
+                                        approach(19.0, [(1, 25.0, 0.2, 5.0), (2, 25.4, 0.2, 5.0)]))
+    assert turned["gap"] < -2 * turned["sigma"] and turned["two_angles"] is False
+    text = compare.hysteresis_markdown([turned])
+    assert "reversed" in text and "one angle" not in text.splitlines()[2]

@@ -409,7 +409,9 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
         Per point (geometry, length, width, rate): initial angles, each side's theta, sigma, R,
         R_sigma, n_seeds and n_usable (suffixed _above, _below), gap = theta_above - theta_below, its
         combined sigma, significance = gap / sigma, two_angles (gap > 2 sigma; None where a side is
-        missing), and with params theta_sed, theta_ero at R = the mean of both sides' R. [deg, d]
+        missing, or the gap's sigma 0: no error known), and with params theta_sed, theta_ero at R = the
+        mean of both sides' R. A gap below -2 sigma (from below settling higher) is two_angles False;
+        :func:`hysteresis_markdown` calls it reversed. [deg, d]
 
     Raises
     ------
@@ -438,9 +440,10 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
                                             "initial_angle_below": min(start_below, default=math.nan)}
         row |= {f"{c}_above": a[c] for c in SIDE_COLUMNS["heap"]} | {f"{c}_below": b[c] for c in SIDE_COLUMNS["heap"]}
         gap = agreement(b["theta"], b["sigma"], a["theta"], a["sigma"], floor=0.0, sigmas=HYSTERESIS_SIGMAS)
+        known = gap["agree"] is not None and gap["sigma"] > 0.0  # a gap with no error known is no verdict
         row |= {"gap": gap["delta"], "sigma": gap["sigma"],
-                "significance": gap["delta"] / gap["sigma"] if gap["sigma"] and math.isfinite(gap["sigma"]) else math.nan,
-                "two_angles": None if gap["agree"] is None else bool(gap["delta"] > HYSTERESIS_SIGMAS * gap["sigma"])}
+                "significance": gap["delta"] / gap["sigma"] if known else math.nan,
+                "two_angles": bool(gap["delta"] > HYSTERESIS_SIGMAS * gap["sigma"]) if known else None}
         if params is not None:
             from granflow.angles import critical_angles
 
@@ -462,7 +465,12 @@ def hysteresis_markdown(rows):
         key = f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}"
         sides = [f"{_fmt(row[f'initial_angle_{s}'], 0)}°, {_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])}, "
                  f"{_fmt(row[f'R_{s}'])} ({row[f'n_seeds_{s}']} seeds)" for s in ("above", "below")]
-        verdict = {True: "two angles", False: "one angle (within 2σ)", None: "missing"}[row["two_angles"]]
+        if row["two_angles"] is None:
+            verdict = "missing" if not math.isfinite(row["gap"]) else "no error known"
+        elif not row["two_angles"] and row["gap"] < -HYSTERESIS_SIGMAS * row["sigma"]:
+            verdict = "reversed (below settles higher)"
+        else:
+            verdict = "two angles" if row["two_angles"] else "one angle (within 2σ)"
         line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['gap'])} ± {_fmt(row['sigma'])} | "
                 f"{_fmt(row['significance'], 1)} | {verdict} |")
         if model:
