@@ -655,3 +655,29 @@ def test_heap_points_join_the_fit_when_the_study_has_a_heap(tmp_path):
                                                  "rates = [1000, 2000, 4000, 6000]\nflow_time = 2.0"), study.path)
     with pytest.raises(StudyError, match="was made with flow_time = 4.0, the study file says 2.0"):
         fit_study(other)
+
+
+def test_the_phase_diagram_draws_the_heap_points_the_fit_sees(tmp_path, monkeypatch):
+    # The shipped heap-rates table is from before the interface became theta_heap (that column holds the
+    # surface angle there) and its R is normal to the surface: the points drawn must be the fitted ones,
+    # the interface angle at the vertical R, averaged over seeds (granflow.report.heap_measurements).
+    from granflow import plotting
+
+    study = paper_study(tmp_path, plane="[heap]\nrates = [1000, 2000, 4000, 6000]\n")
+    (tmp_path / "heap").mkdir()
+    shutil.copy(DATA / "heap-rates" / "heap.csv", tmp_path / "heap" / "heap.csv")
+    axes, real = [], plotting.plot_phase_diagram
+
+    def spy(*args, **kwargs):
+        axes.append(real(*args, **kwargs))
+        return axes[-1]
+
+    monkeypatch.setattr(plotting, "plot_phase_diagram", spy)
+    analyse(study, log=lambda line: None)
+    heap = fit_study(study, bootstrap=0).datasets["DEM heap"]
+    drawn = [c for c in axes[0].containers if "theta_{heap}" in str(c.get_label())]
+    x = np.concatenate([c.lines[0].get_xdata() for c in drawn])
+    y = np.concatenate([c.lines[0].get_ydata() for c in drawn])
+    got, want = np.array(sorted(zip(x, y))), np.array(sorted(zip(heap.R, heap.theta)))
+    assert got.shape == want.shape and np.allclose(got, want, rtol=1e-12)
+

@@ -929,14 +929,9 @@ def analyse(study, log=print, bootstrap=None):
     if not isinstance(result.law, Exception):
         r = FIT_CURVE_THICKNESSES
         ax.plot(r, result.law.theta(r), color="0.3", ls="-.", lw=1, label=rf"stop law, $\theta_1$ = {result.law.theta_limit:.2f}°")
-    if study.heap is not None:
-        from granflow.dem.campaign import read_table
-        from granflow.report import usable_heap_rows
-
-        heap_table = study.heap.out_dir / study.heap.table.name
-        heap_rows = usable_heap_rows(study_rows(study.heap, read_table(heap_table), heap_table)) if heap_table.exists() else []
-        if heap_rows:
-            plotting.plot_heap_angles(heap_rows, ax=ax, label=rf"DEM $\theta_{{heap}}$, {study.name}")
+    if "DEM heap" in result.datasets:  # the fitted points: interface angle at the vertical R, mean over seeds
+        plotting.plot_heap_points(result.datasets["DEM heap"], ax=ax,
+                                  label=rf"DEM $\theta_{{heap}}$ (interface, vertical R), {study.name}")
     if not isinstance(result.fit, Exception):
         plotting.plot_fit_curves(result.fit, FIT_CURVE_THICKNESSES, ax=ax)
     ax.set_title(f"{study.name}: mu_eff = {result.mu_eff:.3f}", fontsize="small")
