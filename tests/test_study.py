@@ -188,6 +188,16 @@ def test_a_minimal_file_takes_the_paper_s_grains_and_the_file_s_folder(tmp_path)
     assert study.profile.engine == "liggghts"
 
 
+def test_a_study_named_by_a_relative_path_takes_its_folder_s_name(tmp_path, monkeypatch):
+    # `granflow study study.toml` from the study's own folder: the default name is that folder's, not ''
+    folder = tmp_path / "my-grains"
+    folder.mkdir()
+    write(folder, "[plane]\nR = [2, 10, 20]\n")
+    monkeypatch.chdir(folder)
+    study = load("study.toml")
+    assert study.name == "my-grains" and study.out_dir == folder.resolve()
+
+
 def test_the_file_alone_names_the_engine(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANFLOW_ENGINE", "lammps")
     assert load(write(tmp_path, "[plane]\nR = [2]\n")).profile.engine == "liggghts"

@@ -407,7 +407,7 @@ def loads(text, path="<study>"):
     executor = raw.get("executor", {})
     fit = raw.get("fit", {})
     mu_eff = fit.get("mu_eff", "stop-limit")
-    study = Study(path=path, name=base.get("name", path.parent.name), out_dir=out_dir, plane=plane_campaign,
+    study = Study(path=path, name=base.get("name", path.resolve().parent.name), out_dir=out_dir, plane=plane_campaign,
                   heap=heap_campaign, profile=profile, executor=executor.get("kind", "local"),
                   executor_options=dict(executor.get("options", {})), workers=executor.get("workers", 1),
                   mu_eff=mu_eff if isinstance(mu_eff, str) else float(mu_eff), bootstrap=fit.get("bootstrap", 200))
