@@ -69,6 +69,10 @@ $gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/precisi
 # Footprint: 40 d x 20 d, four times the area.
 $gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
 
+# Cross-engine check (issue 12): the main campaign's protocol on LAMMPS at R = 2, 6, 14, then the table.
+$gf dem plane --engine lammps --protocol bisection --R 2 6 14 --seeds 1 2 --out data/dem/plane-20x10-lammps --workers 1 --flow-angle 30 --precision 0.5
+$gf dem compare data/dem/plane-20x10 data/dem/plane-20x10-lammps --out data/dem/cross-engine-plane
+
 # A second material (issue 14): the same protocol with sliding friction 0.3, from its study file; about
 # 45 min to 2 h on 2 cores (`granflow study --check` prints the estimate). Writes the campaign under
 # data/dem/study-friction-0.3/plane/ and the fit's products beside the study file.
