@@ -390,6 +390,22 @@ def test_plan_matches_the_shipped_paper_grain_campaign():
     assert wall == pytest.approx(sum(r["wall_time"] for r in rows) / 2, rel=0.10)
 
 
+def test_check_counts_an_rsa_base_without_drawing_it(monkeypatch):
+    # random sequential adsorption stops at its target count, so the plan counts the base from the
+    # coverage; drawing it (about 9 s per run at the paper's 100 d x 20 d) made --check take minutes
+    import granflow.dem.plane as plane_module
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the plan drew an RSA base")
+
+    monkeypatch.setattr(plane_module, "random_monolayer", refuse)
+    study = loads("[plane]\nR = [2, 6]\nseeds = [1, 2]\nlength = 100.0\nwidth = 20.0\n", "/nonexistent/s.toml")
+    target = round(0.5 * 100.0 * 20.0 / (math.pi / 4.0))
+    assert [r.grains for r in plan(study)] == [s.n_grains + target for s in study.plane.setups.values()]
+    monkeypatch.undo()
+    assert len(next(iter(study.plane.setups.values())).base_centres()) == target  # what the run will glue
+
+
 def test_wall_estimate_schedules_runs_on_workers_and_cores():
     from granflow.study import PlannedRun
 

@@ -448,7 +448,8 @@ class PlannedRun:
 
 
 def _base_grains(length, width, coverage):
-    return round(coverage * length * width / (math.pi / 4.0))
+    """Grains of a random sequential adsorption base of this coverage (the count it stops at). [-]"""
+    return max(1, round(coverage * length * width / (math.pi / 4.0)))
 
 
 def bisection_probes(low, high, precision):
@@ -502,7 +503,10 @@ def plan(study):
     if study.plane is not None:
         c = study.plane
         for key, s in c.setups.items():
-            grains = s.n_grains + len(s.base_centres())  # the base the run will glue, drawn as it will be
+            # the base the run will glue: RSA stops at its target count (drawing it takes seconds on a large
+            # footprint); a jammed base's count is the draw's own
+            base = len(s.base_centres()) if s.base == "jammed" else _base_grains(s.length, s.width, s.base_coverage)
+            grains = s.n_grains + base
             steps, upper = plane_steps(c, s)
             out.append(PlannedRun("plane", key, grains, steps, upper, _is_done(c, specs["plane"][key])))
     if study.heap is not None:
