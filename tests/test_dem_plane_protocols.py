@@ -364,3 +364,13 @@ def test_descent_campaign_through_the_cli(tmp_path, capsys):
     assert row["protocol"] == "descent" and row["rate"] == 20.0 and row["n_probes"] == 0
     assert 10.0 <= row["bracket_low"] < row["theta_stop"] < row["bracket_high"] <= 30.0
     assert json.loads((out / "campaign.json").read_text())["protocol"] == "descent"
+
+
+def test_a_descent_row_has_no_dwell():
+    # a descent lowers the angle continuously: its row carries its rate, not the set-up's probe dwell
+    result = _converged_result(1, 23.0, None) | {"protocol": "descent", "rate": 0.25, "dwell_final": None,
+                                                 "longest_dwell": None, "converged": None}
+    row = TABLES["plane"].row(result)
+    assert row["protocol"] == "descent" and row["rate"] == 0.25
+    assert row["dwell_final"] is None and row["longest_dwell"] is None
+    assert TABLES["plane"].row(result | {"protocol": "bisection"})["dwell_final"] == result["setup"]["dwell"]

@@ -183,7 +183,8 @@ def plane_defaults(row):
 
     Every shipped measurement before them was one bisection at one dwell on an RSA base, so:
     protocol "bisection"; statistical_error half the bracket's width; systematic_error and converged
-    None (unknown: not measured); dwell_final the dwell; longest_dwell and rate None (not used);
+    None (unknown: not measured); dwell_final the dwell (None for a descent, which has none);
+    longest_dwell and rate None (not used);
     R_vertical = R_measured / cos(theta_stop) (:func:`granflow.units.vertical_thickness`); thickness_std
     None (not measured); base "rsa"; base_fraction from n_base, length and width. Values present are
     kept. Works on typed rows (:func:`read_table`) and on result dicts (whose thickness is
@@ -201,7 +202,9 @@ def plane_defaults(row):
         "protocol": "bisection",
         "statistical_error": 0.5 * (high - low) if None not in (low, high) else None,
         "systematic_error": None, "converged": None,
-        "dwell_final": _num(setup.get("dwell")), "longest_dwell": None, "rate": None,
+        # a descent has no dwell (the angle falls continuously); a bisection's is the set-up's
+        "dwell_final": None if row.get("protocol") == "descent" else _num(setup.get("dwell")),
+        "longest_dwell": None, "rate": None,
         "R_vertical": float(vertical_thickness(measured, theta)) if None not in (measured, theta) else None,
         "thickness_std": None, "base": "rsa",
         "base_fraction": n_base * math.pi / 4.0 / (length * width) if None not in (n_base, length, width) else None,
