@@ -112,13 +112,20 @@ def test_heap_points_use_the_steady_seeds_and_their_own_errors():
     b = [heap_row(60.0, 2000.0, 1, 23.5, 0.2, engine="lammps")]
     (row,) = compare.compare_rows(a, b)
     assert (row["geometry"], row["length"], row["width"], row["rate"]) == ("wedge", 60.0, 5.0, 2000.0)
-    assert row["n_seeds_a"] == 2 and row["n_usable_a"] == 1 and row["theta_a"] == pytest.approx(24.2)
-    s = 0.4 / math.sqrt(2.0)
-    assert row["sigma_a"] == pytest.approx(math.sqrt(s ** 2 / 2 + (0.3 ** 2 + 0.4 ** 2) / 4), rel=1e-12)
+    # Only the usable run counts (as in the figures and fits): seed 1; seed 3 never became steady.
+    assert row["n_seeds_a"] == 1 and row["n_usable_a"] == 1 and row["usable_a"] is True
+    assert row["theta_a"] == pytest.approx(24.0) and row["sigma_a"] == pytest.approx(0.3)
     assert row["sigma_b"] == pytest.approx(0.2)
-    assert row["delta"] == pytest.approx(-0.7)
-    # sigma_a^2 = 0.1025, sigma^2 = 0.1425: 2 sigma = 0.755 > |delta| = 0.7
-    assert row["tolerance"] == pytest.approx(2.0 * math.sqrt(0.1425), rel=1e-12) and row["agree"] is True
+    assert row["delta"] == pytest.approx(-0.5)
+    assert row["tolerance"] == pytest.approx(max(0.5, 2.0 * math.hypot(0.3, 0.2)), rel=1e-12) and row["agree"] is True
+    # Where no run is usable, the steady ones stand in, flagged: their mean and spread, usable False.
+    none_usable = [r | {"usable": False} for r in a]
+    (flagged,) = compare.compare_rows(none_usable, b)
+    assert flagged["n_seeds_a"] == 2 and flagged["n_usable_a"] == 0 and flagged["usable_a"] is False
+    assert flagged["theta_a"] == pytest.approx(24.2)
+    s = 0.4 / math.sqrt(2.0)
+    assert flagged["sigma_a"] == pytest.approx(math.sqrt(s ** 2 / 2 + (0.3 ** 2 + 0.4 ** 2) / 4), rel=1e-12)
+    assert "none usable" in compare.to_markdown([flagged])
 
 
 def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, capsys):

@@ -52,7 +52,7 @@ _HEAP_SETUP = tuple(c for c in HEAP_SETUP_COLUMNS if c not in HEAP_POINT)
 #: Columns of one side in the comparison table (suffixed _a and _b).
 SIDE_COLUMNS = {"plane": ("R_measured", "theta", "sigma", "seed_std", "low", "high", "n_seeds"),
                 "heap": ("theta", "sigma", "seed_std", "surface", "surface_sigma", "R", "R_sigma", "n_seeds",
-                         "n_usable")}
+                         "n_usable", "usable")}
 
 
 def _table_path(path):
@@ -133,38 +133,52 @@ def _theta_heap(row):
     return (float(theta) if _finite(theta) else math.nan), (float(error) if _finite(error) else 0.0)
 
 
-def heap_points(rows, point=HEAP_POINT):
-    """Per heap point (by default geometry, length, width, rate): mean theta_heap and R over the steady
-    seeds and their errors.
+def _mean_of(rows, value, error):
+    """Mean over `rows` of value(row) where finite, with its standard error (errors from error(row),
+    an unknown one counted as 0, i.e. the seed spread alone speaks for it); NaN where none is finite."""
+    keep = [r for r in rows if _finite(value(r))]
+    if not keep:
+        return math.nan, math.nan, math.nan
+    return _mean_error([float(value(r)) for r in keep], [error(r) for r in keep])
 
-    Seeds whose heap never became steady (or whose theta_heap is NaN) are left out; n_usable counts the
-    seeds the analysis marked usable. R is the vertical thickness R_vertical (the model's convention,
-    :func:`granflow.units.vertical_thickness`), its per-run error R_std scaled to vertical. A point
-    without a steady seed has theta, sigma, R and R_sigma NaN. [deg, d]
+
+def _error(row, name):
+    return float(row[name]) if _finite(row.get(name)) else 0.0
+
+
+def _is_usable(row):
+    """The analysis's own `usable` flag; for tables from before it, the report's test on their columns."""
+    if row.get("usable") is not None:
+        return row["usable"] is True
+    from granflow.report import usable_heap_rows
+
+    return bool(usable_heap_rows([row]))
+
+
+def heap_points(rows, point=HEAP_POINT):
+    """Per heap point (by default geometry, length, width, rate): mean theta_heap, surface angle and R
+    over its runs, with their standard errors.
+
+    The runs are those the figures and fits use: the analysis's `usable` flag (steady, not
+    intermittent, interface parallel to the surface, flow clear of the glued base), or for tables from
+    before it :func:`granflow.report.usable_heap_rows`; where a point has
+    none, its steady runs stand in and the point has usable False, so that a comparison of two short
+    boxes still says something, flagged. R is the vertical thickness R_vertical (the model's
+    convention, :func:`granflow.units.vertical_thickness`), its per-run error R_std scaled to vertical.
+    A point without a steady run has NaN values. [deg, d]
     """
     out = {}
     for key in sorted({_heap_key(r, point) for r in rows}, key=str):
         group = [r for r in rows if _heap_key(r, point) == key]
-        good = [r for r in group if r.get("steady") is True and _finite(_theta_heap(r)[0])]
-        if good:
-            mean, sigma, spread = _mean_error([_theta_heap(r)[0] for r in good], [_theta_heap(r)[1] for r in good])
-        else:
-            mean = sigma = spread = math.nan
-        surf = [r for r in good if _finite(r.get("theta_surface"))]
-        if surf:
-            s_mean, s_sigma, _ = _mean_error([float(r["theta_surface"]) for r in surf],
-                                             [float(r["theta_surface_std"]) if _finite(r.get("theta_surface_std")) else 0.0
-                                              for r in surf])
-        else:
-            s_mean = s_sigma = math.nan
-        thick = [r for r in good if _finite(r.get("R_vertical"))]
-        if thick:
-            r_mean, r_sigma, _ = _mean_error([float(r["R_vertical"]) for r in thick], [_vertical_error(r) for r in thick])
-        else:
-            r_mean = r_sigma = math.nan
+        steady = [r for r in group if r.get("steady") is True and _finite(_theta_heap(r)[0])]
+        usable = [r for r in steady if _is_usable(r)]
+        used = usable or steady
+        mean, sigma, spread = _mean_of(used, lambda r: _theta_heap(r)[0], lambda r: _theta_heap(r)[1])
+        s_mean, s_sigma, _ = _mean_of(used, lambda r: r.get("theta_surface"), lambda r: _error(r, "theta_surface_std"))
+        r_mean, r_sigma, _ = _mean_of(used, lambda r: r.get("R_vertical"), _vertical_error)
         out[key] = {"theta": mean, "sigma": sigma, "seed_std": spread, "surface": s_mean, "surface_sigma": s_sigma,
-                    "R": r_mean, "R_sigma": r_sigma,
-                    "n_seeds": len(good), "n_usable": sum(1 for r in good if r.get("usable") is True)}
+                    "R": r_mean, "R_sigma": r_sigma, "n_seeds": len(used), "n_usable": len(usable),
+                    "usable": bool(usable)}
     return out
 
 
@@ -238,7 +252,7 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         side_a, side_b = heap_points(rows_a, key_names), heap_points(rows_b, key_names)
     floor = 0.0 if across_geometry else TOLERANCE_FLOOR
     nan_side = dict.fromkeys(SIDE_COLUMNS[kind], math.nan) | {"n_seeds": 0} | (
-        {"n_usable": 0} if kind == "heap" else {})
+        {"n_usable": 0, "usable": None} if kind == "heap" else {})
     out = []
     for key in sorted(set(side_a) | set(side_b), key=lambda k: k if kind == "plane" else tuple(map(str, k))):
         a, b = side_a.get(key, nan_side), side_b.get(key, nan_side)
@@ -309,6 +323,14 @@ def _fmt(value, digits=2):
     return "-" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.{digits}f}"
 
 
+def _seeds(row, side):
+    """'2 seeds', and for heap points whose runs are not usable (steady runs standing in) that they are not."""
+    text = f"{row[f'n_seeds_{side}']} seeds"
+    if row.get(f"usable_{side}") is False:
+        text += ", none usable"
+    return text
+
+
 def _sides(row, kind):
     """The two sides' names: engines, or geometries when a heap comparison is across geometries."""
     if kind == "heap" and "geometry_a" in row:
@@ -341,7 +363,7 @@ def to_markdown(rows):
         else:
             key = ", ".join(([row["geometry"]] if not across else []) +
                             [_fmt(row[c], 0) for c in ("length", "width", "rate")])
-        sides = [f"{_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])} ({row[f'n_seeds_{s}']} seeds)" for s in "ab"]
+        sides = [f"{_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])} ({_seeds(row, s)})" for s in "ab"]
         line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['delta'])} | {_fmt(row['sigma'])} | "
                 f"{_fmt(row['tolerance'])} | {verdicts[row['agree']]} |")
         if kind == "heap":
@@ -432,7 +454,7 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
     if start_above and start_below and not min(start_above) > max(start_below):
         raise ValueError(f"{names[0]} starts at {start_above} deg, not steeper than {names[1]} at {start_below} deg")
     above, below = heap_points(rows_above), heap_points(rows_below)
-    nan_side = dict.fromkeys(SIDE_COLUMNS["heap"], math.nan) | {"n_seeds": 0, "n_usable": 0}
+    nan_side = dict.fromkeys(SIDE_COLUMNS["heap"], math.nan) | {"n_seeds": 0, "n_usable": 0, "usable": None}
     out = []
     for key in sorted(set(above) | set(below), key=lambda k: tuple(map(str, k))):
         a, b = above.get(key, nan_side), below.get(key, nan_side)
@@ -464,7 +486,7 @@ def hysteresis_markdown(rows):
     for row in rows:
         key = f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}"
         sides = [f"{_fmt(row[f'initial_angle_{s}'], 0)}°, {_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])}, "
-                 f"{_fmt(row[f'R_{s}'])} ({row[f'n_seeds_{s}']} seeds)" for s in ("above", "below")]
+                 f"{_fmt(row[f'R_{s}'])} ({_seeds(row, s)})" for s in ("above", "below")]
         if row["two_angles"] is None:
             verdict = "missing" if not math.isfinite(row["gap"]) else "no error known"
         elif not row["two_angles"] and row["gap"] < -HYSTERESIS_SIGMAS * row["sigma"]:
