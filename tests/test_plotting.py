@@ -93,12 +93,3 @@ def test_layer_history_end_markers_are_drawn_and_explained():
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["layer ends stopped", "layer ends stationary"]
     arrow = ax.texts[0]
     assert arrow.arrow_patch.shrinkB > 0 and ends[0].get_zorder() > arrow.get_zorder()
-
-
-def test_heap_angles_take_typed_flags_and_refuse_text():
-    row = {"R": 5.0, "R_std": 0.1, "theta_heap": 24.0, "theta_heap_std": 0.2, "intermittent": False}
-    ax = plotting.plot_heap_angles([row, {**row, "theta_heap": 25.0, "intermittent": True}])
-    assert [c.lines[0].get_ydata()[0] for c in ax.containers] == [24.0, 25.0]
-    assert ax.containers[1].lines[0].get_markerfacecolor() == "white"  # intermittent: hollow
-    with pytest.raises(ValueError, match="intermittent = 'False' must be True, False or None"):
-        plotting.plot_heap_angles([{**row, "intermittent": "False"}])

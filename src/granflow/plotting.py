@@ -374,34 +374,6 @@ def plot_grain_snapshot(columns, *, diameter=1e-3, ax=None, vmax=None, cax=None)
     return ax
 
 
-def plot_heap_angles(rows, *, ax=None, label=r"DEM $\theta_{heap}$ (this project)", **style):
-    """Heap interface angle against flowing thickness on a phase diagram; intermittent runs hollow.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Heap results with R, R_std, theta_heap, theta_heap_std and intermittent (True/False/None), as
-        :func:`granflow.dem.campaign.read_table` types them; runs of unknown intermittency (None) are left out.
-    """
-    ax = _axes(ax)
-    kw = {"fmt": "o", "color": ERO_COLOUR, "ms": 5, "capsize": 2, "lw": 1} | style
-    for r in rows:
-        if r.get("intermittent") not in (True, False, None):
-            raise ValueError(f"intermittent = {r.get('intermittent')!r} must be True, False or None (a typed table row)")
-    steady = [r for r in rows if r.get("intermittent") is False]
-    flagged = [r for r in rows if r.get("intermittent") is True]
-    for group, extra, text in ((steady, {}, label), (flagged, {"mfc": "white"}, label + ", intermittent")):
-        if not group:
-            continue
-        r = np.array([float(g["R"]) for g in group])
-        t = np.array([float(g["theta_heap"]) for g in group])
-        xerr = np.nan_to_num(np.array([float(g.get("R_std") or 0.0) for g in group]))
-        yerr = np.nan_to_num(np.array([float(g.get("theta_heap_std") or 0.0) for g in group]))
-        ax.errorbar(r, t, xerr=xerr, yerr=yerr, label=text, **(kw | extra))
-    ax.legend(loc="upper right", fontsize="small")
-    return ax
-
-
 def crossover_rule(crossover):
     """In words, the rule that gave the flowing thickness of one profile (see
     :func:`granflow.dem.analysis.flowing_thickness`): which point the tangent was drawn at."""

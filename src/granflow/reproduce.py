@@ -261,10 +261,6 @@ def _continuum(data_dir, params, log):
 # Step 2: the products, each drawn from the results alone
 
 
-def _steady(rows):
-    return [r for r in rows if r["steady"] is True]
-
-
 def build_phase_diagram(results):
     """Fig. 3: the phase diagram with the DEM stop and heap angles, the published law and the joint fit."""
     from granflow import measurements
