@@ -3,6 +3,7 @@
     granflow flow heap --Q 1 --length 100 --start-angle 35 --out flow-heap
     granflow flow release --slope 22.5 --mass 100 --out flow-release
     granflow flow compare --out flow-compare        # hysteresis and release, two angles vs one
+    granflow flow compare --Q 1.76 3.52 7.05 10.57 --out flow-compare --json data/continuum/compare.json
     granflow flow fit-dem --out data/continuum/dem_fit.json
 
 Every run writes its fields (``fields.csv``, ``fields.nc``), the space-time diagrams and profiles of
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import io
 import pathlib
+import shlex
 
 from matplotlib.figure import Figure
 
@@ -77,14 +79,48 @@ def _cmd_release(args):
     print(f"wrote {len(written)} files into {args.out}/")
 
 
+def _changed_options(args, skip=()):
+    """The options of this subcommand that differ from their defaults, as words of a command line. list"""
+    words = []
+    for action in args.flow_parser._actions:
+        if not action.option_strings or action.dest in ("help", *skip):
+            continue
+        value = getattr(args, action.dest, None)
+        if value is None or value == action.default:
+            continue
+        flag = action.option_strings[0]
+        if action.nargs == 0:
+            words.append(flag)
+        else:
+            values = value if isinstance(value, (list, tuple)) else [value]
+            words += [flag, *(repr(v) if isinstance(v, float) else str(v) for v in values)]  # repr: every digit
+    return words
+
+
+def _command_line(args):
+    """The `granflow flow compare` line that gives these arguments: every option that differs from its
+    default, then --out (and --json where given). str"""
+    return shlex.join(["granflow", "flow", "compare", *_changed_options(args, ("out", "json")), "--out", str(args.out),
+                       *(["--json", str(args.json)] if args.json else [])])
+
+
+def _steadiness_note(hyst, name, side, i):
+    if hyst[f"{name}_{side}_steady"][i]:
+        return f"{hyst[f'{name}_{side}'][i]:.2f}"
+    return (f"NOT STEADY by t = {hyst[f'{name}_{side}_t_end'][i]:g} (last {hyst[f'{name}_{side}_last_angle'][i]:.2f}, "
+            f"drift {hyst[f'{name}_{side}_drift'][i]:.2g} deg, outflow off Q by {hyst[f'{name}_{side}_flux_error'][i]:.1%})")
+
+
 def _cmd_compare(args):
-    from granflow.continuum.figures import heap_hysteresis, plot_hysteresis, release_comparison
+    from granflow import __version__
+    from granflow.continuum.figures import heap_hysteresis, plot_hysteresis, release_comparison, unsteady_points
     from granflow.continuum.io import write_json
 
     closure = _closure(args)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    hyst = heap_hysteresis(args.Q, closure)
+    json_path = pathlib.Path(args.json) if args.json else out / "compare.json"
+    hyst = heap_hysteresis(args.Q, closure, t_end=args.t_end, t_max=args.t_max, angle_tol=args.angle_tol)
     ax = plot_hysteresis(hyst)
     ax.figure.tight_layout()
     ax.figure.savefig(out / "heap_hysteresis.png", dpi=120)
@@ -99,30 +135,46 @@ def _cmd_compare(args):
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "release.png", dpi=120)
-    numbers = {"hysteresis": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in hyst.items()},
+    bad = unsteady_points(hyst)
+    numbers = {"made_by": {"command": _command_line(args), "granflow": __version__},
+               "closure": {k: v for k, v in closure.__dict__.items() if k != "params"},
+               "params": closure.params.to_dict(),
+               "hysteresis": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in hyst.items()},
+               "all_steady": not bad,
                "release": {"slope": rel["slope"], **{n: {"final_over_initial": c["final_over_initial"],
                                                         "front_final": float(c["front"][-1]),
                                                         **{k: c[k] for k in ("half_life", "stop_time", "run_out",
                                                                              "outflow")}}
                                                     for n, c in rel["cases"].items()}}}
-    write_json(numbers, out / "compare.json")
+    write_json(numbers, json_path)
     for i, q in enumerate(hyst["flux"]):
-        print(f"Q = {q:.3g}: R_Q = {hyst['R'][i]:.2f}; two angles: from above {hyst['two_above'][i]:.2f}, from below "
-              f"{hyst['two_below'][i]:.2f} (band {hyst['theta_sed'][i]:.2f}-{hyst['theta_ero'][i]:.2f}); one angle "
-              f"{hyst['single_above'][i]:.2f} / {hyst['single_below'][i]:.2f}")
+        print(f"Q = {q:.3g}: R_Q = {hyst['R'][i]:.2f}; two angles: from above {_steadiness_note(hyst, 'two', 'above', i)}, "
+              f"from below {_steadiness_note(hyst, 'two', 'below', i)} (band {hyst['theta_sed'][i]:.2f}-"
+              f"{hyst['theta_ero'][i]:.2f}); one angle {_steadiness_note(hyst, 'single', 'above', i)} / "
+              f"{_steadiness_note(hyst, 'single', 'below', i)}")
+    rule = hyst["steadiness"]
+    total = 4 * len(hyst["flux"])
+    print(f"steady: {total - len(bad)} of {total} heap angles (continued by {rule['continued_by']:.0%} of the run, "
+          f"the angle stays within {rule['angle_tol_deg']:g} deg and the outflow within {rule['flux_tol']:.0e} of Q; "
+          f"checked from t = {rule['t_end']:g}, doubling up to {rule['t_max']:g} sqrt(d/g))"
+          + ("" if not bad else "; the others are NaN (null in the JSON)"))
     for name, c in rel["cases"].items():
         print(f"release on {rel['slope']:.2f} deg, {name}: rolling mass (incl. outflow) x{c['final_over_initial']:.3g}, "
               f"half-life {c['half_life']:.4g}, stopped (< 1 %) at {c['stop_time']:.4g} sqrt(d/g), "
               f"run-out {c['run_out']:.4g} d")
-    print(f"wrote heap_hysteresis.png, release.png, compare.json into {out}/")
+    print(f"wrote heap_hysteresis.png, release.png into {out}/ and {json_path}")
+    return 1 if bad and args.require_steady else 0
 
 
 def _cmd_fit_dem(args):
+    from granflow import __version__
     from granflow.continuum.dem import fit_dem
     from granflow.continuum.io import write_json
 
     result = fit_dem(args.data, _closure(args))
-    write_json(result, args.out)
+    write_json({"made_by": {"command": shlex.join(["granflow", "flow", "fit-dem", *_changed_options(args, ("out",)),
+                                                    "--out", str(args.out)]),
+                            "granflow": __version__}, **result}, args.out)
     v, w = result["velocity"], result["velocity_at_exponent"]
     print(f"u(R) = u0 R^n (R vertical): u0 = {v['u0']:.3f} +- {v['u0_err']:.3f}, n = {v['exponent']:.3f} +- "
           f"{v['exponent_err']:.3f}; at n = {w['exponent']:g}: u0 = {w['u0']:.4f} +- {w['u0_err']:.4f}")
@@ -176,9 +228,17 @@ def add_parser(subparsers, parents):
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--Q", type=finite, nargs="+", default=[0.5, 1.0, 2.0, 4.0], help="feed fluxes")
     s.add_argument("--slope", type=finite, help="release slope, deg [mid-band at R = inf]")
-    s.set_defaults(func=_cmd_compare)
+    s.add_argument("--json", help="where the numbers go [OUT/compare.json]")
+    s.add_argument("--t-end", type=finite, default=1500.0,
+                   help="time at which a heap's angle is first taken, sqrt(d/g) [%(default)s]")
+    s.add_argument("--t-max", type=finite, default=12000.0,
+                   help="latest such time: a heap not steady by then is reported NaN [%(default)s]")
+    s.add_argument("--angle-tol", type=finite, default=0.01,  # figures.STEADY_ANGLE_TOL
+                   help="steady: the angle changes by less than this over a further 20 %% of the run, deg [%(default)s]")
+    s.add_argument("--require-steady", action="store_true", help="exit 1 if any heap angle is not steady")
+    s.set_defaults(func=_cmd_compare, flow_parser=s)
     s = sub.add_parser("fit-dem", parents=both, help="fit u(R) and v_ero to the committed DEM heap runs")
     s.add_argument("--data", default="data", help="data folder holding dem/heap-* [%(default)s]")
     s.add_argument("--out", default="data/continuum/dem_fit.json", help="JSON written [%(default)s]")
-    s.set_defaults(func=_cmd_fit_dem)
+    s.set_defaults(func=_cmd_fit_dem, flow_parser=s)
     return p

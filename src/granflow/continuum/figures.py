@@ -78,25 +78,131 @@ def single_angle_closure(theta_star, closure=Closure()):
                            deposition_rate=closure.erosion_rate)
 
 
-def heap_hysteresis(fluxes, closure=Closure(), *, theta_star=None, length=60.0, t_end=1500.0, dx=0.5,
-                    steep=34.0, shallow=16.0):
+#: Steadiness of a fed heap's bed angle (:func:`steady_heap_angle`): continued by this fraction of
+#: its run, the angle stays within STEADY_ANGLE_TOL [deg] and the outflow rate within STEADY_FLUX_TOL
+#: (relative) of the feed. 0.01 deg is 1/50 of the DEM heap angles' error (about 0.5 deg) and 1/10
+#: of the smallest step between the model's angles at neighbouring DEM fluxes (0.09 deg, from below).
+STEADY_FRACTION = 0.2
+STEADY_ANGLE_TOL = 0.01
+STEADY_FLUX_TOL = 1e-3
+#: Saved times of each continuation (its angle and outflow are checked at every one).
+STEADY_CHECKS = 5
+
+
+def steady_heap_angle(flux, closure=Closure(), *, start_angle, length=60.0, dx=0.5, t_end=1500.0, t_max=12000.0,
+                      window=None, fraction=STEADY_FRACTION, angle_tol=STEADY_ANGLE_TOL, flux_tol=STEADY_FLUX_TOL):
+    """The steady bed angle of a fed heap, or NaN with ``steady=False`` where it does not settle by t_max.
+
+    The heap (:func:`~granflow.continuum.scenarios.fed_heap`, edge bottom) runs to T = t_end; its bed
+    angle at T is a straight-line fit of h over ``window``. The run is then continued from its state
+    at T to (1 + fraction) T, saving STEADY_CHECKS times. The angle is steady when at every one of
+    them the bed angle lies within ``angle_tol`` of the angle at T and the outflow rate since the
+    previous one within ``flux_tol`` of the feed (the outflow test catches a heap whose window has
+    not been reached yet: frozen there, but still filling). Otherwise the run goes on to 2 T and is
+    checked again, while T <= t_max / 2.
+
+    Parameters
+    ----------
+    flux : float
+        Feed Q >= 0. [d sqrt(g d)]
+    closure : Closure
+    start_angle : float
+        Initial straight bed; above the steady angle the heap is approached from above. [deg]
+    length, dx : float
+        Heap length and cell width. [d]
+    t_end, t_max : float
+        First and latest time at which the angle is taken, t_end <= t_max. [sqrt(d/g)]
+    window : (float, float), optional
+        Horizontal range of the fit; default the middle half of the heap. [d]
+    fraction, angle_tol, flux_tol : float
+        Length of the continuation relative to T [-], the angle's tolerance [deg], the outflow's
+        relative tolerance [-].
+
+    Returns
+    -------
+    dict
+        ``angle`` (at T where steady, else NaN) [deg], ``steady`` (bool), ``t_end`` (T: where the
+        angle was taken, or the last T checked) [sqrt(d/g)], ``drift`` (largest change of the angle
+        over the last continuation) [deg], ``flux_error`` (largest relative error of the outflow
+        rate there) [-] and ``last_angle`` (the angle at the last T, steady or not: a diagnostic,
+        not a result) [deg].
+    """
+    from granflow.continuum.solver import simulate
+
+    for name, value in (("t_end", t_end), ("t_max", t_max), ("fraction", fraction), ("angle_tol", angle_tol),
+                        ("flux_tol", flux_tol)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} = {value!r} must be a finite number > 0")
+    if t_end > t_max:
+        raise ValueError(f"t_end = {t_end:g} must not exceed t_max = {t_max:g}")
+    window = (0.25 * length, 0.75 * length) if window is None else tuple(window)
+    res = fed_heap(flux, length=length, closure=closure, start_angle=start_angle, t_end=t_end, dx=dx, saves=2)
+    t, h, r = float(t_end), res.h[-1], res.R[-1]
+    while True:
+        angle = res.slope_angle(window, surface=False)
+        leg = simulate(h, r, res.dx, fraction * t, closure, inflow=flux, bottom="edge", floor=0.0,
+                       saves=STEADY_CHECKS + 1)
+        angles = np.array([leg.slope_angle(window, k, surface=False) for k in range(1, len(leg.times))])
+        rates = np.diff(leg.outflow) / np.diff(leg.times)
+        drift = float(np.max(np.abs(angles - angle)))
+        flux_error = float(np.max(np.abs(rates - flux)) / flux) if flux > 0 else float(np.max(np.abs(rates)))
+        steady = drift <= angle_tol and flux_error <= flux_tol
+        if steady or 2.0 * t > t_max:
+            return {"angle": angle if steady else math.nan, "steady": bool(steady), "t_end": t, "drift": drift,
+                    "flux_error": flux_error, "last_angle": angle}
+        # not steady yet: go on from the continuation's end to 2 T
+        res = simulate(leg.h[-1], leg.R[-1], res.dx, (1.0 - fraction) * t, closure, inflow=flux, bottom="edge",
+                       floor=0.0, saves=2)
+        t, h, r = 2.0 * t, res.h[-1], res.R[-1]
+
+
+def heap_hysteresis(fluxes, closure=Closure(), *, theta_star=None, length=60.0, t_end=1500.0, t_max=12000.0, dx=0.5,
+                    steep=34.0, shallow=16.0, angle_tol=STEADY_ANGLE_TOL, flux_tol=STEADY_FLUX_TOL):
     """Steady heap angles approached from above and from below, two angles and one. dict of arrays [deg]
 
-    The bed angle is a straight-line fit of h over the middle half of the heap at t_end.
+    Each angle is :func:`steady_heap_angle` (a straight-line fit of h over the middle half of the
+    heap, taken at t_end, or later up to t_max if it has not settled by then): NaN where the heap
+    has not settled by t_max.
+
+    Returns
+    -------
+    dict
+        ``flux``, ``theta_star``, ``R`` (R_Q), ``theta_sed`` and ``theta_ero`` at R_Q; per closure
+        ("two", "single") and side ("above", "below"), ``<closure>_<side>`` the steady angles (NaN
+        where not steady) and ``<closure>_<side>_steady``, ``_t_end``, ``_drift``, ``_flux_error``,
+        ``_last_angle`` as in :func:`steady_heap_angle`; ``steadiness``: the criterion's settings.
     """
     if theta_star is None:
         theta_star = 0.5 * sum(large_thickness_limits(closure.params))
     single = single_angle_closure(theta_star, closure)
-    window = (0.25 * length, 0.75 * length)
     out = {"flux": np.asarray(fluxes, dtype=float), "theta_star": theta_star}
     for name, c in (("two", closure), ("single", single)):
         for side, start in (("above", steep), ("below", shallow)):
-            out[f"{name}_{side}"] = np.array([
-                fed_heap(q, length=length, closure=c, start_angle=start, t_end=t_end, dx=dx, saves=2)
-                .slope_angle(window, surface=False) for q in fluxes])
+            runs = [steady_heap_angle(q, c, start_angle=start, length=length, dx=dx, t_end=t_end, t_max=t_max,
+                                      angle_tol=angle_tol, flux_tol=flux_tol) for q in out["flux"]]
+            out[f"{name}_{side}"] = np.array([run["angle"] for run in runs], dtype=float)
+            for key in ("steady", "t_end", "drift", "flux_error", "last_angle"):
+                out[f"{name}_{side}_{key}"] = np.array([run[key] for run in runs],
+                                                        dtype=bool if key == "steady" else float)
     r_q = steady_thickness(out["flux"], closure.velocity, closure.exponent)
     out["R"] = r_q
     out["theta_sed"], out["theta_ero"] = (np.asarray(a) for a in critical_angles(r_q, closure.params))
+    out["steadiness"] = {"t_end": float(t_end), "t_max": float(t_max), "continued_by": STEADY_FRACTION,
+                         "angle_tol_deg": float(angle_tol), "flux_tol": float(flux_tol), "checks": STEADY_CHECKS}
+    return out
+
+
+#: The hysteresis curves, by key: (closure, side).
+HYSTERESIS_CURVES = (("two", "above"), ("two", "below"), ("single", "above"), ("single", "below"))
+
+
+def unsteady_points(hyst):
+    """(closure, side, index) of every point of :func:`heap_hysteresis` that did not settle. list"""
+    out = []
+    for name, side in HYSTERESIS_CURVES:
+        flags = hyst.get(f"{name}_{side}_steady")
+        if flags is not None:
+            out += [(name, side, int(i)) for i in np.nonzero(~np.asarray(flags, dtype=bool))[0]]
     return out
 
 
@@ -143,6 +249,28 @@ def _dem_label(side, source):
     return f"DEM from {side} ({source.split('/')[-1]})"
 
 
+def _mark_steadiness(ax, hyst):
+    """Crosses at the last angle of every point that did not settle (no curve passes there), and a note
+    saying how many points are steady, by which criterion. Nothing without the steadiness keys."""
+    if "steadiness" not in hyst:
+        return
+    bad = unsteady_points(hyst)
+    if bad:
+        colours = {("two", "above"): "C3", ("two", "below"): "C0"}
+        for k, (name, side, i) in enumerate(bad):
+            ax.plot(hyst["R"][i], hyst[f"{name}_{side}_last_angle"][i], "x", ms=8, mew=1.5,
+                    color=colours.get((name, side), "k"),
+                    label=(f"not steady by t = {hyst['steadiness']['t_max']:g} (its last angle, no result)"
+                           if k == 0 else None))
+    rule = hyst["steadiness"]
+    total = sum(np.size(hyst[f"{name}_{side}"]) for name, side in HYSTERESIS_CURVES)
+    ax.text(0.02, 0.02, f"steady: {total - len(bad)} of {total} points (angle within {rule['angle_tol_deg']:g}°, "
+            f"outflow within {rule['flux_tol']:.0e} of Q\nover a further {rule['continued_by']:.0%} of the run; "
+            f"taken at t = {rule['t_end']:g}, or later up to {rule['t_max']:g})", transform=ax.transAxes, fontsize=6,
+            va="bottom",
+            color="C3" if bad else "0.3")
+
+
 def plot_hysteresis(hyst, dem_points=None, *, ax=None):
     """Steady heap angle against R: the continuum from above and from below with two angles and with one,
     and the DEM points from each side. Axes
@@ -150,7 +278,8 @@ def plot_hysteresis(hyst, dem_points=None, *, ax=None):
     Parameters
     ----------
     hyst : dict
-        From :func:`heap_hysteresis`.
+        From :func:`heap_hysteresis`: points that did not settle are no part of the curves (NaN);
+        a cross marks their last angle, and a note gives how many points are steady.
     dem_points : dict, optional
         From :func:`granflow.continuum.dem.hysteresis_points`: the DEM points (open markers, at their
         measured vertical R) beside the model's (at R_Q).
@@ -162,6 +291,7 @@ def plot_hysteresis(hyst, dem_points=None, *, ax=None):
     ax.plot(r, hyst["two_below"], "^-", color="C0", label="two angles, from below")
     ax.plot(r, hyst["single_above"], "kv--", mfc="none", label=rf"one angle $\theta^*$ = {hyst['theta_star']:.2f}, from above")
     ax.plot(r, hyst["single_below"], "k^:", mfc="none", label="one angle, from below")
+    _mark_steadiness(ax, hyst)
     for side in ("above", "below"):
         points = (dem_points or {}).get(side)
         if points is None:
@@ -272,6 +402,7 @@ def make_continuum_figure(out_dir, params=DEFAULT_PARAMETERS, data_dir=None):
     return [write_bytes(buffer.getvalue(), pathlib.Path(out_dir) / "continuum_heap.png")]
 
 
-__all__ = ["ContinuumResults", "continuum_results", "draw_continuum_figure", "fields_figure", "heap_hysteresis",
-           "make_continuum_figure", "plot_hysteresis", "plot_profiles", "plot_spacetime",
-           "release_comparison", "single_angle_closure"]
+__all__ = ["ContinuumResults", "HYSTERESIS_CURVES", "STEADY_ANGLE_TOL", "STEADY_FLUX_TOL", "STEADY_FRACTION",
+           "continuum_results", "draw_continuum_figure", "fields_figure", "heap_hysteresis", "make_continuum_figure",
+           "plot_hysteresis", "plot_profiles", "plot_spacetime", "release_comparison", "single_angle_closure",
+           "steady_heap_angle", "unsteady_points"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import pathlib
 
 import numpy as np
@@ -35,9 +36,26 @@ def write_bytes(data, path):
     return _atomic_write(path, bytes(data))
 
 
+def json_ready(value):
+    """``value`` with NaN and infinities as None (JSON ``null``), numpy arrays as lists and numpy
+    scalars as Python numbers, through dicts, lists and tuples."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def write_json(obj, path):
-    """JSON, atomically. pathlib.Path"""
-    return _atomic_write(path, json.dumps(obj, indent=2, default=float) + "\n")
+    """Strict JSON, atomically: NaN and infinities are written as ``null`` (:func:`json_ready`), and
+    anything else JSON has no form for is refused (TypeError) before the file is touched. pathlib.Path"""
+    return _atomic_write(path, json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n")
 
 
 def _closure_attributes(closure):
