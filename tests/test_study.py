@@ -67,6 +67,7 @@ max_dwell = 1.0
 check_interval = 0.02
 calm_checks = 4
 ke_stop = 2e-4
+stop_energy = "translational"
 
 [heap]
 rates = [1000, 2000]
@@ -166,6 +167,7 @@ def test_every_key_of_a_full_file_reaches_its_set_up(tmp_path):
         (8.0, 6.0, "rsa", 0.4, 0.2, 33.0, 0.05)
     assert (s.flow_angle, s.flow_time, s.dwell, s.max_dwell, s.check_interval, s.calm_checks, s.ke_stop) == \
         (28.0, 0.3, 0.5, 1.0, 0.02, 4, 2e-4)
+    assert s.stop_energy == "translational"
     assert heap.lengths == (30.0,) and heap.rates == (1000, 2000) and heap.seeds == (3,)
     h = heap.setup
     assert (h.friction, h.rolling_model, h.width, h.settle_time, h.flow_time, h.feed_length) == (0.3, "cdt", 4.0, 0.3, 2.0, 8.0)
@@ -255,6 +257,9 @@ MALFORMED = [
     ('length = 8.0', 'length = 2.0', 'length = 2', "plane.length: footprint 2 x 6 d is too small"),
     ('base_coverage = 0.4', 'base_coverage = 0.6', 'base_coverage = 0.6', "plane.base_coverage: base_coverage = 0.6 is outside"),
     ('base = "rsa"', 'base = "glued"', 'base = "glued"', "plane.base: base = 'glued' must be one of"),
+    ('stop_energy = "translational"', 'stop_energy = "spin"', 'stop_energy', "plane.stop_energy: stop_energy = 'spin' "
+     "must be one of ('total', 'translational')"),
+    ('stop_energy = "translational"', 'stop_energy = 0', 'stop_energy', "plane.stop_energy = 0 must be a string"),
     ('geometry = "box"', 'geometry = "cone"', 'geometry', "heap.geometry: geometry = 'cone' must be one of"),
     ('rates = [1000, 2000]', 'rates = [1000, 1000]', 'rates', "heap.rates: rates: [1000, 1000] has repeated values"),
     ('engine = "liggghts"', 'engine = "gromacs"', 'engine = "gromacs"', "engine.engine: engine = 'gromacs' is not one of"),
@@ -463,6 +468,16 @@ def test_a_folder_of_other_grains_or_protocol_is_refused(tmp_path, capsys):
     write_json(folder / "campaign.json", study.plane.describe() | {"protocol": "bisection", "kind": "plane",
                                                                     "profile": {"engine": "liggghts"}})
     assert "holds bisection runs, not converged: give plane.protocol = \"bisection\"" in refused(capsys, path)
+    # a folder from before stop_energy was recorded: its runs stopped on translational energy alone
+    old = study.plane.describe()
+    old["setup"] = {k: v for k, v in old["setup"].items() if k != "stop_energy"}
+    write_json(folder / "campaign.json", old | {"kind": "plane", "profile": {"engine": "liggghts"}})
+    assert folder_conflicts(study) == [f"campaign folder {folder} holds runs stopped on translational kinetic energy, "
+                                       "not total: give plane.stop_energy = \"translational\" to resume it, or use "
+                                       "another [study] out"]
+    assert "give plane.stop_energy = \"translational\"" in refused(capsys, path)
+    resumed = loads(path.read_text().replace("[executor]", "stop_energy = \"translational\"\n\n[executor]"), path)
+    assert resumed.plane.setup.stop_energy == "translational" and folder_conflicts(resumed) == []
 
 
 # --------------------------------------------------------------------------------------------------
@@ -474,7 +489,8 @@ def paper_study(tmp_path, fit="", plane=""):
     (tmp_path / "plane").mkdir()
     shutil.copy(PAPER_TABLE, tmp_path / "plane" / "stop_angles.csv")
     return load(write(tmp_path, "[study]\nname = \"paper grains\"\n[plane]\nR = [2, 4, 6, 10, 14, 20]\n"
-                                "seeds = [1, 2]\nprotocol = \"bisection\"\n" + plane + "[fit]\nbootstrap = 0\n" + fit))
+                                "seeds = [1, 2]\nprotocol = \"bisection\"\nstop_energy = \"translational\"\n" + plane
+                                + "[fit]\nbootstrap = 0\n" + fit))
 
 
 def test_analysis_of_the_paper_grains_writes_consistent_products(tmp_path):
@@ -578,6 +594,12 @@ def test_a_table_of_other_grains_is_not_fitted_as_these(tmp_path):
     with pytest.raises(StudyError, match="the run at 2 d \\(seed 1\\) is a bisection measurement, the study file asks "
                                          "for converged: give plane.protocol = \"bisection\""):
         fit_study(converged)
+    # the shipped table's runs stopped on translational energy (no column: the old tables' default)
+    total = loads(study.path.read_text().replace('stop_energy = "translational"\n', ''), study.path)
+    assert total.plane.setup.stop_energy == "total"
+    with pytest.raises(StudyError, match="the run at 2 d \\(seed 1\\) was stopped on translational kinetic energy, "
+                                         "the study file asks for total: give plane.stop_energy = \"translational\""):
+        fit_study(total)
 
 
 # --------------------------------------------------------------------------------------------------

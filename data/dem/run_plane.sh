@@ -2,8 +2,10 @@
 # The inclined-plane DEM results shipped in data/dem/, each folder made by one command below, run from
 # the repository root after `bash scripts/setup.sh` (2 cores: about 15 min for the campaign and 15 min
 # for the checks). Rerunning a command resumes it; delete a folder to redo it. These shipped folders hold
-# one bisection at one dwell each (`--protocol bisection`, the measurement before issue 11); the default
-# protocol is now `converged`, and a folder refuses to be resumed with another protocol.
+# one bisection at one dwell each (`--protocol bisection`, the measurement before issue 11), "stopped" on
+# the translational kinetic energy alone (`--stop-energy translational`); the defaults are now `converged`
+# and `total` (translational plus rotational), and a folder refuses to be resumed with another protocol or
+# another stop energy.
 # `bash data/dem/run_plane.sh --issue11` runs the studies of issue 11 instead (not run yet; below).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -60,17 +62,17 @@ if [[ "${1:-}" == "--issue11" ]]; then
 fi
 
 # Main campaign: theta_stop(R), 6 thicknesses x 2 seeds, footprint 20 d x 10 d.
-$gf dem plane --protocol bisection --R 2 4 6 10 14 20 --seeds 1 2 --out data/dem/plane-20x10 --workers 2 --flow-angle 30 --precision 0.5
+$gf dem plane --protocol bisection --stop-energy translational --R 2 4 6 10 14 20 --seeds 1 2 --out data/dem/plane-20x10 --workers 2 --flow-angle 30 --precision 0.5
 
 # Protocol checks at R = 6, seed 1 (compare with R6-s1 of the campaign): each changes one knob.
-$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/dwell-0.5 --workers 2 --flow-angle 30 --precision 0.5 --dwell 0.5
-$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/dwell-2 --workers 2 --flow-angle 30 --precision 0.5 --dwell 2
-$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
+$gf dem plane --protocol bisection --stop-energy translational --R 6 --seeds 1 --out data/dem/checks/dwell-0.5 --workers 2 --flow-angle 30 --precision 0.5 --dwell 0.5
+$gf dem plane --protocol bisection --stop-energy translational --R 6 --seeds 1 --out data/dem/checks/dwell-2 --workers 2 --flow-angle 30 --precision 0.5 --dwell 2
+$gf dem plane --protocol bisection --stop-energy translational --R 6 --seeds 1 --out data/dem/checks/precision-0.25 --workers 2 --flow-angle 30 --precision 0.25
 # Footprint: 40 d x 20 d, four times the area.
-$gf dem plane --protocol bisection --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
+$gf dem plane --protocol bisection --stop-energy translational --R 6 --seeds 1 --out data/dem/checks/footprint-40x20 --workers 2 --flow-angle 30 --precision 0.5 --length 40 --width 20
 
 # Cross-engine check (issue 12): the main campaign's protocol on LAMMPS at R = 2, 6, 14, then the table.
-$gf dem plane --engine lammps --protocol bisection --R 2 6 14 --seeds 1 2 --out data/dem/plane-20x10-lammps --workers 1 --flow-angle 30 --precision 0.5
+$gf dem plane --engine lammps --protocol bisection --stop-energy translational --R 2 6 14 --seeds 1 2 --out data/dem/plane-20x10-lammps --workers 1 --flow-angle 30 --precision 0.5
 $gf dem compare data/dem/plane-20x10 data/dem/plane-20x10-lammps --out data/dem/cross-engine-plane
 
 # A second material (issue 14): the same protocol with sliding friction 0.3, from its study file; about

@@ -16,7 +16,9 @@ Sections and keys (all but ``[plane]`` optional)::
     [plane]     R (list, d), seeds, protocol ("converged", "bisection", "descent"), low, precision
                 [deg], longest_dwell [s] (converged), rate [deg/s] (descent), length, width [d], base
                 ("rsa", "jammed"), base_coverage, flow_angle, kick_angle [deg], settle_time, kick_time,
-                flow_time, dwell, max_dwell, check_interval [s], calm_checks, ke_stop [m g d]
+                flow_time, dwell, max_dwell, check_interval [s], calm_checks, ke_stop [m g d], stop_energy
+                ("total": translational plus rotational, the default; "translational": the rule of the
+                tables shipped before issue 11)
     [heap]      rates (list, grains/s), lengths (list, d), seeds, geometry ("box" or "wedge"), width,
                 feed_length, bed_depth, exit_height [d], base_coverage, settle_time, flow_time [s],
                 wedge_angle, initial_angle [deg]
@@ -63,7 +65,7 @@ _PLANE_SETUP = {"length": _POSITIVE, "width": _POSITIVE, "base": _TEXT, "base_co
                 "settle_time": _POSITIVE,
                 "kick_angle": _ANGLE, "kick_time": _POSITIVE, "flow_angle": _ANGLE, "flow_time": _POSITIVE,
                 "dwell": _POSITIVE, "max_dwell": _POSITIVE, "check_interval": _POSITIVE, "calm_checks": _COUNT,
-                "ke_stop": _POSITIVE}
+                "ke_stop": _POSITIVE, "stop_energy": _TEXT}
 #: [heap] keys that go to the HeapSetup as they are.
 _HEAP_SETUP = {"geometry": _TEXT, "width": _POSITIVE, "base_coverage": _POSITIVE, "settle_time": _POSITIVE,
                "flow_time": _POSITIVE, "feed_length": _POSITIVE, "bed_depth": _POSITIVE, "wedge_angle": _ANGLE,
@@ -566,6 +568,10 @@ def calibrate(study, folder):
 _PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
 
 
+#: Set-up fields a campaign's own folder check compares (with its default for folders from before them).
+_OWN_CHECK = {"stop_energy"}
+
+
 def _differs(a, b):
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
@@ -590,7 +596,7 @@ def folder_conflicts(study):
             continue
         now = campaign.describe() | {"profile": dataclasses.asdict(campaign.profile)}
         pairs = [(f"{name}", before.get("setup", {}).get(name), value) for name, value in now["setup"].items()
-                 if name not in _PER_RUN[campaign.kind] and name in before.get("setup", {})]
+                 if name not in _PER_RUN[campaign.kind] | _OWN_CHECK and name in before.get("setup", {})]
         pairs += [(name, before.get(name), now[name]) for name in ("low", "precision", "pile_slope")
                   if name in now and name in before]  # the engine and the protocol: the campaign's own check
         for name, old, new in pairs:
@@ -600,8 +606,9 @@ def folder_conflicts(study):
         try:
             campaign._check_folder()  # the campaign's own: the engine, and a plane's protocol and its options
         except ConfigError as exc:
-            lines.append(re.sub(r"--protocol (\w+)", r'plane.protocol = "\1"', str(exc))
-                         .replace("another --out", "another [study] out"))
+            text = re.sub(r"--protocol (\w+)", r'plane.protocol = "\1"', str(exc))
+            text = re.sub(r"--stop-energy (\w+)", r'plane.stop_energy = "\1"', text)
+            lines.append(text.replace("another --out", "another [study] out"))
     return lines
 
 
@@ -622,7 +629,7 @@ def _protocol_words(campaign):
     if c.protocol == "converged":
         words = (f"converged: {words}, then passes at twice the dwell until theta_stop moves by less than "
                  f"{c.precision:g} deg (dwell up to {c.longest_dwell:g} s)")
-    return words
+    return f"{words}; stopped: {s.stop_energy} kinetic energy below {s.ke_stop:g} m g d per grain"
 
 
 def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
@@ -747,11 +754,16 @@ def study_rows(campaign, rows, table="the table"):
         from granflow.dem.campaign import plane_defaults
 
         for row in keep:
-            protocol = plane_defaults(row)["protocol"]
+            full = plane_defaults(row)
+            protocol, energy = full["protocol"], full["stop_energy"]
             if protocol != campaign.protocol:
                 raise StudyError(f"{table}: the run at {row['R_nominal']:g} d (seed {row['seed']}) is a {protocol} "
                                  f"measurement, the study file asks for {campaign.protocol}: give plane.protocol = "
                                  f"\"{protocol}\" to fit these runs, or another [study] out")
+            if energy != campaign.setup.stop_energy:
+                raise StudyError(f"{table}: the run at {row['R_nominal']:g} d (seed {row['seed']}) was stopped on "
+                                 f"{energy} kinetic energy, the study file asks for {campaign.setup.stop_energy}: give "
+                                 f"plane.stop_energy = \"{energy}\" to fit these runs, or another [study] out")
     for row in keep:
         for name, value in row.items():
             if name in base and name not in skip and value is not None and _differs(value, base[name]):

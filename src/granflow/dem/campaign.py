@@ -164,8 +164,8 @@ class ResultTable:
         write_atomic(path, buffer.getvalue())
 
 
-SETUP_COLUMNS = ("length", "width", "base", "base_coverage", "dwell", "ke_stop", "check_interval", "calm_checks",
-                 "flow_angle", "flow_time", "kick_angle", "friction", "rolling", "rolling_model", "restitution",
+SETUP_COLUMNS = ("length", "width", "base", "base_coverage", "dwell", "ke_stop", "stop_energy", "check_interval",
+                 "calm_checks", "flow_angle", "flow_time", "kick_angle", "friction", "rolling", "rolling_model", "restitution",
                  "youngs", "poisson", "density", "diameter", "dt")
 CSV_NAME = "stop_angles.csv"
 #: What a plane row says about its measurement (the protocol, both error parts, the thickness's
@@ -181,13 +181,15 @@ CSV_COLUMNS = ("R_nominal", "seed", "R_measured", "theta_stop", "bracket_low", "
 def plane_defaults(row):
     """A plane row (or result) completed with what rows from before the protocol columns leave out.
 
-    Every shipped measurement before them was one bisection at one dwell on an RSA base, so:
+    Every shipped measurement before them was one bisection at one dwell on an RSA base, with
+    "stopped" judged on the translational kinetic energy alone, so:
     protocol "bisection"; statistical_error half the bracket's width; systematic_error and converged
     None (unknown: not measured); dwell_final the dwell (None for a descent, which has none);
     longest_dwell and rate None (not used);
     R_vertical = R_measured / cos(theta_stop) (:func:`granflow.units.vertical_thickness`); thickness_std
-    None (not measured); base "rsa"; base_fraction from n_base, length and width. Values present are
-    kept. Works on typed rows (:func:`read_table`) and on result dicts (whose thickness is
+    None (not measured); base "rsa"; stop_energy "translational" (kpg counted the rotational part
+    only from issue 11 on, when the set-up began to record it); base_fraction from n_base, length and
+    width. Values present are kept. Works on typed rows (:func:`read_table`) and on result dicts (whose thickness is
     `measured_thickness` and whose set-up is under `setup`).
     """
     from granflow.units import vertical_thickness
@@ -206,15 +208,19 @@ def plane_defaults(row):
         "dwell_final": None if row.get("protocol") == "descent" else _num(setup.get("dwell")),
         "longest_dwell": None, "rate": None,
         "R_vertical": float(vertical_thickness(measured, theta)) if None not in (measured, theta) else None,
-        "thickness_std": None, "base": "rsa",
+        "thickness_std": None, "base": "rsa", "stop_energy": "translational",
         "base_fraction": n_base * math.pi / 4.0 / (length * width) if None not in (n_base, length, width) else None,
     }
     for name, value in defaults.items():
-        if name == "base" and "setup" in row:
-            out["setup"] = dict(setup, base=setup.get("base", value))
+        if name in _SETUP_DEFAULTS and "setup" in row:
+            out["setup"] = dict(out["setup"], **{name: out["setup"].get(name, value)})
         elif out.get(name) is None:
             out[name] = value
     return out
+
+
+#: Set-up fields that results from before them lack (filled under a result's `setup` by plane_defaults).
+_SETUP_DEFAULTS = ("base", "stop_energy")
 
 
 def _num(value):
@@ -278,7 +284,7 @@ TABLES = {
 
 _BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable", "converged"}
 _INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
-_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base"}
+_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base", "stop_energy"}
 
 
 def _typed(name, text):
@@ -721,9 +727,10 @@ class Campaign(Runner):
     rate : float
         Descent: how fast the angle falls. [deg/s]
 
-    A folder keeps its protocol (and the descent's rate, the converged longest dwell): a folder run
-    with another is refused, so that one table holds one measurement. Folders from before the
-    protocol was recorded hold bisections.
+    A folder keeps its protocol (and the descent's rate, the converged longest dwell) and its set-up's
+    `stop_energy`: a folder run with another is refused, so that one table holds one measurement.
+    Folders from before the protocol was recorded hold bisections, and from before stop_energy was
+    recorded translational ones (:func:`plane_defaults`).
     """
 
     out_dir: pathlib.Path
@@ -771,7 +778,8 @@ class Campaign(Runner):
 
     def _check_folder(self):
         """ConfigError if this folder holds another engine's runs or another measurement's (protocol,
-        rate, longest dwell); a folder from before the protocol was recorded holds bisections."""
+        rate, longest dwell, stop_energy); a folder from before the protocol was recorded holds
+        bisections, one from before stop_energy was recorded translational ones."""
         super()._check_folder()
         recorded = self._recorded()
         if not recorded:
@@ -780,6 +788,12 @@ class Campaign(Runner):
         if before != self.protocol:
             raise ConfigError(f"campaign folder {self.out_dir} holds {before} runs, not {self.protocol}: give "
                               f"--protocol {before} to resume it, or use another --out")
+        setup = recorded.get("setup")  # every plane folder records its set-up; one without says nothing here
+        energy = setup.get("stop_energy", "translational") if isinstance(setup, dict) else self.setup.stop_energy
+        if energy != self.setup.stop_energy:
+            raise ConfigError(f"campaign folder {self.out_dir} holds runs stopped on {energy} kinetic energy, not "
+                              f"{self.setup.stop_energy}: give --stop-energy {energy} to resume it, or use another "
+                              "--out")
         for name, value in self._protocol_options().items():
             if name in recorded and recorded[name] != value:
                 raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "

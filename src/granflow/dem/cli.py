@@ -153,7 +153,7 @@ def cmd_plane(args):
     longest = args.longest_dwell if args.longest_dwell is not None else max(LONGEST_DWELL, args.dwell)
     setup = PlaneSetup(length=args.length, width=args.width, base=args.base, base_coverage=args.base_coverage,
                        dwell=args.dwell, max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop,
-                       **material(args))
+                       stop_energy=args.stop_energy, **material(args))
     campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
                         precision=args.precision, protocol=args.protocol, longest_dwell=longest, rate=args.rate)
     try:
@@ -236,8 +236,11 @@ def add_dem_parser(subparsers, parents=()):
                    "[max(4, dwell)]")
     p.add_argument("--rate", type=descent_rate, default=1.0, help="descent: how fast the angle falls, deg/s, "
                    "in (0, 100] [%(default)s]")
-    p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this kinetic energy per grain, "
-                   "translational plus rotational, m g d [%(default)s]")
+    p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this kinetic energy per grain "
+                   "(what --stop-energy counts), m g d [%(default)s]")
+    p.add_argument("--stop-energy", choices=("total", "translational"), default="total",
+                   help="the kinetic energy --ke-stop bounds: total, translational plus rotational; translational, "
+                   "the rule of the folders shipped before issue 11 (a folder keeps its rule) [%(default)s]")
     p.add_argument("--flow-angle", type=angle, default=30.0, help="angle of the saved flowing state [%(default)s]")
     p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops (descent: where it "
                    "gives up) [%(default)s]")

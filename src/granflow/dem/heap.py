@@ -76,6 +76,11 @@ class HeapSetup(GrainMaterial):
                 f"more than the refill region holds (~{capacity:.0f}); lower feed_every or widen the box"
             )
 
+    def variables(self):
+        """Deck variables: the material's, and rot_weight 1 for the shared thermo's kpg (translational plus
+        rotational; the heap's analysis reads the dumps, not kpg)."""
+        return super().variables() | {"rot_weight": 1}
+
     @property
     def rate_per_width(self):
         """Refill rate per unit width, to compare boxes of different widths. [grains/(s d)]"""

@@ -14,9 +14,12 @@ left for one more grain (coverage about 0.54, the jamming limit 0.547 of random 
 Protocol: settle at 0 deg, tilt to the kick angle (35 deg, as the paper) to set the layer moving, then
 flow at `flow_angle` and save that state. A probe restarts from a flowing state at an angle theta and
 runs until the layer is calm or the dwell ends; a layer still decelerating then gets more dwells, up to
-`max_dwell`. "Stopped" means: kinetic energy per flowing grain, translational plus rotational
-(thermo column kpg; the parts are kef and ker), below `ke_stop` (in m g d) at `calm_checks`
-consecutive checks `check_interval` apart. The stop angle is bracketed by bisection
+`max_dwell`. "Stopped" means: kinetic energy per flowing grain (thermo column kpg; the parts are kef,
+translational, and ker, rotational) below `ke_stop` (in m g d) at `calm_checks` consecutive checks
+`check_interval` apart. Which energy kpg counts is a recorded choice (`stop_energy`, :data:`STOP_ENERGIES`):
+"total", translational plus rotational (the default: a stopped layer's grains have stopped spinning
+too), or "translational", the rule of every table shipped before issue 11 (the decks' kpg is
+(kef + rot_weight ker) / (N m g d), rot_weight 1 or 0 from :meth:`PlaneSetup.variables`). The stop angle is bracketed by bisection
 between an angle that stops and one that flows; each probe starts from the end of the lowest probe that
 flowed so far (the saved state before any did), so that, as in the paper's slow descent, the layer
 arrives at each angle from a flow just above it rather than from the fast flow at `flow_angle`.
@@ -65,6 +68,17 @@ THERMO_PER_CHECK = 4
 #: The glued bases a plane can have (see the module's docstring).
 BASES = ("rsa", "jammed")
 
+#: What the kinetic energy of "stopped" counts (see the module's docstring); the first is the default.
+STOP_ENERGIES = ("total", "translational")
+#: Weight of the rotational part in the decks' kpg, per :data:`STOP_ENERGIES` value.
+ROTATIONAL_WEIGHT = {"total": 1, "translational": 0}
+
+
+def check_stop_energy(stop_energy):
+    """Raise ConfigError unless `stop_energy` is one of :data:`STOP_ENERGIES`."""
+    if stop_energy not in STOP_ENERGIES:
+        raise ConfigError(f"stop_energy = {stop_energy!r} must be one of {STOP_ENERGIES}")
+
 
 @dataclasses.dataclass(frozen=True)
 class PlaneSetup(GrainMaterial):
@@ -89,6 +103,7 @@ class PlaneSetup(GrainMaterial):
     check_interval: float = 0.02  # [s]
     calm_checks: int = 5
     ke_stop: float = 1e-4  # kinetic energy per grain, [m g d]
+    stop_energy: str = STOP_ENERGIES[0]  # what ke_stop bounds: "total" (kef + ker) or "translational" (kef)
 
     def __post_init__(self):
         super().__post_init__()
@@ -106,6 +121,7 @@ class PlaneSetup(GrainMaterial):
         check_coverage(self.base_coverage)
         if self.base not in BASES:
             raise ConfigError(f"base = {self.base!r} must be one of {BASES}")
+        check_stop_energy(self.stop_energy)
         check_seed(self.seed)
         if not isinstance(self.calm_checks, int) or self.calm_checks < 1:
             raise ConfigError(f"calm_checks = {self.calm_checks!r} must be an integer >= 1")
@@ -118,7 +134,9 @@ class PlaneSetup(GrainMaterial):
         return max(1, round(self.thickness * self.length * self.width * self.packing / (math.pi / 6.0)))
 
     def variables(self):
-        return super().variables() | {"thermo_every": self.steps(self.check_interval) // THERMO_PER_CHECK or 1}
+        """Deck variables: the material's, the thermo interval, and rot_weight (kpg's rotational weight)."""
+        return super().variables() | {"thermo_every": self.steps(self.check_interval) // THERMO_PER_CHECK or 1,
+                                      "rot_weight": ROTATIONAL_WEIGHT[self.stop_energy]}
 
     def base_centres(self):
         """Centres of the glued base grains, (n, 2) in the footprint. [d]"""
