@@ -64,6 +64,37 @@ def test_plane_points_are_counted_vertically():
     assert plane_measurements(summary).R[0] == pytest.approx(9.6 / math.cos(math.radians(22.0)))
 
 
+def test_plane_error_bars_add_the_systematic_part_where_it_is_known():
+    """theta_err = sqrt(error^2 + seed_std^2 + systematic^2); an unknown systematic part adds nothing."""
+    from granflow.dem.campaign import summarize
+
+    def row(r, seed, theta, low, high, systematic, protocol="converged"):
+        return {"R_nominal": r, "seed": seed, "R_measured": 0.9 * r, "theta_stop": theta, "bracket_low": low,
+                "bracket_high": high, "protocol": protocol, "systematic_error": systematic,
+                "converged": None if systematic is None else systematic < 0.5}
+
+    rows = [row(4, 1, 25.0, 24.75, 25.25, 0.2), row(4, 2, 25.5, 25.25, 25.75, 0.6),  # converged, both known
+            row(8, 1, 23.0, 22.75, 23.25, 0.3), row(8, 2, 23.2, 22.95, 23.45, None, "bisection"),  # one unknown
+            row(12, 1, 22.0, 21.75, 22.25, None, "bisection")]
+    summary = summarize(rows)
+    data = plane_measurements(summary)
+    statistical = [math.hypot(s["error"], s["seed_std"]) for s in summary]
+    assert [s["systematic_error"] for s in summary] == [0.6, None, None]  # the largest of the seeds'; None if any unknown
+    assert data.theta_err[0] == pytest.approx(math.hypot(statistical[0], 0.6))
+    assert data.theta_err[0] == pytest.approx(math.sqrt(0.5 ** 2 + 0.5 * 0.5 ** 2 + 0.6 ** 2))  # by hand
+    assert list(data.theta_err[1:]) == pytest.approx(statistical[1:])
+    # the study's stop points are the same points (one path for Fig. 3, the report and the study)
+    from granflow.study import plane_points
+
+    study = plane_points(summary, source="s")
+    np.testing.assert_array_equal(study.theta_err, data.theta_err)
+    np.testing.assert_array_equal(study.R, data.R)
+    np.testing.assert_array_equal(study.theta, data.theta)
+    # a summary without the key at all (hand-made, or from before it) is the statistical part alone
+    bare = [{k: v for k, v in s.items() if k != "systematic_error"} for s in summary]
+    assert list(plane_measurements(bare).theta_err) == pytest.approx(statistical)
+
+
 def test_heap_adapter_takes_typed_rows_and_refuses_text_flags():
     # read_table types the table: a text "True" means an untyped table, refused by name
     with pytest.raises(ValueError, match="steady = 'True' must be True, False or None"):

@@ -46,12 +46,18 @@ HEAP_THETA_FLOOR = 0.5
 def plane_measurements(summary, source="granflow DEM, inclined plane"):
     """Stop-angle points from a plane campaign's summary (:func:`granflow.dem.campaign.summarize`).
 
-    theta_err combines half the width of the union of the brackets with the spread over seeds. [deg]
+    theta_err is the statistical part, half the width of the union of the brackets combined with the
+    spread over seeds, and the systematic part (what the observation time still moved, the converged
+    protocol's `systematic_error`) added in quadrature where the summary knows it. Where it is unknown
+    (None or missing: bisection, descent, tables from before it) nothing is added: the error bar is
+    the statistical part alone, as for every table shipped before the converged protocol, rather than
+    a guessed systematic part. [deg]
     The measured thickness is that of the settled layer, normal to the plane; R is counted vertically
     at the stop angle (:func:`granflow.units.vertical_thickness`), the model's convention.
     """
     theta = [float(row["theta_stop"]) for row in summary]
-    err = [math.hypot(float(row["error"]), float(row["seed_std"])) for row in summary]
+    err = [math.hypot(float(row["error"]), float(row["seed_std"]), _number(row.get("systematic_error"), 0.0))
+           for row in summary]
     radius = [float(vertical_thickness(float(row["R_measured"]), t)) for row, t in zip(summary, theta)]
     return measurements.make(theta, radius, "stop", err, material="d = 1 mm spheres (DEM)", source=source)
 

@@ -775,16 +775,11 @@ def study_rows(campaign, rows, table="the table"):
 
 
 def plane_points(summary, source="granflow study, inclined plane"):
-    """The study's stop points from a plane summary: :func:`granflow.report.plane_measurements`'s, with
-    each point's systematic error (what the observation time still moved, converged protocol) added
-    in quadrature to its statistical one where the summary knows it. [deg, d]"""
-    from granflow import measurements, report
+    """The study's stop points from a plane summary: :func:`granflow.report.plane_measurements`, the same
+    points Fig. 3 and the report take (statistical and, where known, systematic error in quadrature). [deg, d]"""
+    from granflow import report
 
-    points = report.plane_measurements(summary, source=source)
-    systematic = [row.get("systematic_error") for row in summary]
-    extra = [float(v) if v is not None and math.isfinite(float(v)) else 0.0 for v in systematic]
-    err = [math.hypot(e, x) for e, x in zip(points.theta_err, extra)]
-    return measurements.make(points.theta, points.R, "stop", err, material=points.material[0], source=source)
+    return report.plane_measurements(summary, source=source)
 
 
 def _limit_refusal(law):

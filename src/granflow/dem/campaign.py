@@ -376,8 +376,9 @@ def summarize(rows):
     seed_std (sample standard deviation over seeds, 0 for one seed), low / high (union of the brackets),
     error (half the width of that union), n_seeds, and:
 
-    - statistical_error: sqrt(error^2 + seed_std^2), what the seeds and the brackets leave (the
-      combination :func:`granflow.report.plane_measurements` takes as the error bar); [deg]
+    - statistical_error: sqrt(error^2 + seed_std^2), what the seeds and the brackets leave
+      (:func:`granflow.report.plane_measurements` adds the systematic part in quadrature where it is
+      known, for the error bar); [deg]
     - systematic_error: the largest of the seeds' (what the observation time still moved, for the
       converged protocol), None when any seed's is unknown (bisection, descent, old tables); [deg]
     - converged: whether every seed converged, None when any is unknown;
