@@ -160,3 +160,20 @@ def test_committed_dem_fit_json_is_strict_and_records_its_command():
     recorded = _strict((COMPARE_JSON.parent / "dem_fit.json").read_text())
     assert recorded["made_by"] == {"command": "granflow flow fit-dem --out data/continuum/dem_fit.json",
                                    "granflow": __version__}
+
+
+def test_docs_hysteresis_table_is_the_committed_compare_json():
+    import re
+
+    text = (COMPARE_JSON.parents[2] / "docs" / "continuum.rst").read_text()
+    block = text[text.index("* **Heap hysteresis**"):text.index("* **Released mass**")]
+    rows = re.findall(r"^     \* - (\d+\.\d+)\n((?:       - \d+\.\d+\n){6})", block, flags=re.M)
+    assert len(rows) == 4
+    hyst = _strict(COMPARE_JSON.read_text())["hysteresis"]
+    for i, (flux, rest) in enumerate(rows):
+        q, r, sed, below, above, ero, loop = [float(flux)] + [float(v) for v in re.findall(r"\d+\.\d+", rest)]
+        # the table rounds to 0.01
+        for shown, value in ((q, hyst["flux"][i]), (r, hyst["R"][i]), (sed, hyst["theta_sed"][i]),
+                             (below, hyst["two_below"][i]), (above, hyst["two_above"][i]), (ero, hyst["theta_ero"][i]),
+                             (loop, hyst["two_above"][i] - hyst["two_below"][i])):
+            assert shown == pytest.approx(value, abs=0.005 + 1e-12)
