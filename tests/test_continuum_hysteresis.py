@@ -76,7 +76,7 @@ def test_hysteresis_keeps_unsteady_points_off_the_curves_and_the_figure_marks_th
     assert len(crosses) == len(bad)
     assert [c.get_label() for c in crosses][0].startswith("not steady by t = 300")
     assert math.isnan(next(l for l in ax.lines if l.get_label() == "two angles, from below").get_ydata()[0])
-    notes = [t.get_text() for t in ax.texts]
+    notes = [t.get_text() for t in ax.get_legend().get_texts() if t.get_text().startswith("steady:")]
     assert len(notes) == 1 and notes[0].startswith(f"steady: {8 - len(bad)} of 8 points")
 
 

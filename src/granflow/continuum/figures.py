@@ -250,8 +250,8 @@ def _dem_label(side, source):
 
 
 def _mark_steadiness(ax, hyst):
-    """Crosses at the last angle of every point that did not settle (no curve passes there), and a note
-    saying how many points are steady, by which criterion. Nothing without the steadiness keys."""
+    """Crosses at the last angle of every point that did not settle (no curve passes there), and a legend
+    note saying how many points are steady, by which criterion. Nothing without the steadiness keys."""
     if "steadiness" not in hyst:
         return
     bad = unsteady_points(hyst)
@@ -264,11 +264,10 @@ def _mark_steadiness(ax, hyst):
                            if k == 0 else None))
     rule = hyst["steadiness"]
     total = sum(np.size(hyst[f"{name}_{side}"]) for name, side in HYSTERESIS_CURVES)
-    ax.text(0.02, 0.02, f"steady: {total - len(bad)} of {total} points (angle within {rule['angle_tol_deg']:g}°, "
-            f"outflow within {rule['flux_tol']:.0e} of Q\nover a further {rule['continued_by']:.0%} of the run; "
-            f"taken at t = {rule['t_end']:g}, or later up to {rule['t_max']:g})", transform=ax.transAxes, fontsize=6,
-            va="bottom",
-            color="C3" if bad else "0.3")
+    # a legend entry without a mark: the legend finds room for it
+    ax.plot([], [], " ", label=f"steady: {total - len(bad)} of {total} points (angle within {rule['angle_tol_deg']:g}°,\n"
+            f"outflow within {rule['flux_tol']:.0e} of Q over a further {rule['continued_by']:.0%};\n"
+            f"taken at t = {rule['t_end']:g}, or later up to {rule['t_max']:g})")
 
 
 def plot_hysteresis(hyst, dem_points=None, *, ax=None):
