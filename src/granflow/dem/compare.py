@@ -310,13 +310,29 @@ def columns(rows):
                "tolerance_surface", "agree_surface") if kind == "heap" else ()))
 
 
-def to_csv(rows):
-    """The comparison as CSV text (empty cells for None)."""
+def _csv_text(rows, fieldnames):
+    """Rows as CSV text (empty cells for None)."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns(rows), lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=fieldnames, lineterminator="\n")
     writer.writeheader()
     writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
     return buffer.getvalue()
+
+
+def to_csv(rows):
+    """The comparison as CSV text (empty cells for None)."""
+    return _csv_text(rows, columns(rows))
+
+
+def _write_pair(out, csv_text, markdown):
+    """Write `out`.csv and `out`.md (atomically; a .csv or .md suffix of `out` is dropped); their paths."""
+    out = pathlib.Path(out)
+    if out.suffix in (".csv", ".md"):
+        out = out.with_suffix("")
+    paths = out.with_name(out.name + ".csv"), out.with_name(out.name + ".md")
+    write_atomic(paths[0], csv_text)
+    write_atomic(paths[1], markdown)
+    return paths
 
 
 def _fmt(value, digits=2):
@@ -384,13 +400,7 @@ def to_markdown(rows):
 
 def write_comparison(rows, out):
     """Write `out`.csv and `out`.md (atomically); returns their paths."""
-    out = pathlib.Path(out)
-    if out.suffix in (".csv", ".md"):
-        out = out.with_suffix("")
-    paths = out.with_name(out.name + ".csv"), out.with_name(out.name + ".md")
-    write_atomic(paths[0], to_csv(rows))
-    write_atomic(paths[1], to_markdown(rows))
-    return paths
+    return _write_pair(out, to_csv(rows), to_markdown(rows))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -507,14 +517,4 @@ def hysteresis_markdown(rows):
 
 def write_hysteresis(rows, out):
     """Write `out`.csv and `out`.md (atomically); returns their paths."""
-    out = pathlib.Path(out)
-    if out.suffix in (".csv", ".md"):
-        out = out.with_suffix("")
-    paths = out.with_name(out.name + ".csv"), out.with_name(out.name + ".md")
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
-    write_atomic(paths[0], buffer.getvalue())
-    write_atomic(paths[1], hysteresis_markdown(rows))
-    return paths
+    return _write_pair(out, _csv_text(rows, list(rows[0])), hysteresis_markdown(rows))
