@@ -79,7 +79,7 @@ def test_a_second_runner_from_the_command_line_gets_one_line_and_status_2(tmp_pa
     ["--dwell", "inf"], ["--max-dwell", "0.5", "--dwell", "1"], ["--low", "35"], ["--low", "-1"],
     ["--flow-angle", "90"], ["--seeds", "0"], ["--seeds", "1", "1"], ["--R", "2", "2"], ["--R", "0"],
     ["--base-coverage", "0.6"], ["--ke-stop", "-1e-4"], ["--length", "2"], ["--rolling-model", "epsd"],
-    ["--rolling-model", "rm -rf"], ["--engine", "nosuch"],
+    ["--rolling-model", "rm -rf"], ["--engine", "nosuch"], ["--dt", "0"], ["--dt", "1e-4"],
 ])
 def test_every_plane_option_is_checked_before_anything_runs(tmp_path, capsys, option):
     argv = ["dem", "plane", "--R", "2", "--out", str(tmp_path / "c"), "--binary", "true"]
@@ -93,7 +93,7 @@ def test_every_plane_option_is_checked_before_anything_runs(tmp_path, capsys, op
 
 @pytest.mark.parametrize("option", [["--rates", "0"], ["--rates", "2000", "--lengths", "-5"],
                                     ["--rates", "2000", "--workers", "0"], ["--rates", "1e7"],
-                                    ["--rates", "2000", "--rolling-model", "epsd"]])
+                                    ["--rates", "2000", "--rolling-model", "epsd"], ["--rates", "2000", "--dt", "1e-4"]])
 def test_every_heap_option_is_checked_before_anything_runs(tmp_path, capsys, option):
     assert main(["dem", "heap", "--out", str(tmp_path / "c"), "--binary", "true"] + option) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -11,6 +11,7 @@ import pytest
 from granflow.dem.campaign import Campaign
 from granflow.dem.deck import resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
+from granflow.dem.heap import HeapSetup
 from granflow.dem.errors import ConfigError, RunFailed, SetupError, TimestepWarning
 from granflow.dem.plane import PlaneSetup, find_stop_angle, prepare, probe
 
@@ -96,12 +97,21 @@ def test_missing_engine_is_a_setup_error_that_says_how_to_install_that_engine(tm
 def test_bad_parameter_is_refused_before_running(tmp_path):
     with pytest.raises(ConfigError, match="youngs = -1"):
         PlaneSetup(youngs=-1.0)
+    # 1e-4 s is 71 % of the Rayleigh time of the paper's grains (1.41e-4 s); LIGGGHTS' own check stops
+    # at 20 %, and LAMMPS has none, so the set-up refuses it for both engines.
+    with pytest.raises(ConfigError, match=r"dt = 0.0001 s is 71% of these grains' Rayleigh time \(0.000141 s\)"):
+        PlaneSetup(dt=1e-4)
+    with pytest.raises(ConfigError, match="Rayleigh time"):
+        HeapSetup(youngs=1e9)  # stiffer grains need a smaller step than the default 1e-5 s
+    assert PlaneSetup(dt=2e-5).rayleigh_time == pytest.approx(1.408e-4, rel=1e-3)
     with pytest.raises(ConfigError, match="needs values for: .*lx"):
         resolve_deck("plane_prepare.in", {})
 
 
 @pytest.mark.liggghts
-def test_campaign_records_no_failed_run(tmp_path, capsys):
+def test_campaign_records_no_failed_run(tmp_path, capsys, monkeypatch):
+    # Lift the set-up's own time-step limit so that the engine's check/timestep/gran fails the run.
+    monkeypatch.setattr("granflow.dem.material.MAX_RAYLEIGH_FRACTION", 1.0)
     bad = Campaign(tmp_path, (2.0,), (1,), TINY.__class__(**{**TINY.to_dict(), "dt": 1e-4}))
     rows = bad.run()
     assert rows == [] and not list((tmp_path / "results").glob("*.json"))

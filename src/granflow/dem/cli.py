@@ -104,6 +104,8 @@ MATERIAL_OPTIONS = {
     "--restitution": ("restitution", fraction, "coefficient of restitution, in (0, 1)"),
     "--friction": ("friction", nonnegative, "sliding friction coefficient, >= 0"),
     "--rolling": ("rolling", nonnegative, "rolling friction coefficient, >= 0"),
+    "--dt": ("dt", positive, "integration time step, s (1e-5 is about 7 %% of these grains' Rayleigh time; "
+             "data/dem/dt-convergence.md checks 2e-5)"),
 }
 
 

@@ -15,6 +15,9 @@ from granflow.dem.errors import ConfigError
 from granflow.dem.files import write_json  # noqa: F401  (kept for callers of the old name)
 
 ROLLING_MODELS = ("epsd2", "cdt", "epsd")
+#: Largest time step as a fraction of the Rayleigh time: the limit LIGGGHTS' `fix check/timestep/gran`
+#: is given in the decks (0.2), checked here before a run so that both engines refuse it alike.
+MAX_RAYLEIGH_FRACTION = 0.2
 
 
 def require_positive(obj, names):
@@ -68,6 +71,20 @@ class GrainMaterial:
                 raise ConfigError(f"{name} = {getattr(self, name)!r} must be >= 0")
         if self.rolling_model not in ROLLING_MODELS:
             raise ConfigError(f"rolling_model = {self.rolling_model!r} must be one of {ROLLING_MODELS}")
+        if self.dt > MAX_RAYLEIGH_FRACTION * self.rayleigh_time:
+            raise ConfigError(
+                f"dt = {self.dt:g} s is {self.dt / self.rayleigh_time:.0%} of these grains' Rayleigh time "
+                f"({self.rayleigh_time:.3g} s); at most {MAX_RAYLEIGH_FRACTION:.0%} is allowed: give a smaller dt")
+
+    @property
+    def rayleigh_time(self):
+        """Rayleigh-wave transit time of one grain, the time-step scale of Hertzian contacts. [s]
+
+        T_R = pi r sqrt(rho / G) / (0.1631 nu + 0.8766), with G = E / (2 (1 + nu)) the shear modulus,
+        the form LIGGGHTS' `fix check/timestep/gran` uses. About 1.41e-4 s for the paper's grains.
+        """
+        shear = self.youngs / (2.0 * (1.0 + self.poisson))
+        return math.pi * 0.5 * self.diameter * math.sqrt(self.density / shear) / (0.1631 * self.poisson + 0.8766)
 
     def steps(self, seconds):
         return max(1, round(seconds / self.dt))
