@@ -2,6 +2,7 @@
 
     python benchmarks/bench_heap.py                    # L = 45, 90, 180 d, both geometries (~30 min, 1 core)
     python benchmarks/bench_heap.py --lengths 45 90    # a quicker look
+    python benchmarks/bench_heap.py --initial-angle 28 # the reduced heap overfilled as the equivalence runs
 
 For each (geometry, L) the real heap deck runs with a short settle and a short flow after the front
 wall is opened; the engine's own loop time of that flow run, per simulated second, is the cost; the
@@ -26,9 +27,10 @@ from granflow.dem.parsers import parse_thermo
 _LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms")
 
 
-def measure(geometry, length, root, flow_time):
+def measure(geometry, length, root, flow_time, initial_angle=25.0, dt=1e-5):
     setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
-                      settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time)
+                      settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time,
+                      initial_angle=initial_angle, dt=dt)
     run = run_heap(setup, root / f"{geometry}-L{length:g}", EngineProfile())
     loops = _LOOP.findall(run.log)
     seconds, steps, atoms = loops[-1]
@@ -48,10 +50,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--lengths", type=float, nargs="+", default=[45.0, 90.0, 180.0])
     parser.add_argument("--flow-time", type=float, default=0.1, help="simulated flow per run, s [%(default)s]")
+    parser.add_argument("--initial-angle", type=float, default=25.0,
+                        help="reduced heap's initial surface, deg; the box-length campaign's [%(default)s]")
+    parser.add_argument("--dt", type=float, default=1e-5, help="time step, s [%(default)s]")
     parser.add_argument("--out", help="keep the run directories here")
     args = parser.parse_args()
     root = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-heap-"))
-    rows = [measure(g, L, root, args.flow_time) for L in args.lengths for g in ("box", "wedge")]
+    rows = [measure(g, L, root, args.flow_time, args.initial_angle, args.dt)
+            for L in args.lengths for g in ("box", "wedge")]
     print(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
     for r in rows:
         print(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['wall_per_simulated_s']:15.1f} "

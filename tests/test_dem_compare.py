@@ -204,10 +204,12 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert err.startswith("granflow: error:") and message in err and len(err.strip().splitlines()) == 1
 
 
-def approach(start, values, rate=2000.0):
-    """A wedge heap table started at `start` deg: (seed, theta, theta error, R normal) per run."""
+def approach(start, values, rate=2000.0, surface_offset=1.0):
+    """A wedge heap table started at `start` deg: (seed, theta, theta error, R normal) per run; the
+    surface lies `surface_offset` deg under the interface, +- 0.05 deg."""
     return [heap_row(60.0, rate, s, t, e) | {"initial_angle": start, "bed_depth": 14.0, "R": r, "R_std": 0.0,
-                                             "R_vertical": r / math.cos(math.radians(t))}
+                                             "R_vertical": r / math.cos(math.radians(t)),
+                                             "theta_surface": t - surface_offset, "theta_surface_std": 0.05}
             for s, t, e, r in values]
 
 
@@ -216,8 +218,15 @@ def test_hysteresis_gap_its_error_and_verdict_by_hand(tmp_path, capsys):
     from granflow.parameters import DEFAULT_PARAMETERS
 
     above = approach(28.0, [(1, 25.0, 0.2, 5.0), (2, 25.4, 0.2, 5.0)])
-    below = approach(19.0, [(1, 23.0, 0.1, 5.0), (2, 23.2, 0.1, 5.0)])
+    below = approach(19.0, [(1, 23.0, 0.1, 5.0), (2, 23.2, 0.1, 5.0)], surface_offset=0.5)
     (row,) = compare.hysteresis_rows(above, below, params=DEFAULT_PARAMETERS)
+    # The surfaces' gap, the check: 24.2 - 22.6, each side's error combined as theta's above (seed spread
+    # and the runs' own 0.05 deg).
+    assert row["surface_gap"] == pytest.approx(24.2 - 22.6)
+    s_a = math.sqrt((0.4 / math.sqrt(2)) ** 2 / 2 + 2 * 0.05**2 / 4)
+    s_b = math.sqrt((0.2 / math.sqrt(2)) ** 2 / 2 + 2 * 0.05**2 / 4)
+    assert row["surface_sigma"] == pytest.approx(math.hypot(s_a, s_b), rel=1e-12)
+    assert row["surface_significance"] == pytest.approx(1.6 / row["surface_sigma"])
     assert (row["initial_angle_above"], row["initial_angle_below"]) == (28.0, 19.0)
     assert row["gap"] == pytest.approx(25.2 - 23.1)
     s_a = math.sqrt((0.4 / math.sqrt(2)) ** 2 / 2 + 0.08 / 4)
@@ -247,6 +256,7 @@ def test_hysteresis_gap_its_error_and_verdict_by_hand(tmp_path, capsys):
     assert main(["dem", "hysteresis", str(tmp_path / "above"), str(tmp_path / "below"), "--out", str(tmp_path / "h")]) == 0
     out = capsys.readouterr().out
     assert "| wedge, 60, 5, 2000 |" in out and "two angles" in out and "2.10 ±" in out
+    assert "| 24.20, 22.60, 1.60 ± " in out
     assert (tmp_path / "h.md").read_text() == out.split("wrote")[0]
     assert main(["dem", "hysteresis", str(tmp_path / "below"), str(tmp_path / "above")]) == 2
     assert "not steeper" in capsys.readouterr().err

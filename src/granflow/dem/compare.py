@@ -441,7 +441,8 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
         Per point (geometry, length, width, rate): initial angles, each side's theta, sigma, R,
         R_sigma, n_seeds and n_usable (suffixed _above, _below), gap = theta_above - theta_below, its
         combined sigma, significance = gap / sigma, two_angles (gap > 2 sigma; None where a side is
-        missing, or the gap's sigma 0: no error known), and with params theta_sed, theta_ero at R = the
+        missing, or the gap's sigma 0: no error known), the same for the surface angle (surface_above,
+        surface_below, surface_gap, surface_sigma, surface_significance: the check, no verdict), and with params theta_sed, theta_ero at R = the
         mean of both sides' R. A gap below -2 sigma (from below settling higher) is two_angles False;
         :func:`hysteresis_markdown` calls it reversed. [deg, d]
 
@@ -476,6 +477,12 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
         row |= {"gap": gap["delta"], "sigma": gap["sigma"],
                 "significance": gap["delta"] / gap["sigma"] if known else math.nan,
                 "two_angles": bool(gap["delta"] > HYSTERESIS_SIGMAS * gap["sigma"]) if known else None}
+        # The surface angle, theta_heap's check (parallel to the interface in a steady heap): the same gap,
+        # measured far more precisely than the interface's in a box of this length.
+        surface = agreement(b["surface"], b["surface_sigma"], a["surface"], a["surface_sigma"], floor=0.0)
+        row |= {"surface_gap": surface["delta"], "surface_sigma": surface["sigma"],
+                "surface_significance": (surface["delta"] / surface["sigma"]
+                                         if surface["agree"] is not None and surface["sigma"] > 0 else math.nan)}
         if params is not None:
             from granflow.angles import critical_angles
 
@@ -491,8 +498,9 @@ def hysteresis_markdown(rows):
     """The hysteresis test as a Markdown table, with a line saying which picture each point supports."""
     model = "theta_sed" in rows[0]
     head = ("| geometry, L [d], W [d], Q [grains/s] | from above: start, θ [deg], R [d] | from below: start, θ [deg], "
-            "R [d] | gap [deg] | gap / σ | verdict |" + (" model at R: θ_sed, θ_ero [deg] |" if model else ""))
-    lines = [head, "|---|---|---|---|---|---|" + ("---|" if model else "")]
+            "R [d] | gap [deg] | gap / σ | verdict | surfaces: above, below, gap [deg] |"
+            + (" model at R: θ_sed, θ_ero [deg] |" if model else ""))
+    lines = [head, "|---|---|---|---|---|---|---|" + ("---|" if model else "")]
     for row in rows:
         key = f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}"
         sides = [f"{_fmt(row[f'initial_angle_{s}'], 0)}°, {_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])}, "
@@ -504,14 +512,16 @@ def hysteresis_markdown(rows):
         else:
             verdict = "two angles" if row["two_angles"] else "one angle (within 2σ)"
         line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['gap'])} ± {_fmt(row['sigma'])} | "
-                f"{_fmt(row['significance'], 1)} | {verdict} |")
+                f"{_fmt(row['significance'], 1)} | {verdict} | {_fmt(row['surface_above'])}, "
+                f"{_fmt(row['surface_below'])}, {_fmt(row['surface_gap'])} ± {_fmt(row['surface_sigma'])} |")
         if model:
             line += f" {_fmt(row['theta_sed'])}, {_fmt(row['theta_ero'])} |"
         lines.append(line)
     lines.append("")
-    lines.append(f"gap = θ(from above) − θ(from below), ± its combined standard error over seeds; 'two angles' where "
-                 f"gap > {HYSTERESIS_SIGMAS:g}σ. R is vertical. Two angles predict a gap near θ_ero − θ_sed, one "
-                 f"neutral angle (BCRE) none (granflow.dem.compare.hysteresis_rows).")
+    lines.append(f"gap = θ(from above) − θ(from below) of θ_heap, the interface angle, ± its combined standard error "
+                 f"over seeds; 'two angles' where gap > {HYSTERESIS_SIGMAS:g}σ. The surfaces' gap is its check (the "
+                 f"two are parallel in a steady heap), with no verdict of its own. R is vertical. Two angles predict "
+                 f"a gap near θ_ero − θ_sed, one neutral angle (BCRE) none (granflow.dem.compare.hysteresis_rows).")
     return "\n".join(lines) + "\n"
 
 
