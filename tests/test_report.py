@@ -169,3 +169,31 @@ def test_report_fit_numbers_equal_a_fit_run_here():
     row = next(line for line in text.splitlines() if line.startswith("| DEM plane | xi, D |"))
     assert f"xi = {mine.values['xi']:.3g}, D = {mine.values['D']:.3g}" in row
     assert f"| {mine.reduced_chi2:.2f} | {mine.rms:.2f} | {mine.n_excluded} (left out) |" in row
+
+
+def test_the_hysteresis_test_is_a_claim_and_a_section_with_its_verdict():
+    from granflow.dem.compare import hysteresis_rows
+
+    p = ModelParameters()
+
+    def side(start, thetas):
+        return [heap_row(120, 2000, seed, t, 6.0) | {"geometry": "wedge", "width": 5.0, "initial_angle": start,
+                                                     "usable": True} for seed, t in enumerate(thetas, 1)]
+
+    # Both approaches meeting (BCRE): the gap is within 2 sigma, and the claim is not supported.
+    meet = hysteresis_rows(side(28.0, [24.0, 24.2]), side(19.0, [24.1, 24.0]), params=p)
+    result = confront(model_made(p), p, bootstrap=0, hysteresis=[r | {"source": "a + b"} for r in meet])
+    (claim,) = [c for c in result.claims if c.statement.startswith("A heap settles at θ_ero from above")]
+    assert not claim.supported and "one angle at every point" in claim.evidence and "BCRE" in claim.verdict
+    assert "L = 120 d, Q = 2000: gap +0.05° ±" in claim.evidence
+    text = result.markdown()
+    assert "## The hysteresis test" in text and "| wedge, 120, 5, 2000 |" in text and "Campaigns (above + below): a + b" in text
+    # Two angles: from below settles 3 deg lower, 15 sigma.
+    two = hysteresis_rows(side(28.0, [25.0, 25.2]), side(19.0, [22.0, 22.2]), params=p)
+    (claim,) = [c for c in confront(model_made(p), p, bootstrap=0, hysteresis=two).claims
+                if c.statement.startswith("A heap settles")]
+    assert claim.supported and "two angles at every point" in claim.evidence
+    # No test given (or only points missing a side): no claim, no section.
+    lone = hysteresis_rows(side(28.0, [25.0]), [r | {"steady": False} for r in side(19.0, [22.0])], params=p)
+    bare = confront(model_made(p), p, bootstrap=0, hysteresis=lone)
+    assert bare.hysteresis == () and "hysteresis test" not in bare.markdown()

@@ -223,6 +223,10 @@ class Confrontation:
     claims : list of Claim
     bootstrap : int
         Bootstrap refits per fit.
+    hysteresis : tuple of dict
+        The DEM hysteresis test, one row per heap point approached from above and from below
+        (:func:`granflow.dem.compare.hysteresis_rows`, with a ``source`` naming the two campaigns);
+        empty where none was given.
     """
 
     params: object
@@ -238,6 +242,7 @@ class Confrontation:
     comparison_label: str
     claims: list
     bootstrap: int
+    hysteresis: tuple = ()
 
     @property
     def uses_paper_parameters(self):
@@ -277,7 +282,7 @@ def _fit_plans(datasets):
     return plans
 
 
-def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200):
+def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=()):
     """Confront the model with `datasets`: the model at `params`, fits, model comparisons and claims.
 
     Parameters
@@ -289,6 +294,9 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200):
         The parameters used: compared as they are, and the start and fixed values of every fit.
     bootstrap : int
         Bootstrap refits per fit (0 for none).
+    hysteresis : sequence of dict
+        Rows of the DEM hysteresis test (:func:`granflow.dem.compare.hysteresis_rows`), weighed as the
+        paper's decisive claim; points missing a side are left out.
 
     Returns
     -------
@@ -317,7 +325,8 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200):
     two = fit_constant_angles(comparison_data, per_kind=True)
     partial = Confrontation(params=params, datasets=dict(datasets), at_params=at, fits=fits, fit_data=fit_data,
                             fit_free=fit_free, ansatz=forms, ansatz_error=forms_error, bcre=one, two_constants=two,
-                            comparison_label=label, claims=[], bootstrap=bootstrap)
+                            comparison_label=label, claims=[], bootstrap=bootstrap,
+                            hysteresis=tuple(r for r in hysteresis if r.get("two_angles") is not None))
     return dataclasses.replace(partial, claims=claims(partial))
 
 
@@ -368,7 +377,27 @@ def claims(result):
                           f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f}:",
                           two.aic + 4 < one.aic, yes="yes, two angles are clearly preferred.",
                           no="the difference is not decisive on this data."))
+    if result.hysteresis:
+        out.append(_hysteresis_claim(result.hysteresis))
     return out
+
+
+def _hysteresis_claim(rows):
+    """The decisive test: a heap approached from below settles at theta_sed, from above at theta_ero."""
+    parts = []
+    for r in rows:
+        parts.append(f"L = {r['length']:g} d, Q = {r['rate']:g}: gap {r['gap']:+.2f}° ± {r['sigma']:.2f}° "
+                     f"({r['significance']:+.1f}σ; surfaces {r['surface_gap']:+.2f}° ± {r['surface_sigma']:.2f}°"
+                     + (f"; two angles predict {r['theta_ero'] - r['theta_sed']:.1f}°" if "theta_ero" in r else "")
+                     + ")")
+    two = [bool(r["two_angles"]) for r in rows]
+    verdict = ("two angles at every point" if all(two) else "one angle at every point (gaps within 2σ)"
+               if not any(two) else f"two angles at {sum(two)} of {len(two)} points")
+    return _claim("A heap settles at θ_ero from above and at θ_sed from below (two angles, not one)",
+                  "heap approached from above and from below, θ_heap(above) − θ_heap(below): "
+                  + "; ".join(parts) + f". Verdict: {verdict}.", all(two),
+                  no="Not supported: one neutral angle (BCRE) fits these heaps." if not any(two)
+                  else "Not supported on every point.")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -461,11 +490,22 @@ def _claims_section(result):
     return lines + [f"- **{c.statement}**: {c.evidence} {c.verdict}" for c in result.claims]
 
 
+def _hysteresis_section(result):
+    if not result.hysteresis:
+        return []
+    from granflow.dem.compare import hysteresis_markdown
+
+    sources = sorted({r.get("source", "") for r in result.hysteresis} - {""})
+    return ["## The hysteresis test: the heap approached from above and from below", "",
+            hysteresis_markdown(list(result.hysteresis)).rstrip("\n"), "",
+            *([f"Campaigns (above + below): {', '.join(sources)}.", ""] if sources else [])]
+
+
 def render_markdown(result):
     """The report of a :class:`Confrontation`, as Markdown (data, the model at the parameters used,
-    fits, residuals, model comparisons, claims)."""
+    fits, residuals, model comparisons, the hysteresis test, claims)."""
     lines = ["# granflow: the model against the data", ""]
     for section in (_parameters_section, _data_section, _at_params_section, _fits_section, _residuals_section,
-                    _comparisons_section, _claims_section):
+                    _comparisons_section, _hysteresis_section, _claims_section):
         lines += section(result)
     return "\n".join(lines) + "\n"

@@ -38,6 +38,10 @@ HEAP_LENGTHS = "dem/heap-lengths"
 #: the later folder's). Absent folders are skipped.
 HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
                          "dem/heap-wedge-lengths")
+#: The DEM hysteresis test's campaign pairs (from above, from below), each folder's usable runs at
+#: equal (geometry, L, W, Q): the L = 60 d pilot, then the test at L >= 120 d. Absent pairs are skipped.
+HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-below"),
+                    ("dem/heap-hysteresis-above", "dem/heap-hysteresis-below"))
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
@@ -192,6 +196,22 @@ def _heap_profile(data_dir):
             "crossover": heap_crossover(prof)}
 
 
+def hysteresis_test(data_dir, params):
+    """Rows of the DEM hysteresis test over :data:`HYSTERESIS_PAIRS` present under `data_dir`, each with
+    a ``source`` ("above + below"); points lacking a side are left out."""
+    from granflow.dem.campaign import HEAP_CSV_NAME
+    from granflow.dem.compare import hysteresis_rows
+
+    out = []
+    for above, below in HYSTERESIS_PAIRS:
+        rows_above = _read_table(data_dir / above / HEAP_CSV_NAME)
+        rows_below = _read_table(data_dir / below / HEAP_CSV_NAME)
+        if rows_above and rows_below:
+            out += [r | {"source": f"{above} + {below}"} for r in hysteresis_rows(rows_above, rows_below, params=params)
+                    if r["two_angles"] is not None]
+    return out
+
+
 def _last_frame(path):
     from granflow.dem.parsers import parse_dump
 
@@ -234,7 +254,7 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     heap_lengths = _length_study_rows(data_dir)
     start = time.perf_counter()
     data = datasets(plane_summary, heap_rates)
-    confrontation = report.confront(data, params, bootstrap=bootstrap)
+    confrontation = report.confront(data, params, bootstrap=bootstrap, hysteresis=hysteresis_test(data_dir, params))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
