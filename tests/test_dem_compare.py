@@ -302,3 +302,20 @@ def test_a_hysteresis_gap_without_an_error_or_the_wrong_way_round_is_no_verdict_
     assert turned["gap"] < -2 * turned["sigma"] and turned["two_angles"] is False
     text = compare.hysteresis_markdown([turned])
     assert "reversed" in text and "one angle" not in text.splitlines()[2]
+
+
+def test_one_engine_at_two_time_steps_names_each_side_by_its_time_step(tmp_path, capsys):
+    # The time-step check (data/dem/dt-convergence-*.md): the same engine and set-up but dt, compared with
+    # --any-setup; the sides are named by what differs, in the table, the Markdown and the CSV.
+    a = read_table(RECORDED)
+    b = read_table(write_plane(tmp_path / "b" / "stop_angles.csv", [r | {"dt": 2e-5} for r in a]))
+    rows = compare.compare_rows(a, b, check_setup=False)
+    assert {(r["setup_a"], r["setup_b"]) for r in rows} == {("dt = 1e-05", "dt = 2e-05")}
+    assert all(r["agree"] and r["delta"] == 0.0 for r in rows)
+    text = compare.to_markdown(rows)
+    assert "| θ_stop dt = 1e-05 [deg] | θ_stop dt = 2e-05 [deg] |" in text
+    assert compare.to_csv(rows).splitlines()[0].startswith("R_nominal,engine_a,engine_b,setup_a,setup_b,")
+    # Without --any-setup the same tables are refused, naming dt; an equal set-up carries no setup columns.
+    assert main(["dem", "compare", str(RECORDED), str(tmp_path / "b")]) == 2
+    assert "dt: [1e-05] vs [2e-05]" in capsys.readouterr().err
+    assert "setup_a" not in compare.compare_rows(a, a)[0]

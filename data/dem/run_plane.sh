@@ -74,6 +74,10 @@ $gf dem plane --protocol bisection --stop-energy translational --R 6 --seeds 1 -
 # Cross-engine check (issue 12): the main campaign's protocol on LAMMPS at R = 2, 6, 14, then the table.
 $gf dem plane --engine lammps --protocol bisection --stop-energy translational --R 2 6 14 --seeds 1 2 --out data/dem/plane-20x10-lammps --workers 1 --flow-angle 30 --precision 0.5
 $gf dem compare data/dem/plane-20x10 data/dem/plane-20x10-lammps --out data/dem/cross-engine-plane
+# Time step: the same bisections at dt = 2e-5 s (14 % of the Rayleigh time; the default 1e-5 is 7 %).
+$gf dem plane --protocol bisection --stop-energy translational --R 14 6 2 --seeds 1 2 --dt 2e-5 \
+    --out data/dem/plane-20x10-dt2e-5 --workers 1 --flow-angle 30 --precision 0.5
+$gf dem compare data/dem/plane-20x10 data/dem/plane-20x10-dt2e-5 --any-setup --out data/dem/dt-convergence-plane
 
 # A second material (issue 14): the same protocol with sliding friction 0.3, from its study file; about
 # 45 min to 2 h on 2 cores (`granflow study --check` prints the estimate). Writes the campaign under

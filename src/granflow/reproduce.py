@@ -37,7 +37,7 @@ HEAP_LENGTHS = "dem/heap-lengths"
 #: Every campaign whose runs at HEAP_STUDY_RATE go on Fig. S2 (the same run in two folders counts once:
 #: the later folder's). Absent folders are skipped.
 HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
-                         "dem/heap-wedge-lengths")
+                         "dem/heap-wedge-lengths", "dem/heap-wedge-lengths-240")
 #: The DEM hysteresis test's campaign pairs (from above, from below), each folder's usable runs at
 #: equal (geometry, L, W, Q): the L = 60 d pilot, then the test at L >= 120 d. Absent pairs are skipped.
 HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-below"),

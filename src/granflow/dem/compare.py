@@ -236,11 +236,14 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     if across_geometry and kind != "heap":
         raise ValueError("across_geometry compares heap tables; these are stop-angle tables")
     engine_a, engine_b = _engine(rows_a, names[0]), _engine(rows_b, names[1])
+    setup = _PLANE_SETUP if kind == "plane" else _HEAP_SETUP
+    if across_geometry:
+        setup = tuple(c for c in setup if c not in GEOMETRY_COLUMNS)
+    differ = _setup_differences(rows_a, rows_b, setup)
+    # Compared anyway: each side is named by the set-up columns in which they differ (e.g. "dt = 2e-05").
+    varied = {side: ", ".join(f"{c} = {'/'.join(map(str, values[i]))}" for c, values in differ.items())
+              for i, side in enumerate("ab")}
     if check_setup:
-        setup = _PLANE_SETUP if kind == "plane" else _HEAP_SETUP
-        if across_geometry:
-            setup = tuple(c for c in setup if c not in GEOMETRY_COLUMNS)
-        differ = _setup_differences(rows_a, rows_b, setup)
         if differ:
             text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
             raise ValueError(f"{names[0]} and {names[1]} differ in their set-up ({text}); "
@@ -258,6 +261,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         a, b = side_a.get(key, nan_side), side_b.get(key, nan_side)
         row = dict(zip(key_names, key if kind == "heap" else (key,)))
         row |= {"engine_a": engine_a, "engine_b": engine_b}
+        if differ:
+            row |= {"setup_a": varied["a"], "setup_b": varied["b"]}
         row |= {f"{c}_a": a[c] for c in SIDE_COLUMNS[kind]} | {f"{c}_b": b[c] for c in SIDE_COLUMNS[kind]}
         if across_geometry:
             row |= {"geometry_a": _geometries(rows_a, key, key_names), "geometry_b": _geometries(rows_b, key, key_names)}
@@ -304,7 +309,8 @@ def columns(rows):
     across = kind == "heap" and "geometry" not in rows[0]
     key = ("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across else HEAP_POINT
     side = SIDE_COLUMNS[kind]
-    return (*key, "engine_a", "engine_b", *(("geometry_a", "geometry_b") if across else ()),
+    return (*key, "engine_a", "engine_b", *(("setup_a", "setup_b") if "setup_a" in rows[0] else ()),
+            *(("geometry_a", "geometry_b") if across else ()),
             *(f"{c}_a" for c in side), *(f"{c}_b" for c in side), "delta", "sigma", "tolerance", "agree",
             *(("delta_R", "sigma_R", "tolerance_R", "agree_R", "delta_surface", "sigma_surface",
                "tolerance_surface", "agree_surface") if kind == "heap" else ()))
@@ -348,9 +354,12 @@ def _seeds(row, side):
 
 
 def _sides(row, kind):
-    """The two sides' names: engines, or geometries when a heap comparison is across geometries."""
+    """The two sides' names: engines; geometries when a heap comparison is across geometries; the set-up
+    columns in which they differ when one engine's tables of two set-ups are compared (--any-setup)."""
     if kind == "heap" and "geometry_a" in row:
         a, b = row["geometry_a"], row["geometry_b"]
+    elif row["engine_a"] == row["engine_b"] and row.get("setup_a"):
+        a, b = row["setup_a"], row["setup_b"]
     else:
         a, b = row["engine_a"], row["engine_b"]
     return (f"{a} (A)", f"{b} (B)") if a == b else (a, b)
