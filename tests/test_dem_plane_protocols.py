@@ -285,6 +285,10 @@ def test_a_folder_keeps_its_protocol(tmp_path, capsys, recorded, argv, message):
     (["--longest-dwell", "-1"], "argument --longest-dwell: -1 must be > 0"),
     (["--longest-dwell", "0"], "argument --longest-dwell: 0 must be > 0"),
     (["--longest-dwell", "0.5"], "longest_dwell = 0.5 s must be >= dwell = 1 s"),
+    # an option the protocol does not use is refused, not silently dropped
+    (["--rate", "0.5"], "--rate applies to --protocol descent, not converged"),
+    (["--protocol", "bisection", "--longest-dwell", "4"], "--longest-dwell applies to --protocol converged, not bisection"),
+    (["--protocol", "descent", "--precision", "0.2"], "--precision applies to --protocol converged or bisection, not descent"),
     (["--base", "hex"], "argument --base: invalid choice: 'hex'"),
     (["--base-coverage", "0.6"], "argument --base-coverage: 0.6 is outside (0, 0.54]"),
     (["--ke-stop", "0"], "argument --ke-stop: 0 must be > 0"),

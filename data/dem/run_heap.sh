@@ -27,11 +27,20 @@ $gf dem heap --engine lammps --geometry box --lengths 45 --rates 2000 --seeds 1 
 $gf dem heap --geometry wedge --initial-angle 19 --lengths 60 --rates 2000 --seeds 1 2 \
     --out data/dem/heap-hysteresis-pilot-below --workers 1
 #   $gf dem hysteresis data/dem/heap-wedge-equivalence data/dem/heap-hysteresis-pilot-below --out data/dem/heap-hysteresis-pilot
-# Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths).
-$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 240 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --out data/dem/heap-wedge-lengths --workers 2
-# Hysteresis at L = 120 d: the same Q approached from the erosion side (28 deg) and from deposition (19 deg).
+# Time step: the reduced heap at L = 45 and 60 d again at dt = 2e-5 s (14 % of the Rayleigh time, against
+# 7 % at the default 1e-5), two seeds each; the plane's counterpart is in run_plane.sh.
+$gf dem heap --geometry wedge --lengths 45 60 --rates 2000 --seeds 1 2 --dt 2e-5 --out data/dem/heap-wedge-dt2e-5 --workers 1
+#   $gf dem compare data/dem/heap-wedge-equivalence data/dem/heap-wedge-dt2e-5 --any-setup --out data/dem/dt-convergence-heap
+# Hysteresis at L = 120 d: the same Q approached from the erosion side (28 deg) and from deposition (19 deg),
+# at dt = 2e-5 s (checked above).
 $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --rates 2000 4000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --out data/dem/heap-hysteresis-above --workers 2
+    --bed-depth 18 --dt 2e-5 --out data/dem/heap-hysteresis-above --workers 1
 $gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --out data/dem/heap-hysteresis-below --workers 2
+    --bed-depth 18 --dt 2e-5 --out data/dem/heap-hysteresis-below --workers 1
+#   $gf dem hysteresis data/dem/heap-hysteresis-above data/dem/heap-hysteresis-below --out data/dem/heap-hysteresis
+# Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths); L = 240 d runs
+# on 2 ranks (the <= 90 min check).
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-240 --workers 1

@@ -16,43 +16,46 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # (results per run, stop_angles.csv); rerun to resume. Every run here counts rotational kinetic energy
     # in "stopped" (kpg = translational + rotational); the shipped folders above counted translation only.
     # Costs are wall-time estimates on 2 cores with 2 workers, from the shipped campaign's (about 6e6
-    # grain-steps/s per core; a converged run, passes at 1, 2 and 4 s, taken as 4 to 5 one-dwell bisections).
+    # grain-steps/s per core; a converged run, passes at 1, 2 and 4 s, taken as 4 to 5 one-dwell bisections),
+    # at dt = 1e-5 s. They run at dt = 2e-5 s, which moves no theta_stop beyond the bisection's precision
+    # (data/dem/dt-convergence-plane.md) and costs 0.5-0.6 of the wall time: about half the estimates.
+    dt=(--dt 2e-5)
 
     # (1) Observation time: one-dwell bisections at dwells 0.5, 1, 2, 4 s (the maximum extension 3 x the
     # dwell, as the converged passes scale it), R = 2, 6, 14, seeds 1 and 2, 20 d x 10 d. About 2 h.
     for pair in 0.5:1.5 1:3 2:6 4:12; do
         dwell=${pair%%:*} max_dwell=${pair##*:}
-        $gf dem plane --protocol bisection --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
+        $gf dem plane "${dt[@]}" --protocol bisection --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
             --dwell "$dwell" --max-dwell "$max_dwell" --out "data/dem/issue11/dwell-$dwell"
     done
     # (1b) The converged definition (the default protocol) on the main campaign's thicknesses: the table
     # Fig. 3 and the report take, with statistical and systematic parts. About 3 h.
-    $gf dem plane --R 2 4 6 10 14 20 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
+    $gf dem plane "${dt[@]}" --R 2 4 6 10 14 20 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
         --longest-dwell 4 --out data/dem/issue11/converged-20x10
 
     # (2) The paper's descent at 1 and 0.25 deg/s, R = 2, 6, 14, seeds 1 and 2 (compare with (1b): does the
     # descent reach the converged angle as the rate falls?). About 1 h.
     for rate in 1 0.25; do
-        $gf dem plane --protocol descent --rate "$rate" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 \
+        $gf dem plane "${dt[@]}" --protocol descent --rate "$rate" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 \
             --out "data/dem/issue11/descent-$rate"
     done
 
     # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2;
     # about 20 CPU-hours (10 h here): run it in the background and commit each result as it lands.
-    $gf dem plane --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --length 100 --width 20 \
+    $gf dem plane "${dt[@]}" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --length 100 --width 20 \
         --out data/dem/issue11/converged-100x20
 
     # (4) Base: RSA coverage 0.3 and a jammed (saturated) monolayer at R = 6, 14, converged; coverage 0.5 is
     # (1b)'s R6 and R14 rows. About 2 h.
-    $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base-coverage 0.3 \
+    $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base-coverage 0.3 \
         --out data/dem/issue11/base-0.3
-    $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base jammed \
+    $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base jammed \
         --out data/dem/issue11/base-jammed
 
     # (5) The stopping criterion: ke_stop a decade below and above its 1e-4 m g d, R = 6, 14, converged;
     # 1e-4 is (1b). About 2 h.
     for ke in 1e-5 1e-3; do
-        $gf dem plane --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop "$ke" \
+        $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop "$ke" \
             --out "data/dem/issue11/ke-stop-$ke"
     done
 

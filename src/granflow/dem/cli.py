@@ -18,7 +18,7 @@ import math
 import re
 import sys
 
-from granflow.dem.errors import Interrupted
+from granflow.dem.errors import ConfigError, Interrupted
 
 #: Exit status of a campaign in which some run failed.
 EXIT_FAILED_RUNS = 1
@@ -96,6 +96,10 @@ def poisson_ratio(text):
 
 
 #: The grain options of every `dem` command: option name -> (GrainMaterial field, argparse type, help).
+#: Defaults of the plane options that only some protocols use (None on the command line: not given).
+DEFAULT_RATE = 1.0  # descent [deg/s]
+DEFAULT_PRECISION = 0.5  # bisection and converged [deg]
+
 MATERIAL_OPTIONS = {
     "--diameter": ("diameter", positive, "grain diameter, m"),
     "--density": ("density", positive, "grain density, kg/m^3 (glass; the paper gives none)"),
@@ -151,13 +155,21 @@ def cmd_plane(args):
     from granflow.dem.campaign import Campaign
     from granflow.dem.plane import LONGEST_DWELL, PlaneSetup
 
+    # An option the chosen protocol does not use is refused, not ignored: the run would not be what was asked.
+    for option, value, used_by in (("--rate", args.rate, "descent"), ("--longest-dwell", args.longest_dwell, "converged"),
+                                   ("--precision", args.precision, ("converged", "bisection"))):
+        used_by = (used_by,) if isinstance(used_by, str) else used_by
+        if value is not None and args.protocol not in used_by:
+            raise ConfigError(f"{option} applies to --protocol {' or '.join(used_by)}, not {args.protocol}")
+    rate = args.rate if args.rate is not None else DEFAULT_RATE
+    precision = args.precision if args.precision is not None else DEFAULT_PRECISION
     max_dwell = args.max_dwell if args.max_dwell is not None else max(PlaneSetup.max_dwell, args.dwell)
     longest = args.longest_dwell if args.longest_dwell is not None else max(LONGEST_DWELL, args.dwell)
     setup = PlaneSetup(length=args.length, width=args.width, base=args.base, base_coverage=args.base_coverage,
                        dwell=args.dwell, max_dwell=max_dwell, flow_angle=args.flow_angle, ke_stop=args.ke_stop,
                        stop_energy=args.stop_energy, **material(args))
     campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
-                        precision=args.precision, protocol=args.protocol, longest_dwell=longest, rate=args.rate)
+                        precision=precision, protocol=args.protocol, longest_dwell=longest, rate=rate)
     try:
         rows = campaign.run(workers=args.workers)
     except Interrupted as exc:
@@ -236,8 +248,8 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--max-dwell", type=positive, help="a decelerating probe's dwells in all, s [max(3, dwell)]")
     p.add_argument("--longest-dwell", type=positive, help="converged: the longest dwell a pass may have, s "
                    "[max(4, dwell)]")
-    p.add_argument("--rate", type=descent_rate, default=1.0, help="descent: how fast the angle falls, deg/s, "
-                   "in (0, 100] [%(default)s]")
+    p.add_argument("--rate", type=descent_rate, help="descent: how fast the angle falls, deg/s, "
+                   f"in (0, 100] [{DEFAULT_RATE:g}]")
     p.add_argument("--ke-stop", type=positive, default=1e-4, help="stopped below this kinetic energy per grain "
                    "(what --stop-energy counts), m g d [%(default)s]")
     p.add_argument("--stop-energy", choices=("total", "translational"), default="total",
@@ -246,9 +258,9 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--flow-angle", type=angle, default=30.0, help="angle of the saved flowing state [%(default)s]")
     p.add_argument("--low", type=angle, default=15.0, help="an angle where the layer stops (descent: where it "
                    "gives up) [%(default)s]")
-    p.add_argument("--precision", type=positive, default=0.5, help="final bracket width, deg; converged: also "
-                   "the change between passes that ends it; descent: unused (its bracket is rate x 0.02 s) "
-                   "[%(default)s]")
+    p.add_argument("--precision", type=positive, help="final bracket width, deg; converged: also the change "
+                   "between passes that ends it; not for descent (its bracket is rate x 0.02 s) "
+                   f"[{DEFAULT_PRECISION:g}]")
     p.set_defaults(func=cmd_plane)
 
     p = dem_sub.add_parser("heap", parents=[campaign], help="heap with refill: heap angle and flowing thickness")
