@@ -4,6 +4,7 @@ import csv
 import io
 import json
 import math
+import os
 import pathlib
 import subprocess
 import sys
@@ -149,6 +150,19 @@ def test_python_dash_m_granflow():
     assert json.loads(done.stdout)["rows"][0]["theta_sed"] == theta_sed(2.0)
     bad = subprocess.run([sys.executable, "-m", "granflow", "angles", "nan"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and bad.stderr.startswith("granflow: error:")
+
+
+
+def test_a_reader_that_leaves_early_is_no_error():
+    # `granflow ... | head`: the pipe is closed before granflow writes; it ends quietly, 128 + SIGPIPE.
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        done = subprocess.run([sys.executable, "-m", "granflow", "angles", *map(str, range(1, 200))],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert done.returncode == 141 and done.stderr == "", done.stderr
 
 
 MODEL_PRODUCTS = ("fig1_potential_profile.png", "fig3_phase_diagram.png", "figS1_ansatz_forms.png", "dynamics.png",

@@ -282,6 +282,11 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         status = args.func(args)
+    except BrokenPipeError:
+        # The reader left (`granflow ... | head`): no error to report. Point stdout at /dev/null so that
+        # Python's own flush at exit does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a command ended by it
     except (UserError, ValueError, OSError, DEMError) as exc:
         if show_traceback:
             raise
