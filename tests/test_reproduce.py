@@ -13,7 +13,7 @@ from granflow import ModelParameters, critical_angles, plotting
 from granflow.fitting import fit
 from granflow.report import JOINT
 from granflow.reproduce import (PRODUCTS, build_box_length_study, build_continuum, build_dynamics,
-                                build_heap_snapshot, build_phase_diagram, build_plane_snapshot, build_report,
+                                build_heap_snapshot, build_hysteresis_approach, build_phase_diagram, build_plane_snapshot, build_report,
                                 build_velocity_profile, collect, datasets, reproduce)
 
 #: The checkout's committed DEM results.
@@ -157,11 +157,33 @@ def test_reproduce_writes_what_the_results_hold(results, tmp_path):
     written = reproduce(tmp_path, results, log=lambda line: None)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["files"] == [p.name for p in written] and manifest["parameters"]["xi"] == 4.7
-    assert len(written) == 12 and len(PRODUCTS) == 11
+    assert len(written) == 13 and len(PRODUCTS) == 12
     assert (tmp_path / "report.md").read_text() == results.confrontation.markdown()
     image = matplotlib.image.imread(tmp_path / "fig3_phase_diagram.png")
     assert image.shape[0] > 500 and image.std() > 0.05  # a drawn figure, not a blank canvas
     assert not list(tmp_path.glob(".tmp-*"))  # atomic writes leave no temporary file
+
+
+def test_hysteresis_figure_draws_every_run_of_both_sides_and_the_model_at_their_r(results):
+    # The shipped pilot: L = 60 d, Q = 2000, two seeds from 28 deg (the equivalence runs) and two from 19;
+    # its L = 45 d runs have no counterpart from below and stay out. Later pairs add panels of their own.
+    runs = [r for r in results.hysteresis_runs if r["source"] in ("dem/heap-wedge-equivalence",
+                                                                  "dem/heap-hysteresis-pilot-below")]
+    assert sorted((r["side"], r["seed"]) for r in runs) == [("above", 1), ("above", 2), ("below", 1), ("below", 2)]
+    assert {(r["length"], r["rate"]) for r in runs} == {(60.0, 2000.0)}
+    fig = build_hysteresis_approach(results)["heap_hysteresis_dem.png"]
+    assert len(fig.axes) == len({(r["length"], r["rate"]) for r in results.hysteresis_runs})
+    (ax,) = [a for a in fig.axes if a.get_title().startswith("L = 60 d, Q = 2000 grains/s")]
+    lines = _lines(ax)
+    (row,) = [r for r in results.confrontation.hysteresis if (r["length"], r["rate"]) == (60.0, 2000.0)]
+    for run in runs:
+        steady = lines[f"from {run['side']}, seed {run['seed']}"]
+        t = np.asarray(run["times"])
+        np.testing.assert_allclose(steady.get_xdata(), t[t >= run["steady_start"]])
+        np.testing.assert_allclose(steady.get_ydata(), np.asarray(run["angles"])[t >= run["steady_start"]])
+    model = lines[f"model $\\theta_{{ero}}$ at R = {row['R_model']:.1f} d"]
+    assert model.get_ydata()[0] == pytest.approx(row["theta_ero"])
+    assert f"surfaces {row['surface_gap']:+.2f}" in ax.get_title()
 
 
 def test_continuum_figure_draws_the_solver_and_the_dem_heaps(results):

@@ -490,3 +490,37 @@ def plot_box_length_study(points, *, ax=None):
     ax.set_ylabel(r"angle [deg]")
     ax.legend(loc="best", fontsize="x-small", title="numbers: seeds per point", title_fontsize="xx-small")
     return ax
+
+
+def plot_hysteresis_approach(runs, point=None, *, ax=None):
+    """The hysteresis test run by run: the heap's surface angle over time from a steep and a shallow start.
+
+    With two angles the two sets of curves stay apart, near theta_ero(R) and theta_sed(R); with one
+    neutral angle (BCRE) they meet. Each run's steady window is drawn solid and its start dotted.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Runs of one heap point: side ("above" or "below"), seed, times [s], angles [deg] (the surface
+        angle per frame), steady_start [s] (None where never steady), usable.
+    point : dict, optional
+        The point's row of :func:`granflow.dem.compare.hysteresis_rows`; where it carries theta_sed and
+        theta_ero (the model at the point's R), they are drawn as dashed lines.
+    """
+    ax = _axes(ax)
+    colours = {"above": ERO_COLOUR, "below": SED_COLOUR}
+    for run in sorted(runs, key=lambda r: (r["side"], r["seed"])):
+        t, a = np.asarray(run["times"], dtype=float), np.asarray(run["angles"], dtype=float)
+        start = run["steady_start"] if run["steady_start"] is not None else np.inf
+        colour = colours.get(run["side"], "0.5")
+        ax.plot(t[t < start], a[t < start], ":", color=colour, lw=0.8)
+        label = f"from {run['side']}, seed {run['seed']}" + ("" if run["usable"] else " (not usable)")
+        ax.plot(t[t >= start], a[t >= start], "-", color=colour, lw=1.2 if run["usable"] else 0.6, label=label)
+    if point is not None and "theta_ero" in point:
+        for key, side, name in (("theta_ero", "above", "ero"), ("theta_sed", "below", "sed")):
+            ax.axhline(point[key], color=colours[side], ls="--", lw=0.8,
+                       label=rf"model $\theta_{{{name}}}$ at R = {point['R_model']:.1f} d")
+    ax.set_xlabel("time since the exit opened [s]")
+    ax.set_ylabel("surface angle [deg]")
+    ax.legend(loc="best", fontsize="xx-small")
+    return ax

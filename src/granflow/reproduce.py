@@ -80,6 +80,8 @@ class PaperResults:
     continuum : granflow.continuum.figures.ContinuumResults or None
         The depth-averaged model's heap hysteresis at the DEM fluxes, the DEM points from above and
         below, and the opened box's transients (None where collect was told to leave it out).
+    hysteresis_runs : tuple of dict
+        The hysteresis test's runs, each with its surface angle over time (:func:`hysteresis_runs`).
     """
 
     params: object
@@ -92,6 +94,7 @@ class PaperResults:
     heap_frame: dict | None
     confrontation: object
     continuum: object = None
+    hysteresis_runs: tuple = ()
 
 
 def _read_table(path):
@@ -212,6 +215,32 @@ def hysteresis_test(data_dir, params):
     return out
 
 
+def hysteresis_runs(data_dir):
+    """Every run of :data:`HYSTERESIS_PAIRS` at a point both sides have: its surface angle over time.
+
+    Returns a tuple of dict: side ("above", "below"), source (folder), geometry, length [d], rate
+    [grains/s], seed, times [s], angles [deg], steady_start [s] (None where never steady), usable.
+    """
+    out = []
+    for pair in HYSTERESIS_PAIRS:
+        sides = {}
+        for side, folder in zip(("above", "below"), pair):
+            sides[side] = []
+            for path in sorted((data_dir / folder / "results").glob("*.json")):
+                r = json.loads(path.read_text())
+                if not r.get("times") or not r.get("surface_angles"):
+                    continue
+                sides[side].append({
+                    "side": side, "source": folder, "geometry": r.get("setup", {}).get("geometry", "box"),
+                    "length": float(r["length"]), "rate": float(r["rate"]), "seed": int(r["seed"]),
+                    "times": r["times"], "angles": r["surface_angles"],
+                    "steady_start": r.get("steady_start") if r.get("steady") is True else None,
+                    "usable": r.get("usable") is True})
+        both = ({(r["length"], r["rate"]) for r in sides["above"]} & {(r["length"], r["rate"]) for r in sides["below"]})
+        out += [r for side in ("above", "below") for r in sides[side] if (r["length"], r["rate"]) in both]
+    return tuple(out)
+
+
 def _last_frame(path):
     from granflow.dem.parsers import parse_dump
 
@@ -261,7 +290,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
                         heap_lengths=heap_lengths, heap_profile=_heap_profile(data_dir),
                         plane_frame=_last_frame(data_dir / PLANE_SNAPSHOT),
                         heap_frame=_last_frame(data_dir / HEAP_SNAPSHOT), confrontation=confrontation,
-                        continuum=_continuum(data_dir, params, log) if continuum else None)
+                        continuum=_continuum(data_dir, params, log) if continuum else None,
+                        hysteresis_runs=hysteresis_runs(data_dir))
 
 
 def _continuum(data_dir, params, log):
@@ -336,6 +366,24 @@ def build_box_length_study(results):
     ax = plotting.plot_box_length_study(points, ax=fig.add_subplot())
     ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2); crosses: runs not usable", fontsize="small")
     return {"figS2_heap_box_length.png": fig}
+
+
+def build_hysteresis_approach(results):
+    """Beyond the paper: the hysteresis test run by run, one panel per heap point."""
+    points = sorted({(r["length"], r["rate"]) for r in results.hysteresis_runs})
+    if not points:
+        return {}
+    rows = {(r["length"], r["rate"]): r for r in results.confrontation.hysteresis}
+    fig = Figure(figsize=(4.2 * len(points), 3.6), layout="constrained")
+    for k, (length, rate) in enumerate(points):
+        ax = fig.add_subplot(1, len(points), k + 1)
+        runs = [r for r in results.hysteresis_runs if (r["length"], r["rate"]) == (length, rate)]
+        plotting.plot_hysteresis_approach(runs, rows.get((length, rate)), ax=ax)
+        row = rows.get((length, rate))
+        gap = (f"; θ_heap gap {row['gap']:+.2f} ± {row['sigma']:.2f}°, surfaces {row['surface_gap']:+.2f} ± "
+               f"{row['surface_sigma']:.2f}°" if row else "")
+        ax.set_title(f"L = {length:g} d, Q = {rate:g} grains/s{gap}", fontsize="x-small")
+    return {"heap_hysteresis_dem.png": fig}
 
 
 def build_plane_snapshot(results):
@@ -421,6 +469,7 @@ PRODUCTS = {
     "table of critical angles": build_angle_table,
     "report: fits and the paper's claims": build_report,
     "continuum vs DEM: heap hysteresis and transients": build_continuum,
+    "DEM hysteresis test: the heap from above and from below, run by run": build_hysteresis_approach,
 }
 
 
