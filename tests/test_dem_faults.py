@@ -189,3 +189,27 @@ def test_engine_free_tests_are_not_marked_as_engine_tests():
                  "test_bad_parameter_is_refused_before_running",
                  "test_heap_refill_beyond_the_feed_region_is_refused"):
         assert not any(m.name == "liggghts" for m in getattr(getattr(module, name), "pytestmark", [])), name
+
+
+def test_campaign_json_names_the_engines_own_executables_and_keeps_what_the_user_gave():
+    # The family's default binary and launcher resolve to this machine's paths (a virtual environment's
+    # lmp, /usr/bin/mpirun.openmpi); campaign.json records them by name. A user's --binary stays as given.
+    from granflow.dem.campaign import recorded_profile
+    from granflow.dem.engine import ENGINES, EngineProfile
+
+    for engine in ("liggghts", "lammps"):
+        family = ENGINES[engine]
+        got = recorded_profile(EngineProfile(engine=engine))
+        assert got["binary"] == pathlib.Path(family.binary).name
+        assert got["launcher"] == [pathlib.Path(family.launcher[0]).name, *family.launcher[1:]]
+        assert got["engine"] == engine and got["ranks"] == 1
+    mine = recorded_profile(EngineProfile(binary="/opt/dem/bin/liggghts", launcher=("srun", "-n", "{ranks}")))
+    assert mine["binary"] == "/opt/dem/bin/liggghts" and mine["launcher"] == ["srun", "-n", "{ranks}"]
+
+
+def test_no_shipped_campaign_records_a_path_of_the_machine_that_ran_it():
+    root = pathlib.Path(__file__).resolve().parents[1]
+    for path in (root / "data" / "dem").rglob("campaign.json"):
+        profile = json.loads(path.read_text())["profile"]
+        for word in [profile["binary"], *profile["launcher"]]:
+            assert not word.startswith("/"), f"{path.relative_to(root)} records {word}"

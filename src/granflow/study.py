@@ -585,6 +585,8 @@ def folder_conflicts(study):
     the plane's low and precision, the engine. A campaign whose results came from other grains or
     another protocol must not be resumed or fitted as this study's; returns one line per difference.
     """
+    from granflow.dem.campaign import recorded_profile
+
     lines = []
     for campaign in study.campaigns:
         path = campaign.out_dir / "campaign.json"
@@ -594,7 +596,7 @@ def folder_conflicts(study):
             continue
         if not isinstance(before, dict):
             continue
-        now = campaign.describe() | {"profile": dataclasses.asdict(campaign.profile)}
+        now = campaign.describe() | {"profile": recorded_profile(campaign.profile)}
         pairs = [(f"{name}", before.get("setup", {}).get(name), value) for name, value in now["setup"].items()
                  if name not in _PER_RUN[campaign.kind] | _OWN_CHECK and name in before.get("setup", {})]
         pairs += [(name, before.get(name), now[name]) for name in ("low", "precision", "pile_slope")

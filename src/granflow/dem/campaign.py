@@ -51,6 +51,23 @@ LOCK_NAME = "campaign.lock"
 # One measurement per kind of campaign: the function a worker runs, and the deck checks made first.
 
 
+def recorded_profile(profile):
+    """The engine profile as campaign.json records it: the family's own executables by name.
+
+    The engine family's default binary and launcher resolve to absolute paths on the machine that ran
+    (a virtual environment's lmp, /usr/bin/mpirun.openmpi): that path says nothing about the run and
+    would not hold on another machine, so it is recorded as the executable's name. What the user gave
+    (--binary, GRANFLOW_LAUNCHER, a config file) is recorded as given.
+    """
+    out = dataclasses.asdict(profile) | {"launcher": list(profile.launcher)}
+    family = profile.family
+    if profile.binary == family.binary:
+        out["binary"] = os.path.basename(profile.binary)
+    if tuple(profile.launcher) == tuple(family.launcher):
+        out["launcher"] = [os.path.basename(family.launcher[0]), *family.launcher[1:]]
+    return out
+
+
 def _measure_plane(spec, run_dir, profile, log):
     setup = PlaneSetup(**spec["setup"])
     return measure(setup, run_dir, profile, protocol=spec.get("protocol", "bisection"), low=spec["low"],
@@ -639,7 +656,7 @@ class Runner:
             results.mkdir(parents=True, exist_ok=True)
             remove_stale_tmp(results)
             write_json(self.out_dir / "campaign.json", self.describe() | {
-                "kind": self.kind, "profile": dataclasses.asdict(self.profile),
+                "kind": self.kind, "profile": recorded_profile(self.profile),
                 "command": " ".join(["granflow", *sys.argv[1:]]),
             })
             warn = (lambda message: log(f"warning: {message}"))
