@@ -244,3 +244,23 @@ def test_collect_uses_the_parameters_given(tmp_path):
     text = res.confrontation.markdown()
     assert "xi = 1e+06" in text and "the paper's ξ" not in text and "These are the paper's" not in text
     assert JOINT not in res.confrontation.fits
+
+
+def test_the_plane_campaign_is_the_converged_one_only_once_it_is_complete(tmp_path):
+    # issue 11's converged campaign replaces the shipped bisections on Fig. 3 and in the report, but not
+    # while it is half done (its campaign.json asks for more runs than its table holds)
+    import shutil
+
+    from granflow.reproduce import PLANE_CAMPAIGNS, plane_campaign
+
+    shipped = DATA_DIR / "dem" / "plane-20x10"
+    assert plane_campaign(tmp_path) == PLANE_CAMPAIGNS[-1] == "dem/plane-20x10"
+    converged = tmp_path / PLANE_CAMPAIGNS[0]
+    converged.mkdir(parents=True)
+    asked = json.loads((shipped / "campaign.json").read_text())
+    (converged / "campaign.json").write_text(json.dumps(asked))
+    lines = (shipped / "stop_angles.csv").read_text().splitlines()
+    (converged / "stop_angles.csv").write_text("\n".join(lines[:-1]) + "\n")  # the last run not done yet
+    assert plane_campaign(tmp_path) == "dem/plane-20x10"
+    shutil.copy(shipped / "stop_angles.csv", converged / "stop_angles.csv")
+    assert plane_campaign(tmp_path) == PLANE_CAMPAIGNS[0]

@@ -421,12 +421,13 @@ def _parameters_section(result):
 
 
 def _data_section(result):
-    lines = ["## Data", "", "| dataset | kind | points | R range [d] | theta range [deg] | errors |",
-             "|---|---|---|---|---|---|"]
+    lines = ["## Data", "", "| dataset | kind | points | R range [d] | theta range [deg] | errors | source |",
+             "|---|---|---|---|---|---|---|"]
     for name, data in result.datasets.items():
         errs = "given" if np.isfinite(data.theta_err).all() else "none (scatter sets the weights)"
+        source = "; ".join(sorted({str(s) for s in data.source if str(s)})) or "-"
         lines.append(f"| {name} | {', '.join(sorted(set(data.kind)))} | {len(data)} | {data.R.min():.2g}–{data.R.max():.3g} "
-                     f"| {data.theta.min():.2f}–{data.theta.max():.2f} | {errs} |")
+                     f"| {data.theta.min():.2f}–{data.theta.max():.2f} | {errs} | {source} |")
     return lines + [""]
 
 

@@ -27,8 +27,11 @@ from granflow.constants import PHI_SOL_BAND
 from granflow.parameters import DEFAULT_PARAMETERS
 from granflow.tables import angle_table, to_text
 
-#: The inclined-plane campaign drawn on Fig. 3 and the run whose flowing state is Fig. 2 (bottom).
-PLANE_CAMPAIGN = "dem/plane-20x10"
+#: The inclined-plane campaigns that can stand on Fig. 3 and in the report, in order of preference: the
+#: converged stop angle of issue 11 once its campaign is complete, else the shipped one-bisection table.
+PLANE_CAMPAIGNS = ("dem/issue11/converged-20x10", "dem/plane-20x10")
+PLANE_CAMPAIGN = PLANE_CAMPAIGNS[-1]
+#: The run whose flowing state is Fig. 2 (bottom).
 PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
 
 #: Heap campaigns: flow rates at one box length, and the box-length study at one rate.
@@ -148,14 +151,15 @@ def box_length_points(rows):
     return points
 
 
-def datasets(plane_summary, heap_rows):
-    """The data the paper's Fig. 3 confronts: this project's DEM and the published stop law."""
+def datasets(plane_summary, heap_rows, plane_source=PLANE_CAMPAIGN, heap_source=HEAP_RATES):
+    """The data the paper's Fig. 3 confronts: this project's DEM (the campaign folders named in each
+    point's source) and the published stop law."""
     from granflow import measurements, report
 
     out = {}
     if plane_summary:
-        out["DEM plane"] = report.plane_measurements(plane_summary)
-    heap = report.heap_measurements(heap_rows)
+        out["DEM plane"] = report.plane_measurements(plane_summary, source=f"granflow DEM, inclined plane, {plane_source}")
+    heap = report.heap_measurements(heap_rows, source=f"granflow DEM, heap, {heap_source}")
     if heap is not None:
         out["DEM heap"] = heap
     out["Forterre & Pouliquen 2003 law"] = measurements.sample_stop_law(report.LAW_THICKNESSES)
@@ -197,6 +201,23 @@ def _heap_profile(data_dir):
     return {"depth": np.array(prof["depth"], float), "velocity": np.array(prof["velocity"], float),
             "counts": np.array(prof["counts"], float), "R": float(result["R"]), "key": result.get("key", path.stem),
             "crossover": heap_crossover(prof)}
+
+
+def plane_campaign(data_dir):
+    """The first of :data:`PLANE_CAMPAIGNS` under `data_dir` whose table holds every run its campaign.json
+    asks for (a campaign committed half-way stands in for nothing); the last one otherwise."""
+    from granflow.dem.campaign import CSV_NAME
+
+    for folder in PLANE_CAMPAIGNS[:-1]:
+        try:
+            asked = json.loads((data_dir / folder / "campaign.json").read_text())
+            runs = {(float(r), int(s)) for r in asked["thicknesses"] for s in asked["seeds"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        done = {(float(r["R_nominal"]), int(r["seed"])) for r in _read_table(data_dir / folder / CSV_NAME)}
+        if runs and runs <= done:
+            return folder
+    return PLANE_CAMPAIGNS[-1]
 
 
 def hysteresis_test(data_dir, params):
@@ -277,12 +298,13 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
 
         data_dir = default_data_dir()
     data_dir = pathlib.Path(data_dir)
-    plane_rows = _read_table(data_dir / PLANE_CAMPAIGN / CSV_NAME)
+    plane_folder = plane_campaign(data_dir)
+    plane_rows = _read_table(data_dir / plane_folder / CSV_NAME)
     plane_summary = summarize(plane_rows) if plane_rows else None
     heap_rates = _read_table(data_dir / HEAP_RATES / HEAP_CSV_NAME)
     heap_lengths = _length_study_rows(data_dir)
     start = time.perf_counter()
-    data = datasets(plane_summary, heap_rates)
+    data = datasets(plane_summary, heap_rates, plane_source=plane_folder)
     confrontation = report.confront(data, params, bootstrap=bootstrap, hysteresis=hysteresis_test(data_dir, params))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
