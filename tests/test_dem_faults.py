@@ -213,3 +213,46 @@ def test_no_shipped_campaign_records_a_path_of_the_machine_that_ran_it():
         profile = json.loads(path.read_text())["profile"]
         for word in [profile["binary"], *profile["launcher"]]:
             assert not word.startswith("/"), f"{path.relative_to(root)} records {word}"
+
+
+def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, capsys):
+    # A heap campaign's folder as a runner leaves it mid-way, read without an engine: campaign.json asks
+    # for 4 runs; one has a result, one failed, one is running (its engine log at step 211250 of 422500),
+    # one has not started.
+    from granflow.dem.campaign import CampaignLock, campaign_status, status_text
+
+    folder = tmp_path / "heap"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "heap", "lengths": [120.0], "rates": [2000.0, 4000.0],
+                                                      "seeds": [1, 2], "command": "granflow dem heap ..."}))
+    (folder / "results" / "L120-Q2000-s1.json").write_text("{}")
+    (folder / "results" / "L120-Q4000-s1.error.txt").write_text("ERROR: it failed\n")
+    running = folder / "runs" / "L120-Q2000-s2"
+    running.mkdir(parents=True)
+    (running / "params.json").write_text(json.dumps({"deck": {"settle_steps": 20000, "relax_steps": 2500,
+                                                              "flow_steps": 400000}}))
+    (running / "log.liggghts").write_text("Step Atoms KinEng\n  211000    14797  1.5e-05\n  211250    14800  1.4e-05\n"
+                                          "INFO: Particle insertion feeder: inserted 10 particle templates\n")
+    # No runner holds the folder: the started run is "stopped" (redone on resume).
+    got = campaign_status(folder)
+    assert got["runner"] is None
+    assert [(r["key"], r["state"]) for r in got["runs"]] == [
+        ("L120-Q2000-s1", "done"), ("L120-Q2000-s2", "stopped"), ("L120-Q4000-s1", "failed"), ("L120-Q4000-s2", "to run")]
+    # With a runner: running, at half its steps.
+    with CampaignLock(folder):
+        got = campaign_status(folder)
+        assert got["runner"] == os.getpid()
+        (run,) = [r for r in got["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["state"] == "running" and (run["step"], run["steps"]) == (211250, 422500)
+        text = status_text(got)
+    assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
+    assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
+    # The probe left the lock free: a runner can take it at once.
+    with CampaignLock(folder):
+        pass
+    # The CLI, and a folder that is not a campaign: one line, exit 2.
+    assert main(["dem", "status", str(folder)]) == 0
+    assert "1 failed" in capsys.readouterr().out
+    assert main(["dem", "status", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a campaign folder (no campaign.json)" in err[0]

@@ -439,6 +439,139 @@ def _mean_or_none(values):
 # Process hygiene: the folder's lock, the pool's workers tied to the runner, signals.
 
 
+def runner_pid(folder):
+    """The pid of the runner holding `folder`'s campaign.lock, or None where no runner holds it.
+
+    Probes with a shared, non-blocking lock that is let go at once: it never blocks a runner, and
+    writes nothing.
+    """
+    path = pathlib.Path(folder) / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            text = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            return int(text) if text.isdigit() else -1
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+def _planned_keys(recorded):
+    """The run keys a campaign.json asks for (empty when it names none)."""
+    seeds = recorded.get("seeds") or []
+    if recorded.get("kind") == "heap":
+        return [f"L{length:g}-Q{rate:g}-s{seed}" for length in recorded.get("lengths") or []
+                for rate in recorded.get("rates") or [] for seed in seeds]
+    return [job_key(float(r), seed) for r in recorded.get("thicknesses") or [] for seed in seeds]
+
+
+def _engine_progress(run_dir):
+    """(last step, total steps) of a heap run's engine log, from its deck's step counts; None if unknown."""
+    from granflow.dem.engine import ENGINES
+
+    try:
+        deck = json.loads((run_dir / "params.json").read_text())["deck"]
+        total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    for family in ENGINES.values():
+        log = run_dir / family.log_name
+        if not log.exists():
+            continue
+        with open(log, "rb") as fh:
+            fh.seek(max(0, log.stat().st_size - 65536))
+            tail = fh.read().decode(errors="replace").splitlines()
+        for line in reversed(tail):
+            words = line.split()
+            if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
+                return int(words[0]), total
+    return None
+
+
+def campaign_status(folder):
+    """Where a campaign folder stands, read from its files alone (nothing is written, nothing waits).
+
+    Returns
+    -------
+    dict
+        folder, kind, command, runner (the pid holding the folder, or None), and runs: one dict per run
+        campaign.json asks for (and any other the folder holds), in order, with key, state ("done",
+        "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
+        started but no runner holds the folder now: it is redone on resume, "to run"), and for a running
+        heap run step, steps and elapsed [s] (since its deck was written) where its engine log says.
+
+    Raises
+    ------
+    ValueError
+        `folder` holds no readable campaign.json.
+    """
+    folder = pathlib.Path(folder)
+    if not (folder / "campaign.json").is_file():
+        raise ValueError(f"{folder}: not a campaign folder (no campaign.json)")
+    try:
+        recorded = json.loads((folder / "campaign.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{folder}/campaign.json does not read: {exc}") from None
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{folder}: campaign.json is not a campaign description")
+    runner = runner_pid(folder)
+    results, runs = folder / "results", folder / "runs"
+    keys = _planned_keys(recorded)
+    found = {p.name[:-len(".json")] for p in results.glob("*.json")} if results.is_dir() else set()
+    found |= {p.name[:-len(".error.txt")] for p in results.glob("*.error.txt")} if results.is_dir() else set()
+    keys += sorted(found - set(keys))
+    out = []
+    for key in keys:
+        run = {"key": key}
+        run_dir = runs / key
+        if (results / f"{key}.json").exists():
+            run["state"] = "done"
+        elif (results / f"{key}.error.txt").exists() and not run_dir.exists():
+            run["state"] = "failed"
+        elif run_dir.is_dir() and any(run_dir.iterdir()):
+            run["state"] = "running" if runner is not None else "stopped"
+            if runner is not None:
+                progress = _engine_progress(run_dir)
+                if progress is not None:
+                    run["step"], run["steps"] = progress
+                    run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
+        elif (results / f"{key}.error.txt").exists():
+            run["state"] = "failed"
+        else:
+            run["state"] = "to run"
+        out.append(run)
+    return {"folder": str(folder), "kind": recorded.get("kind", "plane"), "command": recorded.get("command"),
+            "runner": runner, "runs": out}
+
+
+def status_text(status):
+    """:func:`campaign_status` as lines: a summary, then one line per run not done."""
+    counts = {}
+    for run in status["runs"]:
+        counts[run["state"]] = counts.get(run["state"], 0) + 1
+    order = ("done", "running", "stopped", "to run", "failed")
+    summary = ", ".join(f"{counts[s]} {s}" for s in order if s in counts) or "no runs"
+    runner = f"runner pid {status['runner']}" if status["runner"] is not None else "no runner"
+    lines = [f"{status['folder']}: {status['kind']}, {len(status['runs'])} runs: {summary} ({runner})"]
+    for run in status["runs"]:
+        if run["state"] == "done":
+            continue
+        text = f"  {run['key']}: {run['state']}"
+        if "step" in run and run["steps"] > 0:
+            share = min(1.0, run["step"] / run["steps"])
+            text += f", step {run['step']} of {run['steps']} ({share:.0%})"
+            if share > 0.02:
+                text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
+        lines.append(text)
+    return "\n".join(lines)
+
+
 class CampaignLock:
     """An exclusive lock on a campaign folder (fcntl.flock on campaign.lock, which holds the pid)."""
 

@@ -306,7 +306,29 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("below", help="the same set-up's table or folder started shallower")
     p.add_argument("--out", help="also write OUT.csv and OUT.md")
     p.set_defaults(func=cmd_hysteresis)
+
+    p = dem_sub.add_parser("status", help="where campaign folders stand: runs done, running, stopped, to run, failed",
+                           description="Reads each folder's campaign.json, results and run folders (writes "
+                           "nothing, never waits on a runner): per folder a summary line and one line per run "
+                           "not done; a running heap run with its engine step and the time it has left at its "
+                           "pace so far. A stopped run (started, no runner now) is redone on resume.")
+    p.add_argument("folders", nargs="+", help="campaign folders (--out of dem plane / dem heap)")
+    p.add_argument("--format", choices=("text", "json"), default="text", help="[%(default)s]")
+    p.set_defaults(func=cmd_status)
     return dem
+
+
+def cmd_status(args):
+    import json
+
+    from granflow.dem.campaign import campaign_status, status_text
+
+    statuses = [campaign_status(folder) for folder in args.folders]
+    if args.format == "json":
+        print(json.dumps(statuses, indent=2))
+    else:
+        print("\n".join(status_text(s) for s in statuses))
+    return 0
 
 
 def cmd_hysteresis(args):
