@@ -319,3 +319,30 @@ def test_one_engine_at_two_time_steps_names_each_side_by_its_time_step(tmp_path,
     assert main(["dem", "compare", str(RECORDED), str(tmp_path / "b")]) == 2
     assert "dt: [1e-05] vs [2e-05]" in capsys.readouterr().err
     assert "setup_a" not in compare.compare_rows(a, a)[0]
+
+
+def test_hysteresis_gap_at_equal_thickness_moves_each_side_along_its_own_theta_of_r():
+    # Two rates a side; R (vertical) set by hand. Above: 25.0 deg at R = 5, 24.0 at 7 (slope -0.5 deg/d);
+    # below: 24.0 at 6, 23.5 at 8 (slope -0.25). At Q = 2000 the mean R is 5.5: above 25.0 - 0.5 x 0.5 =
+    # 24.75, below 24.0 + 0.25 x 0.5 = 24.125, gap 0.625 (against 1.0 at equal Q).
+    def side(start, points):
+        rows = []
+        for rate, theta, radius in points:
+            rows += [r | {"R_vertical": radius, "R_std": 0.0} for r in
+                     approach(start, [(1, theta, 0.2, radius), (2, theta, 0.2, radius)], rate=rate, surface_offset=1.0)]
+        return rows
+
+    above = side(28.0, [(2000.0, 25.0, 5.0), (4000.0, 24.0, 7.0)])
+    below = side(19.0, [(2000.0, 24.0, 6.0), (4000.0, 23.5, 8.0)])
+    rows = {r["rate"]: r for r in compare.hysteresis_rows(above, below)}
+    low = rows[2000.0]
+    assert low["gap"] == pytest.approx(1.0) and low["R_equal"] == pytest.approx(5.5)
+    assert (low["slope_above"], low["slope_below"]) == (pytest.approx(-0.5), pytest.approx(-0.25))
+    assert low["gap_equal_R"] == pytest.approx(0.625)
+    assert low["surface_gap_equal_R"] == pytest.approx(0.625)  # the surfaces lie 1 deg under, both sides
+    assert rows[4000.0]["gap_equal_R"] == pytest.approx((24.0 - 0.5 * 0.5) - (23.5 + 0.25 * 0.5))
+    text = compare.hysteresis_markdown(list(rows.values()))
+    assert "at equal R: R, gap, surfaces' gap" in text and "| 5.50, 0.62, 0.62 |" in text
+    # One rate a side: no slope, no gap at equal R, and no such column.
+    (one,) = compare.hysteresis_rows([r for r in above if r["rate"] == 2000.0], [r for r in below if r["rate"] == 2000.0])
+    assert math.isnan(one["gap_equal_R"]) and "at equal R" not in compare.hysteresis_markdown([one])

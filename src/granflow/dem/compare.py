@@ -30,6 +30,8 @@ import io
 import math
 import pathlib
 
+import numpy as np
+
 from granflow.dem.campaign import CSV_NAME, HEAP_CSV_NAME, HEAP_SETUP_COLUMNS, SETUP_COLUMNS, read_table, summarize
 from granflow.dem.files import write_atomic
 
@@ -451,7 +453,9 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
         R_sigma, n_seeds and n_usable (suffixed _above, _below), gap = theta_above - theta_below, its
         combined sigma, significance = gap / sigma, two_angles (gap > 2 sigma; None where a side is
         missing, or the gap's sigma 0: no error known), the same for the surface angle (surface_above,
-        surface_below, surface_gap, surface_sigma, surface_significance: the check, no verdict), and with params theta_sed, theta_ero at R = the
+        surface_below, surface_gap, surface_sigma, surface_significance: the check, no verdict), the gaps
+        at equal thickness where each side has two rates or more (R_equal, gap_equal_R,
+        surface_gap_equal_R, slope_above, slope_below: :func:`_at_equal_thickness`), and with params theta_sed, theta_ero at R = the
         mean of both sides' R. A gap below -2 sigma (from below settling higher) is two_angles False;
         :func:`hysteresis_markdown` calls it reversed. [deg, d]
 
@@ -492,6 +496,7 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
         row |= {"surface_gap": surface["delta"], "surface_sigma": surface["sigma"],
                 "surface_significance": (surface["delta"] / surface["sigma"]
                                          if surface["agree"] is not None and surface["sigma"] > 0 else math.nan)}
+        row |= _at_equal_thickness(key, a, b, above, below)
         if params is not None:
             from granflow.angles import critical_angles
 
@@ -503,13 +508,48 @@ def hysteresis_rows(rows_above, rows_below, *, params=None, check_setup=True, na
     return out
 
 
+def _slopes(points, key):
+    """d theta / d R and d surface / d R of one approach at one (geometry, length, width), fitted through
+    its points at every rate (NaN with fewer than two rates of finite theta and R). [deg/d]"""
+    same = [p for k, p in points.items() if k[:3] == key[:3] and _finite(p["R"]) and _finite(p["theta"])]
+    if len({round(p["R"], 9) for p in same}) < 2:
+        return math.nan, math.nan
+    radius = [p["R"] for p in same]
+    theta = np.polyfit(radius, [p["theta"] for p in same], 1)[0]
+    with_surface = [p for p in same if _finite(p["surface"])]
+    surface = (np.polyfit([p["R"] for p in with_surface], [p["surface"] for p in with_surface], 1)[0]
+               if len({round(p["R"], 9) for p in with_surface}) >= 2 else math.nan)
+    return float(theta), float(surface)
+
+
+def _at_equal_thickness(key, a, b, above, below):
+    """The gap at one thickness: both approaches' angles moved along their own theta(R) to the mean of
+    their R (the two seldom reach the same R at the same Q). Needs two rates or more on each side;
+    NaN otherwise. The slopes' own errors are not propagated: the gap keeps the equal-Q sigma. [deg, d]"""
+    out = {"R_equal": math.nan, "gap_equal_R": math.nan, "surface_gap_equal_R": math.nan,
+           "slope_above": math.nan, "slope_below": math.nan}
+    if not (_finite(a["R"]) and _finite(b["R"])):
+        return out
+    (slope_a, surf_a), (slope_b, surf_b) = _slopes(above, key), _slopes(below, key)
+    radius = 0.5 * (a["R"] + b["R"])
+    out |= {"R_equal": radius, "slope_above": slope_a, "slope_below": slope_b}
+    if _finite(slope_a) and _finite(slope_b):
+        out["gap_equal_R"] = (a["theta"] + slope_a * (radius - a["R"])) - (b["theta"] + slope_b * (radius - b["R"]))
+    if _finite(surf_a) and _finite(surf_b):
+        out["surface_gap_equal_R"] = ((a["surface"] + surf_a * (radius - a["R"]))
+                                      - (b["surface"] + surf_b * (radius - b["R"])))
+    return out
+
+
 def hysteresis_markdown(rows):
     """The hysteresis test as a Markdown table, with a line saying which picture each point supports."""
     model = "theta_sed" in rows[0]
+    equal = any(_finite(r.get("gap_equal_R")) for r in rows)
     head = ("| geometry, L [d], W [d], Q [grains/s] | from above: start, θ [deg], R [d] | from below: start, θ [deg], "
             "R [d] | gap [deg] | gap / σ | verdict | surfaces: above, below, gap [deg] |"
+            + (" at equal R: R, gap, surfaces' gap [d, deg] |" if equal else "")
             + (" model at R: θ_sed, θ_ero [deg] |" if model else ""))
-    lines = [head, "|---|---|---|---|---|---|---|" + ("---|" if model else "")]
+    lines = [head, "|---|---|---|---|---|---|---|" + ("---|" if equal else "") + ("---|" if model else "")]
     for row in rows:
         key = f"{row['geometry']}, {_fmt(row['length'], 0)}, {_fmt(row['width'], 0)}, {_fmt(row['rate'], 0)}"
         sides = [f"{_fmt(row[f'initial_angle_{s}'], 0)}°, {_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])}, "
@@ -523,6 +563,8 @@ def hysteresis_markdown(rows):
         line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['gap'])} ± {_fmt(row['sigma'])} | "
                 f"{_fmt(row['significance'], 1)} | {verdict} | {_fmt(row['surface_above'])}, "
                 f"{_fmt(row['surface_below'])}, {_fmt(row['surface_gap'])} ± {_fmt(row['surface_sigma'])} |")
+        if equal:
+            line += (f" {_fmt(row['R_equal'])}, {_fmt(row['gap_equal_R'])}, {_fmt(row['surface_gap_equal_R'])} |")
         if model:
             line += f" {_fmt(row['theta_sed'])}, {_fmt(row['theta_ero'])} |"
         lines.append(line)
@@ -530,7 +572,9 @@ def hysteresis_markdown(rows):
     lines.append(f"gap = θ(from above) − θ(from below) of θ_heap, the interface angle, ± its combined standard error "
                  f"over seeds; 'two angles' where gap > {HYSTERESIS_SIGMAS:g}σ. The surfaces' gap is its check (the "
                  f"two are parallel in a steady heap), with no verdict of its own. R is vertical. Two angles predict "
-                 f"a gap near θ_ero − θ_sed, one neutral angle (BCRE) none (granflow.dem.compare.hysteresis_rows).")
+                 f"a gap near θ_ero − θ_sed, one neutral angle (BCRE) none (granflow.dem.compare.hysteresis_rows)."
+                 + (" At equal R: each approach's angles moved along its own θ(R), fitted over its rates, to the "
+                    "mean of the two R; the gap keeps the equal-Q σ." if equal else ""))
     return "\n".join(lines) + "\n"
 
 
