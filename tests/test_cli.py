@@ -165,6 +165,19 @@ def test_a_reader_that_leaves_early_is_no_error():
     assert done.returncode == 141 and done.stderr == "", done.stderr
 
 
+
+def test_a_broken_pipe_that_is_not_stdout_is_a_one_line_error(monkeypatch, capsys):
+    # e.g. a worker's pipe: stdout still works, so it is an error like any other
+    import granflow.cli
+
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe (a worker's)")
+
+    monkeypatch.setattr(granflow.cli, "_cmd_angles", broken)
+    assert main(["angles", "2"]) == 2
+    assert capsys.readouterr().err == "granflow: error: [Errno 32] Broken pipe (a worker's)\n"
+
+
 MODEL_PRODUCTS = ("fig1_potential_profile.png", "fig3_phase_diagram.png", "figS1_ansatz_forms.png", "dynamics.png",
                   "critical_angles.csv", "critical_angles.json", "report.md")
 DEM_PRODUCTS = ("fig2_plane_snapshot.png", "fig2_heap_snapshot.png", "heap_velocity_profile.png",

@@ -208,10 +208,18 @@ def test_campaign_json_names_the_engines_own_executables_and_keeps_what_the_user
 
 
 def test_no_shipped_campaign_records_a_path_of_the_machine_that_ran_it():
+    # the committed folders (git's list where there is one: a local campaign run with --binary /abs/path
+    # is the user's own business)
+    import subprocess
+
     root = pathlib.Path(__file__).resolve().parents[1]
-    for path in (root / "data" / "dem").rglob("campaign.json"):
-        profile = json.loads(path.read_text())["profile"]
-        for word in [profile["binary"], *profile["launcher"]]:
+    listed = subprocess.run(["git", "-C", str(root), "ls-files", "data/dem"], capture_output=True, text=True)
+    paths = ([root / p for p in listed.stdout.split() if p.endswith("/campaign.json")] if listed.returncode == 0
+             else list((root / "data" / "dem").rglob("campaign.json")))
+    assert paths
+    for path in paths:
+        profile = json.loads(path.read_text()).get("profile", {})
+        for word in [profile.get("binary", ""), *profile.get("launcher", [])]:
             assert not word.startswith("/"), f"{path.relative_to(root)} records {word}"
 
 
@@ -256,3 +264,27 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
     assert main(["dem", "status", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a campaign folder (no campaign.json)" in err[0]
+
+
+@pytest.mark.parametrize("kind, argv, recorded", [
+    ("heap", ["--rates", "2000"], {"dt": 2e-5}),
+    ("heap", ["--rates", "2000", "--dt", "2e-5"], {"dt": 1e-5}),
+    ("plane", ["--R", "2"], {"friction": 0.3}),
+    ("plane", ["--R", "2", "--length", "40"], {"length": 20.0}),
+])
+def test_a_folder_is_not_resumed_with_another_set_up(tmp_path, capsys, kind, argv, recorded):
+    # A campaign folder made at dt = 2e-5 s (or other grains, another footprint) resumed by a command
+    # that gives another value: refused in one line naming the field, before anything runs.
+    from granflow.dem.heap import HeapSetup
+    from granflow.dem.plane import PlaneSetup
+
+    out = tmp_path / "c"
+    out.mkdir()
+    setup = (HeapSetup() if kind == "heap" else PlaneSetup()).to_dict() | recorded
+    (out / "campaign.json").write_text(json.dumps({"kind": kind, "profile": {"engine": "liggghts"}, "setup": setup,
+                                                   "protocol": "converged", "longest_dwell": 4.0}))
+    assert main(["dem", kind, "--out", str(out), "--binary", "true", *argv]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    name, value = next(iter(recorded.items()))
+    assert f"was run with {name} = {value!r}" in err and "give the same value to resume it" in err
+    assert not (out / "results").exists()

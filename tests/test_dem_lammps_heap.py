@@ -45,3 +45,31 @@ def test_tiny_heap_on_lammps_through_the_seam(tmp_path):
     assert result["engine_version"].startswith("22 Jul 2025")
     assert result["inserted"] == round(setup.rate * setup.flow_time) == 100
     assert result["left_the_box"] >= 0
+
+
+def test_reanalyse_uses_each_runs_own_set_up_not_the_command_lines(tmp_path):
+    # A run made at dt = 2e-5 s, reanalysed by a command that does not repeat --dt: its times (step x dt)
+    # and everything timed from them stay those of its own set-up.
+    import dataclasses
+    import json
+
+    from granflow.dem.campaign import HeapCampaign
+
+    made = dataclasses.replace(RECORDED, dt=2e-5)
+    log = gzip.decompress((DATA / "lammps_heap.log.gz").read_bytes()).decode()
+    run_dir = tmp_path / "runs" / "L24-Q2000-s1"
+    run_dir.mkdir(parents=True)
+    (run_dir / "frames.dump").write_bytes(gzip.decompress((DATA / "lammps_heap_frames.dump.gz").read_bytes()))
+    (run_dir / ENGINES["lammps"].log_name).write_text(log)
+    old = heap_analysis(made, log, parse_dump(run_dir / "frames.dump"))
+    old |= {"wall_time": 1.0, "engine_version": "22 Jul 2025 - Update 4", "setup": made.to_dict(),
+            "simulated_time": made.settle_time + made.flow_time, "key": "L24-Q2000-s1", "ranks": 1, "engine": "lammps"}
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "L24-Q2000-s1.json").write_text(json.dumps(old))
+    campaign = HeapCampaign(tmp_path, (24.0,), (2000.0,), (1,), HeapSetup(width=4.0, flow_time=0.3, settle_time=0.2),
+                            EngineProfile(engine="lammps"))
+    assert campaign.setup.dt == 1e-5
+    campaign.reanalyse(log=lambda line: None)
+    new = json.loads((tmp_path / "results" / "L24-Q2000-s1.json").read_text())
+    assert new["times"] == pytest.approx(old["times"]) and new["setup"]["dt"] == 2e-5
+    assert new["times"] != pytest.approx(heap_analysis(RECORDED, log, parse_dump(run_dir / "frames.dump"))["times"])

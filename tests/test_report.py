@@ -193,6 +193,12 @@ def test_the_hysteresis_test_is_a_claim_and_a_section_with_its_verdict():
     (claim,) = [c for c in confront(model_made(p), p, bootstrap=0, hysteresis=two).claims
                 if c.statement.startswith("A heap settles")]
     assert claim.supported and "two angles at every point" in claim.evidence
+    # From below settling higher by far more than 2 sigma: neither picture, said so, and not called BCRE.
+    turned = hysteresis_rows(side(28.0, [22.0, 22.2]), side(19.0, [25.0, 25.2]), params=p)
+    (claim,) = [c for c in confront(model_made(p), p, bootstrap=0, hysteresis=turned).claims
+                if c.statement.startswith("A heap settles")]
+    assert not claim.supported and "reversed (below settles higher) at 1 of 1 points" in claim.evidence
+    assert "one angle" not in claim.evidence and "BCRE" not in claim.verdict
     # No test given (or only points missing a side): no claim, no section.
     lone = hysteresis_rows(side(28.0, [25.0]), [r | {"steady": False} for r in side(19.0, [22.0])], params=p)
     bare = confront(model_made(p), p, bootstrap=0, hysteresis=lone)

@@ -172,8 +172,8 @@ def test_hysteresis_figure_draws_every_run_of_both_sides_and_the_model_at_their_
     assert sorted((r["side"], r["seed"]) for r in runs) == [("above", 1), ("above", 2), ("below", 1), ("below", 2)]
     assert {(r["length"], r["rate"]) for r in runs} == {(60.0, 2000.0)}
     fig = build_hysteresis_approach(results)["heap_hysteresis_dem.png"]
-    assert len(fig.axes) == len({(r["length"], r["rate"]) for r in results.hysteresis_runs})
-    (ax,) = [a for a in fig.axes if a.get_title().startswith("L = 60 d, Q = 2000 grains/s")]
+    assert len(fig.axes) == len({(r["source_pair"], r["point"]) for r in results.hysteresis_runs})
+    (ax,) = [a for a in fig.axes if a.get_title().startswith("L = 60 d, W = 5 d, Q = 2000 grains/s")]
     lines = _lines(ax)
     (row,) = [r for r in results.confrontation.hysteresis if (r["length"], r["rate"]) == (60.0, 2000.0)]
     for run in runs:
@@ -264,3 +264,20 @@ def test_the_plane_campaign_is_the_converged_one_only_once_it_is_complete(tmp_pa
     assert plane_campaign(tmp_path) == "dem/plane-20x10"
     shutil.copy(shipped / "stop_angles.csv", converged / "stop_angles.csv")
     assert plane_campaign(tmp_path) == PLANE_CAMPAIGNS[0]
+
+
+def test_a_hysteresis_pair_the_test_refuses_is_left_out_with_a_line_not_an_error(tmp_path):
+    # the shipped pilot's two tables, one of them with another bed depth: the test refuses the pair
+    # (set-ups that differ in more than their start); reproduce logs it and goes on
+    from granflow.dem.campaign import HEAP_COLUMNS, TABLES, read_table
+    from granflow.parameters import DEFAULT_PARAMETERS
+    from granflow.reproduce import HYSTERESIS_PAIRS, hysteresis_test
+
+    above, below = HYSTERESIS_PAIRS[0]
+    for folder, change in ((above, {}), (below, {"bed_depth": 18.0})):
+        rows = [r | change for r in read_table(DATA_DIR / folder / "heap.csv")]
+        TABLES["heap"].write(tmp_path / folder / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+    lines = []
+    assert hysteresis_test(tmp_path, DEFAULT_PARAMETERS, log=lines.append) == []
+    assert len(lines) == 1 and "left out" in lines[0] and "bed_depth" in lines[0]
+    assert len(hysteresis_test(DATA_DIR, DEFAULT_PARAMETERS, log=lines.append)) >= 1 and len(lines) == 1

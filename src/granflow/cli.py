@@ -272,6 +272,24 @@ def build_parser():
     return parser
 
 
+def _stdout_reader_left():
+    """Whether standard output's reader has gone (its pipe broken: poll reports an error on it). If so,
+    stdout is pointed at /dev/null, so that Python's own flush at exit does not fail again; a
+    BrokenPipeError from any other pipe leaves stdout alone and is an error like any other."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        broken = any(events & select.POLLERR for _, events in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no real descriptor behind sys.stdout
+        return False
+    if broken:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+    return broken
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
@@ -282,11 +300,13 @@ def main(argv=None):
     try:
         args = parser.parse_args(argv)
         status = args.func(args)
-    except BrokenPipeError:
-        # The reader left (`granflow ... | head`): no error to report. Point stdout at /dev/null so that
-        # Python's own flush at exit does not raise again.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141  # 128 + SIGPIPE, as a shell reports a command ended by it
+    except BrokenPipeError as exc:
+        if not _stdout_reader_left():
+            if show_traceback:
+                raise
+            print(f"granflow: error: {exc}", file=sys.stderr)
+            return 2
+        return 141  # the reader left (`granflow ... | head`): 128 + SIGPIPE, as a shell reports it
     except (UserError, ValueError, OSError, DEMError) as exc:
         if show_traceback:
             raise

@@ -384,20 +384,34 @@ def claims(result):
 
 def _hysteresis_claim(rows):
     """The decisive test: a heap approached from below settles at theta_sed, from above at theta_ero."""
+    def angle(value, sigma):
+        return f"{value:+.2f}° ± {sigma:.2f}°" if math.isfinite(value) and math.isfinite(sigma) else "-"
+
     parts = []
     for r in rows:
-        parts.append(f"L = {r['length']:g} d, Q = {r['rate']:g}: gap {r['gap']:+.2f}° ± {r['sigma']:.2f}° "
-                     f"({r['significance']:+.1f}σ; surfaces {r['surface_gap']:+.2f}° ± {r['surface_sigma']:.2f}°"
+        parts.append(f"L = {r['length']:g} d, Q = {r['rate']:g}: gap {angle(r['gap'], r['sigma'])} "
+                     f"({r['significance']:+.1f}σ; surfaces {angle(r['surface_gap'], r['surface_sigma'])}"
                      + (f"; two angles predict {r['theta_ero'] - r['theta_sed']:.1f}°" if "theta_ero" in r else "")
                      + ")")
+    from granflow.dem.compare import HYSTERESIS_SIGMAS
+
     two = [bool(r["two_angles"]) for r in rows]
-    verdict = ("two angles at every point" if all(two) else "one angle at every point (gaps within 2σ)"
-               if not any(two) else f"two angles at {sum(two)} of {len(two)} points")
+    # From below settling higher than from above by more than 2 sigma is neither picture.
+    reversed_ = [not t and r["gap"] < -HYSTERESIS_SIGMAS * r["sigma"] for t, r in zip(two, rows)]
+    met = [not t and not rev for t, rev in zip(two, reversed_)]
+    if all(two):
+        verdict = "two angles at every point"
+    elif all(met):
+        verdict = "one angle at every point (gaps within 2σ)"
+    else:
+        verdict = "; ".join(f"{label} at {sum(flags)} of {len(rows)} points" for label, flags in
+                            (("two angles", two), ("one angle", met), ("reversed (below settles higher)", reversed_))
+                            if any(flags))
+    no = ("Not supported: one neutral angle (BCRE) fits these heaps." if all(met)
+          else "Not supported on every point.")
     return _claim("A heap settles at θ_ero from above and at θ_sed from below (two angles, not one)",
                   "heap approached from above and from below, θ_heap(above) − θ_heap(below): "
-                  + "; ".join(parts) + f". Verdict: {verdict}.", all(two),
-                  no="Not supported: one neutral angle (BCRE) fits these heaps." if not any(two)
-                  else "Not supported on every point.")
+                  + "; ".join(parts) + f". Verdict: {verdict}.", all(two), no=no)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -220,9 +220,10 @@ def plane_campaign(data_dir):
     return PLANE_CAMPAIGNS[-1]
 
 
-def hysteresis_test(data_dir, params):
+def hysteresis_test(data_dir, params, log=print):
     """Rows of the DEM hysteresis test over :data:`HYSTERESIS_PAIRS` present under `data_dir`, each with
-    a ``source`` ("above + below"); points lacking a side are left out."""
+    a ``source`` ("above + below"); points lacking a side are left out. A pair the test refuses (set-ups
+    that differ in more than their start, starts the wrong way round) is skipped with a line to `log`."""
     from granflow.dem.campaign import HEAP_CSV_NAME
     from granflow.dem.compare import hysteresis_rows
 
@@ -230,35 +231,52 @@ def hysteresis_test(data_dir, params):
     for above, below in HYSTERESIS_PAIRS:
         rows_above = _read_table(data_dir / above / HEAP_CSV_NAME)
         rows_below = _read_table(data_dir / below / HEAP_CSV_NAME)
-        if rows_above and rows_below:
-            out += [r | {"source": f"{above} + {below}"} for r in hysteresis_rows(rows_above, rows_below, params=params)
-                    if r["two_angles"] is not None]
+        if not (rows_above and rows_below):
+            continue
+        try:
+            rows = hysteresis_rows(rows_above, rows_below, params=params, names=(above, below))
+        except ValueError as exc:
+            log(f"[hysteresis] {above} + {below} left out: {exc}")
+            continue
+        out += [r | {"source": f"{above} + {below}"} for r in rows if r["two_angles"] is not None]
     return out
 
 
-def hysteresis_runs(data_dir):
-    """Every run of :data:`HYSTERESIS_PAIRS` at a point both sides have: its surface angle over time.
+def _point_of(result):
+    """A heap result's point, as the hysteresis test keys it: (geometry, length, width, rate)."""
+    return (result.get("setup", {}).get("geometry", "box"), float(result["length"]), float(result["width"]),
+            float(result["rate"]))
 
-    Returns a tuple of dict: side ("above", "below"), source (folder), geometry, length [d], rate
-    [grains/s], seed, times [s], angles [deg], steady_start [s] (None where never steady), usable.
+
+def hysteresis_runs(data_dir):
+    """Every run of :data:`HYSTERESIS_PAIRS` at a point both sides' tables have: its surface angle over time.
+
+    Only runs in their folder's table count (a run still being gathered is not drawn before it is in the
+    test's table). Returns a tuple of dict: side ("above", "below"), source (folder), point (geometry,
+    length, width, rate), length [d], rate [grains/s], seed, times [s], angles [deg], steady_start [s]
+    (None where never steady), usable.
     """
+    from granflow.dem.campaign import HEAP_CSV_NAME
+
     out = []
     for pair in HYSTERESIS_PAIRS:
         sides = {}
         for side, folder in zip(("above", "below"), pair):
+            tabled = {(r.get("geometry") or "box", float(r["length"]), float(r["width"]), float(r["rate"]), int(r["seed"]))
+                      for r in _read_table(data_dir / folder / HEAP_CSV_NAME)}
             sides[side] = []
             for path in sorted((data_dir / folder / "results").glob("*.json")):
                 r = json.loads(path.read_text())
-                if not r.get("times") or not r.get("surface_angles"):
+                if not r.get("times") or not r.get("surface_angles") or (*_point_of(r), int(r["seed"])) not in tabled:
                     continue
                 sides[side].append({
-                    "side": side, "source": folder, "geometry": r.get("setup", {}).get("geometry", "box"),
-                    "length": float(r["length"]), "rate": float(r["rate"]), "seed": int(r["seed"]),
-                    "times": r["times"], "angles": r["surface_angles"],
+                    "side": side, "source": folder, "point": _point_of(r), "length": float(r["length"]),
+                    "rate": float(r["rate"]), "seed": int(r["seed"]), "times": r["times"], "angles": r["surface_angles"],
                     "steady_start": r.get("steady_start") if r.get("steady") is True else None,
                     "usable": r.get("usable") is True})
-        both = ({(r["length"], r["rate"]) for r in sides["above"]} & {(r["length"], r["rate"]) for r in sides["below"]})
-        out += [r for side in ("above", "below") for r in sides[side] if (r["length"], r["rate"]) in both]
+        both = {r["point"] for r in sides["above"]} & {r["point"] for r in sides["below"]}
+        out += [r | {"source_pair": " + ".join(pair)} for side in ("above", "below") for r in sides[side]
+                if r["point"] in both]
     return tuple(out)
 
 
@@ -305,7 +323,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     heap_lengths = _length_study_rows(data_dir)
     start = time.perf_counter()
     data = datasets(plane_summary, heap_rates, plane_source=plane_folder)
-    confrontation = report.confront(data, params, bootstrap=bootstrap, hysteresis=hysteresis_test(data_dir, params))
+    confrontation = report.confront(data, params, bootstrap=bootstrap,
+                                    hysteresis=hysteresis_test(data_dir, params, log=log))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
@@ -391,20 +410,22 @@ def build_box_length_study(results):
 
 
 def build_hysteresis_approach(results):
-    """Beyond the paper: the hysteresis test run by run, one panel per heap point."""
-    points = sorted({(r["length"], r["rate"]) for r in results.hysteresis_runs})
-    if not points:
+    """Beyond the paper: the hysteresis test run by run, one panel per heap point and campaign pair."""
+    panels = sorted({(r["source_pair"], r["point"]) for r in results.hysteresis_runs})
+    if not panels:
         return {}
-    rows = {(r["length"], r["rate"]): r for r in results.confrontation.hysteresis}
-    fig = Figure(figsize=(4.2 * len(points), 3.6), layout="constrained")
-    for k, (length, rate) in enumerate(points):
-        ax = fig.add_subplot(1, len(points), k + 1)
-        runs = [r for r in results.hysteresis_runs if (r["length"], r["rate"]) == (length, rate)]
-        plotting.plot_hysteresis_approach(runs, rows.get((length, rate)), ax=ax)
-        row = rows.get((length, rate))
+    from granflow.dem.compare import HEAP_POINT
+
+    rows = {(r["source"], tuple(r[c] for c in HEAP_POINT)): r for r in results.confrontation.hysteresis}
+    fig = Figure(figsize=(4.2 * len(panels), 3.6), layout="constrained")
+    for k, (pair, point) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        runs = [r for r in results.hysteresis_runs if (r["source_pair"], r["point"]) == (pair, point)]
+        row = rows.get((pair, point))
+        plotting.plot_hysteresis_approach(runs, row, ax=ax)
         gap = (f"; θ_heap gap {row['gap']:+.2f} ± {row['sigma']:.2f}°, surfaces {row['surface_gap']:+.2f} ± "
                f"{row['surface_sigma']:.2f}°" if row else "")
-        ax.set_title(f"L = {length:g} d, Q = {rate:g} grains/s{gap}", fontsize="x-small")
+        ax.set_title(f"L = {point[1]:g} d, W = {point[2]:g} d, Q = {point[3]:g} grains/s{gap}", fontsize="x-small")
     return {"heap_hysteresis_dem.png": fig}
 
 

@@ -564,18 +564,8 @@ def calibrate(study, folder):
     return grains * setup.steps(setup.settle_time + setup.kick_time + setup.flow_time) / wall / study.profile.ranks
 
 
-#: Per kind of campaign, the set-up fields that differ between its runs (not compared by folder_conflicts).
-_PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
-
-
 #: Set-up fields a campaign's own folder check compares (with its default for folders from before them).
 _OWN_CHECK = {"stop_energy"}
-
-
-def _differs(a, b):
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
-        return not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
-    return a != b
 
 
 def folder_conflicts(study):
@@ -585,7 +575,7 @@ def folder_conflicts(study):
     the plane's low and precision, the engine. A campaign whose results came from other grains or
     another protocol must not be resumed or fitted as this study's; returns one line per difference.
     """
-    from granflow.dem.campaign import recorded_profile
+    from granflow.dem.campaign import PER_RUN, recorded_profile, setup_differs
 
     lines = []
     for campaign in study.campaigns:
@@ -598,15 +588,17 @@ def folder_conflicts(study):
             continue
         now = campaign.describe() | {"profile": recorded_profile(campaign.profile)}
         pairs = [(f"{name}", before.get("setup", {}).get(name), value) for name, value in now["setup"].items()
-                 if name not in _PER_RUN[campaign.kind] | _OWN_CHECK and name in before.get("setup", {})]
+                 if name not in PER_RUN[campaign.kind] | _OWN_CHECK and name in before.get("setup", {})]
         pairs += [(name, before.get(name), now[name]) for name in ("low", "precision", "pile_slope")
                   if name in now and name in before]  # the engine and the protocol: the campaign's own check
-        for name, old, new in pairs:
-            if old is not None and _differs(old, new):
-                lines.append(f"{path}: the runs there were made with {name} = {old!r}, the study file says {new!r}; "
-                             "give this study another [study] out, or restore the value")
+        own = [f"{path}: the runs there were made with {name} = {old!r}, the study file says {new!r}; "
+               "give this study another [study] out, or restore the value"
+               for name, old, new in pairs if old is not None and setup_differs(old, new)]
+        lines += own
         try:
-            campaign._check_folder()  # the campaign's own: the engine, and a plane's protocol and its options
+            # the campaign's own: the engine, and a plane's protocol and its options (the set-up is said
+            # above, in the study's words)
+            campaign._check_folder(setup=False)
         except ConfigError as exc:
             text = re.sub(r"--protocol (\w+)", r'plane.protocol = "\1"', str(exc))
             text = re.sub(r"--stop-energy (\w+)", r'plane.stop_energy = "\1"', text)
@@ -751,7 +743,9 @@ def study_rows(campaign, rows, table="the table"):
         wanted = {(float(length), float(rate), int(s)) for length in campaign.lengths for rate in campaign.rates
                   for s in campaign.seeds}
         keep = [row for row in rows if (float(row["length"]), float(row["rate"]), int(row["seed"])) in wanted]
-    skip = _PER_RUN[campaign.kind]
+    from granflow.dem.campaign import PER_RUN, setup_differs
+
+    skip = PER_RUN[campaign.kind]
     if campaign.kind == "plane":
         from granflow.dem.campaign import plane_defaults
 
@@ -768,7 +762,7 @@ def study_rows(campaign, rows, table="the table"):
                                  f"plane.stop_energy = \"{energy}\" to fit these runs, or another [study] out")
     for row in keep:
         for name, value in row.items():
-            if name in base and name not in skip and value is not None and _differs(value, base[name]):
+            if name in base and name not in skip and value is not None and setup_differs(value, base[name]):
                 key = row.get("R_nominal", row.get("length"))
                 raise StudyError(f"{table}: the run at {key:g} d (seed {row['seed']}) was made with {name} = "
                                  f"{value!r}, the study file says {base[name]!r}; give this study another "

@@ -51,6 +51,17 @@ LOCK_NAME = "campaign.lock"
 # One measurement per kind of campaign: the function a worker runs, and the deck checks made first.
 
 
+#: Per kind of campaign, the set-up fields that differ between its runs (not compared on resume).
+PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
+
+
+def setup_differs(a, b):
+    """Whether two recorded set-up values differ (numbers to 1e-12 relative, as JSON gives them back)."""
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    return a != b
+
+
 def recorded_profile(profile):
     """The engine profile as campaign.json records it: the family's own executables by name.
 
@@ -737,9 +748,27 @@ class Runner:
             raise ConfigError(f"campaign folder {self.out_dir} was run with engine = {before!r}, not "
                               f"{self.profile.engine!r}: use another --out for another engine")
 
-    def _check_folder(self):
-        """ConfigError if this folder was started with what its one table cannot mix (here: the engine)."""
+    def _check_same_setup(self):
+        """ConfigError if this folder's campaign.json records another set-up (a time step, the grains, a
+        footprint...) than this campaign's: resuming would mix two set-ups in one table. Fields set run
+        by run (:data:`PER_RUN`) and those the folder does not record (older folders) are not compared;
+        the plane's stop_energy has its own check, with its default for older folders."""
+        recorded = self._recorded().get("setup")
+        if not isinstance(recorded, dict):
+            return
+        for name, value in self.setup.to_dict().items():
+            if name in PER_RUN[self.kind] or name == "stop_energy" or name not in recorded:
+                continue
+            if setup_differs(recorded[name], value):
+                raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "
+                                  f"{value!r}: give the same value to resume it, or use another --out")
+
+    def _check_folder(self, setup=True):
+        """ConfigError if this folder was started with what its one table cannot mix: the engine, and
+        (`setup`) the set-up."""
         self._check_same_engine()
+        if setup:
+            self._check_same_setup()
 
     def _recorded(self):
         """This folder's campaign.json, or {} when there is none (or it does not read)."""
@@ -927,11 +956,11 @@ class Campaign(Runner):
         return {"thicknesses": list(self.thicknesses), "seeds": list(self.seeds), "setup": self.setup.to_dict(),
                 "low": self.low, "precision": self.precision} | self._protocol_options()
 
-    def _check_folder(self):
+    def _check_folder(self, setup=True):
         """ConfigError if this folder holds another engine's runs or another measurement's (protocol,
         rate, longest dwell, stop_energy); a folder from before the protocol was recorded holds
         bisections, one from before stop_energy was recorded translational ones."""
-        super()._check_folder()
+        super()._check_folder(setup)
         recorded = self._recorded()
         if not recorded:
             return
@@ -1010,6 +1039,9 @@ class HeapCampaign(Runner):
                 old = read_result(path, self.table.required)
                 if old is None or not (run_dir / "frames.dump").exists():
                     continue
+                # The run's own set-up (its time step, feed, geometry), not this command line's defaults.
+                fields = {f.name for f in dataclasses.fields(type(setup))}
+                setup = type(setup)(**{k: v for k, v in old["setup"].items() if k in fields})
                 new = analyse_heap(setup, run_dir, engine_log=(run_dir / self.profile.log_name).read_text(errors="replace"))
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]

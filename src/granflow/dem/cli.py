@@ -95,11 +95,11 @@ def poisson_ratio(text):
     return value
 
 
-#: The grain options of every `dem` command: option name -> (GrainMaterial field, argparse type, help).
 #: Defaults of the plane options that only some protocols use (None on the command line: not given).
 DEFAULT_RATE = 1.0  # descent [deg/s]
 DEFAULT_PRECISION = 0.5  # bisection and converged [deg]
 
+#: The grain options of every `dem` command: option name -> (GrainMaterial field, argparse type, help).
 MATERIAL_OPTIONS = {
     "--diameter": ("diameter", positive, "grain diameter, m"),
     "--density": ("density", positive, "grain density, kg/m^3 (glass; the paper gives none)"),
@@ -109,7 +109,7 @@ MATERIAL_OPTIONS = {
     "--friction": ("friction", nonnegative, "sliding friction coefficient, >= 0"),
     "--rolling": ("rolling", nonnegative, "rolling friction coefficient, >= 0"),
     "--dt": ("dt", positive, "integration time step, s (1e-5 is about 7 %% of these grains' Rayleigh time; "
-             "data/dem/dt-convergence.md checks 2e-5)"),
+             "data/dem/dt-convergence-*.md check 2e-5)"),
 }
 
 

@@ -32,9 +32,12 @@ import pathlib
 
 import numpy as np
 
-from granflow.dem.campaign import CSV_NAME, HEAP_CSV_NAME, HEAP_SETUP_COLUMNS, SETUP_COLUMNS, read_table, summarize
+from granflow.dem.campaign import (CSV_NAME, HEAP_CSV_NAME, HEAP_SETUP_COLUMNS, PER_RUN, SETUP_COLUMNS, read_table,
+                                   summarize)
 from granflow.dem.files import write_atomic
 
+#: Longest side name a comparison's Markdown takes from the set-up columns that differ. [characters]
+SIDE_NAME_MAX = 40
 #: Issue 12's target: |delta| <= max(TOLERANCE_FLOOR, SIGMAS * sigma). [deg], [-]
 TOLERANCE_FLOOR = 0.5
 SIGMAS = 2.0
@@ -242,8 +245,12 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     if across_geometry:
         setup = tuple(c for c in setup if c not in GEOMETRY_COLUMNS)
     differ = _setup_differences(rows_a, rows_b, setup)
-    # Compared anyway: each side is named by the set-up columns in which they differ (e.g. "dt = 2e-05").
-    varied = {side: ", ".join(f"{c} = {'/'.join(map(str, values[i]))}" for c, values in differ.items())
+    # Compared anyway: each side is named by the set-up columns in which they differ (e.g. "dt = 2e-05"),
+    # leaving out columns one table lacks (older tables); a name of more than SIDE_NAME_MAX characters
+    # falls back to the engines' names (the CSV keeps it whole).
+    per_run = PER_RUN["plane" if kind == "plane" else "heap"]
+    named = {c: v for c, v in differ.items() if None not in v[0] and None not in v[1] and c not in per_run}
+    varied = {side: ", ".join(f"{c} = {'/'.join(map(str, values[i]))}" for c, values in named.items())
               for i, side in enumerate("ab")}
     if check_setup:
         if differ:
@@ -360,8 +367,10 @@ def _sides(row, kind):
     columns in which they differ when one engine's tables of two set-ups are compared (--any-setup)."""
     if kind == "heap" and "geometry_a" in row:
         a, b = row["geometry_a"], row["geometry_b"]
-    elif row["engine_a"] == row["engine_b"] and row.get("setup_a"):
+    elif row.get("setup_a") and max(len(row["setup_a"]), len(row["setup_b"])) <= SIDE_NAME_MAX:
         a, b = row["setup_a"], row["setup_b"]
+        if row["engine_a"] != row["engine_b"]:
+            a, b = f"{row['engine_a']}, {a}", f"{row['engine_b']}, {b}"
     else:
         a, b = row["engine_a"], row["engine_b"]
     return (f"{a} (A)", f"{b} (B)") if a == b else (a, b)
