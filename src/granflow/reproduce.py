@@ -411,7 +411,7 @@ def build_box_length_study(results):
 
 def build_hysteresis_approach(results):
     """Beyond the paper: the hysteresis test run by run, one panel per heap point and campaign pair."""
-    panels = sorted({(r["source_pair"], r["point"]) for r in results.hysteresis_runs})
+    panels = sorted({(r["source_pair"], r["point"]) for r in results.hysteresis_runs}, key=lambda p: (p[1], p[0]))
     if not panels:
         return {}
     from granflow.dem.compare import HEAP_POINT
@@ -423,7 +423,7 @@ def build_hysteresis_approach(results):
         runs = [r for r in results.hysteresis_runs if (r["source_pair"], r["point"]) == (pair, point)]
         row = rows.get((pair, point))
         plotting.plot_hysteresis_approach(runs, row, ax=ax)
-        gap = (f"; θ_heap gap {row['gap']:+.2f} ± {row['sigma']:.2f}°, surfaces {row['surface_gap']:+.2f} ± "
+        gap = (f"\nθ_heap gap {row['gap']:+.2f} ± {row['sigma']:.2f}°, surfaces {row['surface_gap']:+.2f} ± "
                f"{row['surface_sigma']:.2f}°" if row else "")
         ax.set_title(f"L = {point[1]:g} d, W = {point[2]:g} d, Q = {point[3]:g} grains/s{gap}", fontsize="x-small")
     return {"heap_hysteresis_dem.png": fig}
