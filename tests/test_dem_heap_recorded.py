@@ -1,0 +1,71 @@
+"""The heap analysis on a recorded reduced-heap run, against the shipped result of that run.
+
+`tests/data/heap_wedge_frames.dump.gz` holds 5 frames (every 4th of the last 20, t = 3.05-4.05 s) of
+`data/dem/heap-hysteresis-pilot-below`'s run L60-Q2000-s1 (LIGGGHTS 3.8.0, L = 60 d, started at 19 deg),
+columns x y z [m, to 1e-5] and vx vz [m/s, to 1e-3]. Its shipped result was computed from all 65 steady
+frames; a fifth of them in its last second must give the same interface, surface, thickness and guard
+within the errors stated below, and the guard must catch a base that reaches into the recorded flow.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+
+import pytest
+
+from granflow.dem import analysis
+from granflow.dem.heap import HeapSetup
+from granflow.dem.parsers import parse_dump
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+FRAMES = ROOT / "tests" / "data" / "heap_wedge_frames.dump.gz"
+RESULT = ROOT / "data" / "dem" / "heap-hysteresis-pilot-below" / "results" / "L60-Q2000-s1.json"
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    result = json.loads(RESULT.read_text())
+    setup = HeapSetup(**{k: v for k, v in result["setup"].items() if k in HeapSetup.__dataclass_fields__})
+    frames = parse_dump(FRAMES)
+    d, x_range = setup.diameter, tuple(result["x_fit_range"])
+    lines = []
+    for frame in frames:
+        c = frame["columns"]
+        angle, _, intercept = analysis.surface_line(c["x"] / d, c["y"] / d, c["z"] / d, x_range, setup.width)
+        lines.append((angle, intercept))
+    return result, setup, frames, lines, x_range
+
+
+def block(recorded, setup=None):
+    result, own, frames, lines, x_range = recorded
+    return analysis.profile_block(frames, list(range(len(frames))), lines, setup or own, x_range)
+
+
+def test_recorded_frames_give_the_runs_interface_surface_and_thickness(recorded):
+    result = recorded[0]
+    got = block(recorded)
+    # the interface: within 2 combined sigma of the full run's (the subsample's own error is 1.6 deg)
+    sigma = math.hypot(got["theta_interface_err"], result["theta_interface_err"])
+    assert abs(got["theta_interface"] - result["theta_interface"]) <= 2.0 * sigma
+    # the surface within 0.5 deg (3 x the run's block spread, 0.16 deg), R within 1 d (3 x its 0.34 d)
+    assert got["theta_surface"] == pytest.approx(result["theta_surface"], abs=0.5)
+    assert got["R"] == pytest.approx(result["R"], abs=1.0)
+    # steady and long enough: interface parallel to the surface within 2 sigma, as the run was
+    assert abs(got["theta_interface"] - got["theta_surface"]) <= analysis.PARALLEL_SIGMAS * got["theta_interface_err"]
+    assert result["parallel"] is True and result["usable"] is True
+
+
+def test_recorded_guard_per_window_and_a_base_reaching_into_the_flow(recorded):
+    result, setup = recorded[0], recorded[1]
+    got = block(recorded)
+    assert got["guard_windows"]["x"] == pytest.approx(result["guard_windows"]["x"])
+    # each window's distance from the deepest flowing depth to the glued base within 1 d of the full run's
+    assert got["guard_windows"]["distance"] == pytest.approx(result["guard_windows"]["distance"], abs=1.0)
+    assert got["guard_distance"] >= analysis.GUARD_MIN
+    # The same recorded flow over a bed assumed 8 d thinner (the wedge 8 d higher): under 2 d everywhere.
+    high = block(recorded, dataclasses.replace(setup, bed_depth=setup.bed_depth - 8.0))
+    assert max(high["guard_windows"]["distance"]) < analysis.GUARD_MIN
+    assert high["guard_distance"] < analysis.GUARD_MIN
