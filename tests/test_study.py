@@ -52,7 +52,6 @@ protocol = "converged"
 low = 12.0
 precision = 1.0
 longest_dwell = 2.0
-rate = 1.0
 length = 8.0
 width = 6.0
 base = "rsa"
@@ -174,10 +173,19 @@ def test_every_key_of_a_full_file_reaches_its_set_up(tmp_path):
     assert heap.out_dir == study.out_dir / "heap"
     assert study.profile.launcher == ("mpirun", "-np", "{ranks}") and study.profile.timeout == 3600.0
     assert (study.executor, study.workers, study.mu_eff, study.bootstrap) == ("local", 2, "stop-limit", 50)
-    # every key of the schema is in the full file (but the executor's options: the local one takes none)
+    # every key of the schema is in the full file (but the executor's options: the local one takes none,
+    # and the plane's rate: a converged campaign has none, and refuses one)
     for section, keys in SCHEMA.items():
         body = FULL.split(f"\n[{section}]\n")[1].split("\n[")[0]
-        assert set(re.findall(r"^(\w+) =", body, re.M)) == set(keys) - {"options"}, section
+        assert set(re.findall(r"^(\w+) =", body, re.M)) == set(keys) - {"options"} - ({"rate"} if section == "plane"
+                                                                                         else set()), section
+    descent = FULL.replace('protocol = "converged"', 'protocol = "descent"\nrate = 0.5')
+    descent = descent.replace("precision = 1.0\n", "").replace("longest_dwell = 2.0\n", "")
+    (tmp_path / "descent").mkdir()
+    (tmp_path / "refused").mkdir()
+    assert load(write(tmp_path / "descent", descent)).plane.rate == 0.5
+    with pytest.raises(StudyError, match="plane.rate applies to plane.protocol descent, not converged"):
+        load(write(tmp_path / "refused", FULL.replace("longest_dwell = 2.0\n", "longest_dwell = 2.0\nrate = 1.0\n")))
 
 
 def test_a_minimal_file_takes_the_paper_s_grains_and_the_file_s_folder(tmp_path):

@@ -365,7 +365,7 @@ def loads(text, path="<study>"):
     from granflow.dem.campaign import Campaign, HeapCampaign
     from granflow.dem.engine import EngineProfile
     from granflow.dem.heap import HeapSetup
-    from granflow.dem.plane import LONGEST_DWELL, PROTOCOLS, PlaneSetup
+    from granflow.dem.plane import LONGEST_DWELL, PROTOCOLS, PlaneSetup, check_protocol_options
 
     path = pathlib.Path(path)
     try:
@@ -394,6 +394,8 @@ def loads(text, path="<study>"):
     if "launcher" in engine:
         engine["launcher"] = tuple(engine["launcher"])
     profile = build(("engine",), lambda: EngineProfile(**engine))
+    build(("plane",), lambda: check_protocol_options(plane.get("protocol", PROTOCOLS[0]), set(plane),
+                                                     spell=lambda name: f"plane.{name}"))
     plane_campaign = build(("plane",), lambda: Campaign(
         out_dir / "plane", tuple(plane["R"]), tuple(plane.get("seeds", [1])), setup, profile,
         low=plane.get("low", 15.0), precision=plane.get("precision", 0.5), protocol=plane.get("protocol", PROTOCOLS[0]),

@@ -18,7 +18,7 @@ import math
 import re
 import sys
 
-from granflow.dem.errors import ConfigError, Interrupted
+from granflow.dem.errors import Interrupted
 
 #: Exit status of a campaign in which some run failed.
 EXIT_FAILED_RUNS = 1
@@ -153,14 +153,11 @@ def descent_rate(text):
 
 def cmd_plane(args):
     from granflow.dem.campaign import Campaign
-    from granflow.dem.plane import LONGEST_DWELL, PlaneSetup
+    from granflow.dem.plane import LONGEST_DWELL, PROTOCOL_OPTIONS, PlaneSetup, check_protocol_options
 
     # An option the chosen protocol does not use is refused, not ignored: the run would not be what was asked.
-    for option, value, used_by in (("--rate", args.rate, "descent"), ("--longest-dwell", args.longest_dwell, "converged"),
-                                   ("--precision", args.precision, ("converged", "bisection"))):
-        used_by = (used_by,) if isinstance(used_by, str) else used_by
-        if value is not None and args.protocol not in used_by:
-            raise ConfigError(f"{option} applies to --protocol {' or '.join(used_by)}, not {args.protocol}")
+    check_protocol_options(args.protocol, {n for n in PROTOCOL_OPTIONS if getattr(args, n) is not None},
+                           spell=lambda name: "--" + name.replace("_", "-"))
     rate = args.rate if args.rate is not None else DEFAULT_RATE
     precision = args.precision if args.precision is not None else DEFAULT_PRECISION
     max_dwell = args.max_dwell if args.max_dwell is not None else max(PlaneSetup.max_dwell, args.dwell)

@@ -384,6 +384,19 @@ def check_protocol(protocol):
         raise ConfigError(f"protocol = {protocol!r} must be one of {PROTOCOLS}")
 
 
+#: The campaign options that only some protocols use: name -> the protocols that use it.
+PROTOCOL_OPTIONS = {"rate": ("descent",), "longest_dwell": ("converged",), "precision": ("converged", "bisection")}
+
+
+def check_protocol_options(protocol, given, spell=lambda name: name):
+    """Raise ConfigError if `given` (the option names a user set) holds one that `protocol` does not use:
+    the run would not be what was asked. `spell` names an option as the user wrote it (``--rate``)."""
+    check_protocol(protocol)
+    for name, used_by in PROTOCOL_OPTIONS.items():
+        if name in given and protocol not in used_by:
+            raise ConfigError(f"{spell(name)} applies to {spell('protocol')} {' or '.join(used_by)}, not {protocol}")
+
+
 class _Prober:
     """Probes of one bisection pass: each starts from the flowing state closest above its angle (the
     end of the lowest probe of the pass that flowed; the saved state at flow_angle before any did), as a
