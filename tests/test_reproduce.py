@@ -281,3 +281,29 @@ def test_a_hysteresis_pair_the_test_refuses_is_left_out_with_a_line_not_an_error
     assert hysteresis_test(tmp_path, DEFAULT_PARAMETERS, log=lines.append) == []
     assert len(lines) == 1 and "left out" in lines[0] and "bed_depth" in lines[0]
     assert len(hysteresis_test(DATA_DIR, DEFAULT_PARAMETERS, log=lines.append)) >= 1 and len(lines) == 1
+
+
+def test_the_heap_points_come_from_the_first_campaign_with_usable_runs_at_two_rates(tmp_path):
+    # Fig. 3's and the report's DEM heap points: theta_heap(R) at saturation once it exists, else the
+    # hysteresis heaps from above (L = 120 d) once two rates are usable there, else the round-1 boxes.
+    from granflow import report
+    from granflow.dem.campaign import HEAP_COLUMNS, TABLES, read_table
+    from granflow.reproduce import HEAP_POINT_CAMPAIGNS, heap_point_campaign
+
+    boxes = read_table(DATA_DIR / "dem" / "heap-rates" / "heap.csv")
+    usable = report.usable_heap_rows(boxes)
+    assert len({r["rate"] for r in usable}) == 2  # the shipped boxes: 2000 and 6000 usable
+    (tmp_path / "dem" / "heap-rates").mkdir(parents=True)
+    (tmp_path / "dem" / "heap-rates" / "heap.csv").write_text((DATA_DIR / "dem" / "heap-rates" / "heap.csv").read_text())
+    assert heap_point_campaign(tmp_path)[0] == "dem/heap-rates" == HEAP_POINT_CAMPAIGNS[-1]
+
+    def place(folder, rows):
+        TABLES["heap"].write(tmp_path / folder / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+
+    place(HEAP_POINT_CAMPAIGNS[1], usable[:1])  # one rate usable: not enough for theta_heap(R)
+    assert heap_point_campaign(tmp_path)[0] == "dem/heap-rates"
+    place(HEAP_POINT_CAMPAIGNS[1], usable)
+    folder, rows = heap_point_campaign(tmp_path)
+    assert folder == HEAP_POINT_CAMPAIGNS[1] and len(rows) == len(usable)
+    place(HEAP_POINT_CAMPAIGNS[0], usable)
+    assert heap_point_campaign(tmp_path)[0] == HEAP_POINT_CAMPAIGNS[0]

@@ -44,3 +44,8 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 -
     --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
     --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-240 --workers 1
+# theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
+# spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there.
+#   $gf dem heap --geometry wedge --initial-angle 25 --lengths L_SAT --rates 1000 2000 4000 8000 --seeds 1 2 \
+#       --flow-time 8 --dt 2e-5 --out data/dem/heap-saturated-rates --workers 1
+

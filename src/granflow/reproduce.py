@@ -45,6 +45,11 @@ HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap
 #: equal (geometry, L, W, Q): the L = 60 d pilot, then the test at L >= 120 d. Absent pairs are skipped.
 HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-below"),
                     ("dem/heap-hysteresis-above", "dem/heap-hysteresis-below"))
+#: Heap campaigns whose usable runs can be Fig. 3's and the report's DEM heap points, in order of
+#: preference: theta_heap(R) at a saturated box length (issue 10; not run yet), the hysteresis test's
+#: heaps approached from above at L = 120 d (the longest so far), the round-1 boxes at L = 45 d. The first
+#: with usable runs at two rates or more is used.
+HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
@@ -73,7 +78,8 @@ class PaperResults:
     plane_summary : list of dict or None
         The plane campaign, one row per thickness (:func:`granflow.dem.campaign.summarize`).
     heap_rates, heap_lengths : list of dict
-        Rows of the two heap campaigns' tables (empty where absent).
+        Rows of the heap campaign whose points stand on Fig. 3 and in the report (:func:`heap_point_campaign`)
+        and of the box-length study (empty where absent).
     heap_profile : dict or None
         Velocity profile (depth, velocity, counts) of the study heap run, its recorded R, and the
         crossover construction that gives R (:func:`heap_crossover`); None where absent or unsteady.
@@ -220,6 +226,19 @@ def plane_campaign(data_dir):
     return PLANE_CAMPAIGNS[-1]
 
 
+def heap_point_campaign(data_dir):
+    """The first of :data:`HEAP_POINT_CAMPAIGNS` under `data_dir` with usable runs at two rates or more
+    (the last one otherwise), and its rows."""
+    from granflow import report
+    from granflow.dem.campaign import HEAP_CSV_NAME
+
+    for folder in HEAP_POINT_CAMPAIGNS:
+        rows = _read_table(data_dir / folder / HEAP_CSV_NAME)
+        if len({float(r["rate"]) for r in report.usable_heap_rows(rows)}) >= 2 or folder == HEAP_POINT_CAMPAIGNS[-1]:
+            return folder, rows
+    raise AssertionError("unreachable")
+
+
 def hysteresis_test(data_dir, params, log=print):
     """Rows of the DEM hysteresis test over :data:`HYSTERESIS_PAIRS` present under `data_dir`, each with
     a ``source`` ("above + below"); points lacking a side are left out. A pair the test refuses (set-ups
@@ -319,10 +338,10 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     plane_folder = plane_campaign(data_dir)
     plane_rows = _read_table(data_dir / plane_folder / CSV_NAME)
     plane_summary = summarize(plane_rows) if plane_rows else None
-    heap_rates = _read_table(data_dir / HEAP_RATES / HEAP_CSV_NAME)
+    heap_folder, heap_rates = heap_point_campaign(data_dir)
     heap_lengths = _length_study_rows(data_dir)
     start = time.perf_counter()
-    data = datasets(plane_summary, heap_rates, plane_source=plane_folder)
+    data = datasets(plane_summary, heap_rates, plane_source=plane_folder, heap_source=heap_folder)
     confrontation = report.confront(data, params, bootstrap=bootstrap,
                                     hysteresis=hysteresis_test(data_dir, params, log=log))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
@@ -365,7 +384,9 @@ def build_phase_diagram(results):
         plotting.plot_stop_angles(results.plane_summary, ax=ax, label=r"DEM $\theta_{stop}$, plane 20d x 10d")
     heap = results.confrontation.datasets.get("DEM heap")
     if heap is not None:
-        plotting.plot_heap_points(heap, ax=ax, label=r"DEM $\theta_{heap}$ (interface), heap 45d x 5d, usable runs")
+        rows = results.heap_rates
+        size = " or ".join(sorted({f"{r['length']:g}d x {r['width']:g}d" for r in rows})) if rows else "?"
+        plotting.plot_heap_points(heap, ax=ax, label=rf"DEM $\theta_{{heap}}$ (interface), heap {size}, usable runs")
     joint = results.confrontation.joint
     if joint is not None:
         plotting.plot_fit_curves(joint, r, ax=ax)
