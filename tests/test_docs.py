@@ -255,7 +255,8 @@ def test_docstring_bars_are_escaped_only_in_plain_text():
 
 
 def _shell_lines(page):
-    """The lines of a page's shell blocks: rst ``.. code-block:: bash`` bodies, Markdown ```bash fences."""
+    """The lines of a page's shell blocks: rst ``.. code-block:: bash`` bodies, Markdown ```bash fences;
+    a line ending in a backslash is joined with the next, as the shell joins them."""
     lines, inside, fence = [], False, page.suffix == ".md"
     for line in page.read_text().splitlines():
         if fence:
@@ -268,7 +269,10 @@ def _shell_lines(page):
         elif line.strip() and not line.startswith(" "):
             inside = False
         if inside:
-            lines.append(line)
+            if lines and lines[-1].endswith("\\"):  # a command continued on the next line
+                lines[-1] = lines[-1][:-1] + " " + line.strip()
+            else:
+                lines.append(line)
     return lines
 
 
