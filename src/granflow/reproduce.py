@@ -232,11 +232,11 @@ def heap_point_campaign(data_dir):
     from granflow import report
     from granflow.dem.campaign import HEAP_CSV_NAME
 
-    for folder in HEAP_POINT_CAMPAIGNS:
+    for folder in HEAP_POINT_CAMPAIGNS[:-1]:
         rows = _read_table(data_dir / folder / HEAP_CSV_NAME)
-        if len({float(r["rate"]) for r in report.usable_heap_rows(rows)}) >= 2 or folder == HEAP_POINT_CAMPAIGNS[-1]:
+        if len({float(r["rate"]) for r in report.usable_heap_rows(rows)}) >= 2:
             return folder, rows
-    raise AssertionError("unreachable")
+    return HEAP_POINT_CAMPAIGNS[-1], _read_table(data_dir / HEAP_POINT_CAMPAIGNS[-1] / HEAP_CSV_NAME)
 
 
 def hysteresis_test(data_dir, params, log=print):
