@@ -1,6 +1,7 @@
 """The reduced heap's geometry (engine-free) and one tiny real run of it."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -100,7 +101,8 @@ def test_wedge_deck_has_every_variable_it_needs():
     setup = HeapSetup(length=60.0, geometry="wedge")
     WEDGE_HEAP.check(setup)
     files = WEDGE_HEAP.files(setup)
-    assert set(files) == {"base.in", "fill.in", "wedge.stl"}
+    assert set(files) == {"base.in", "fill.in", "flow.in", "wedge.stl"}
+    assert files["flow.in"] == f"run {setup.steps(setup.flow_time)}\n"  # no freezing by default
 
 
 @pytest.mark.liggghts
@@ -125,3 +127,56 @@ def test_tiny_reduced_heap_builds_its_bed_and_nothing_falls_through(tmp_path):
     assert g.initial_angle - 5.0 < angle < g.initial_angle + 1.0
     frames = parse_dump(tmp_path / "frames.dump")
     assert len(frames) >= 2 and len(frames[-1]["columns"]["x"]) > 0
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(freeze_depth=-1.0), "freeze_depth = -1 d must be 0 (no freezing) or positive"),
+    (dict(freeze_depth=18.0, geometry="box"), "freeze_depth applies to the reduced heap only"),
+    (dict(freeze_depth=4.0), "freeze_depth = 4 d would freeze the flowing layer"),
+    (dict(freeze_depth=18.0, freeze_interval=0.0), "freeze_interval = 0 s must be positive"),
+    (dict(freeze_depth=18.0, freeze_interval=5.0, flow_time=4.0), "freeze_interval = 5 s is longer than flow_time"),
+])
+def test_freezing_refuses_what_it_cannot_do(kw, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        HeapSetup(**({"geometry": "wedge", "length": 60.0} | kw))
+
+
+def test_freezing_runs_the_flow_in_intervals_over_a_per_bin_surface():
+    setup = HeapSetup(geometry="wedge", length=240.0, flow_time=1.1, freeze_depth=18.0, freeze_interval=0.25)
+    g = bed.geometry_of(setup)
+    text = bed.flow_commands(setup, g)
+    runs = [int(line.split()[1]) for line in text.splitlines() if line.startswith("run ")]
+    # the whole flow time, in intervals of 0.25 s and a last one of 0.1 s; the set renewed before each
+    assert sum(runs) == setup.steps(setup.flow_time) and runs == [25000] * 4 + [10000]
+    assert setup.flow_runs == len(runs) == 5
+    assert text.count("group frozen variable fz") == 5 and text.count("group frozen delete") == 4
+    assert text.count("GRANFLOW_FROZEN") == 5
+    # 240 d in at most 40 bins, each with its own surface height; the freeze line 18 d below it
+    edges = bed.freeze_bins(g)
+    assert len(edges) - 1 == bed.FREEZE_MAX_BINS and edges[0] == 0.0 and edges[-1] == 240.0
+    assert text.count("count(flow,fzb") == bed.FREEZE_MAX_BINS
+    assert f"z<v_fzline-{18.0 * setup.diameter:.9e}" in text
+    # a bin holding a full column up to height h gives h back (the base and PACKED_FRACTION)
+    k = 5
+    x0, x1 = edges[k], edges[k + 1]
+    line = next(s for s in text.splitlines() if s.startswith(f"variable fzh{k} equal"))
+    base, per_grain = (float(v) for v in line.split("equal ")[1].split("*count")[0].split("+"))
+    h = 30.0  # [d]
+    column = (h - (base / setup.diameter)) * (x1 - x0) * setup.width * bed.PACKED_FRACTION / (math.pi / 6.0)
+    assert (base + per_grain * column) / setup.diameter == pytest.approx(h)
+    # LAMMPS spells the spin its own way; without freezing the flow is one run
+    assert "set group frozen omega 0.0 0.0 0.0" in bed.flow_commands(setup, g, engine="lammps")
+    plain = HeapSetup(geometry="wedge", length=240.0, flow_time=1.1)
+    assert bed.flow_commands(plain, g) == "run 110000\n" and plain.flow_runs == 1
+
+
+def test_thermo_of_the_intervals_is_joined_without_repeated_steps():
+    from granflow.dem.analysis import join_thermo
+
+    a = {"Step": np.array([10.0, 20.0, 30.0]), "nflow": np.array([5.0, 6.0, 7.0])}
+    b = {"Step": np.array([30.0, 40.0]), "nflow": np.array([7.0, 8.0])}
+    c = {"Step": np.array([50.0]), "nflow": np.array([9.0])}  # no repeated first row
+    joined = join_thermo([a, b, c])
+    assert joined["Step"].tolist() == [10.0, 20.0, 30.0, 40.0, 50.0]
+    assert joined["nflow"].tolist() == [5.0, 6.0, 7.0, 8.0, 9.0]
+    assert join_thermo([a]) is a

@@ -288,3 +288,27 @@ def test_a_folder_is_not_resumed_with_another_set_up(tmp_path, capsys, kind, arg
     name, value = next(iter(recorded.items()))
     assert f"was run with {name} = {value!r}" in err and "give the same value to resume it" in err
     assert not (out / "results").exists()
+
+
+def test_a_folder_from_before_freezing_is_not_resumed_with_freezing(tmp_path, capsys):
+    # A folder whose campaign.json has no freeze_depth (shipped before freezing) ran every grain free:
+    # resuming it with --freeze-depth would mix two set-ups in one table. Without it, it resumes.
+    from granflow.dem.heap import HeapSetup
+
+    out = tmp_path / "c"
+    out.mkdir()
+    setup = HeapSetup(geometry="wedge").to_dict()
+    del setup["freeze_depth"], setup["freeze_interval"]
+    (out / "campaign.json").write_text(json.dumps({"kind": "heap", "profile": {"engine": "liggghts"}, "setup": setup}))
+    argv = ["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--geometry", "wedge"]
+    assert main([*argv, "--freeze-depth", "18"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "was run before freeze_depth existed (at its default 0.0), not 18.0" in err
+    assert not (out / "results").exists()
+
+
+def test_freezing_a_filled_box_is_refused_in_one_line(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--freeze-depth", "18"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "freeze_depth applies to the reduced heap only (geometry wedge)" in err and not out.exists()

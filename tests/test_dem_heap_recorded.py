@@ -14,6 +14,7 @@ import json
 import math
 import pathlib
 
+import numpy as np
 import pytest
 
 from granflow.dem import analysis
@@ -69,3 +70,32 @@ def test_recorded_guard_per_window_and_a_base_reaching_into_the_flow(recorded):
     high = block(recorded, dataclasses.replace(setup, bed_depth=setup.bed_depth - 8.0))
     assert max(high["guard_windows"]["distance"]) < analysis.GUARD_MIN
     assert high["guard_distance"] < analysis.GUARD_MIN
+
+
+def _frozen_below(recorded, depth):
+    """The recorded frames with every grain deeper than `depth` (normal to each frame's surface line, in
+    d) given a velocity of exactly zero, as a frozen grain is dumped (dem/bed.py, flow_commands)."""
+    setup, frames, lines = recorded[1], recorded[2], recorded[3]
+    out = []
+    for frame, (angle, intercept) in zip(frames, lines):
+        c = dict(frame["columns"])
+        deep = analysis.depth_below_surface(c["x"] / setup.diameter, c["z"] / setup.diameter, angle, intercept) > depth
+        c["vx"], c["vz"] = np.where(deep, 0.0, c["vx"]), np.where(deep, 0.0, c["vz"])
+        out.append(dict(frame, columns=c))
+    return out
+
+
+def test_recorded_guard_sees_a_frozen_bed_reaching_into_the_flow(recorded):
+    result, setup, frames, lines, x_range = recorded
+    unfrozen = block(recorded)
+    assert unfrozen["guard_distance"] >= analysis.GUARD_MIN  # the glued base alone: 3.8 d clear
+    # Frozen from 12 d below the surface: the recorded flow (mean speed > GUARD_SPEED to about 10.5 d)
+    # comes within 2 d of the frozen top in every window, so the guard fails the run.
+    frozen_frames = _frozen_below(recorded, 12.0)
+    indices = list(range(len(frames)))
+    frozen = analysis.profile_block(frozen_frames, indices, lines, dataclasses.replace(setup, freeze_depth=12.0), x_range)
+    assert max(frozen["guard_windows"]["distance"]) < analysis.GUARD_MIN
+    assert frozen["guard_distance"] < unfrozen["guard_distance"]
+    # The same frames read as a run without freezing: zero velocities do not move its base.
+    plain = analysis.profile_block(frozen_frames, indices, lines, setup, x_range)
+    assert plain["guard_windows"]["distance"] == pytest.approx(unfrozen["guard_windows"]["distance"], abs=0.3)

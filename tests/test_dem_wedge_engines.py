@@ -9,8 +9,10 @@ on every frame, besides what the LIGGGHTS test of tests/test_dem_bed.py checks.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+import re
 import shutil
 
 import numpy as np
@@ -27,8 +29,8 @@ TINY = HeapSetup(length=24.0, width=4.0, geometry="wedge", bed_depth=8.0, exit_h
 
 def test_each_engine_gets_its_pour_and_only_liggghts_a_mesh():
     files = {engine: WEDGE_HEAP.files(TINY, engine=engine) for engine in ("liggghts", "lammps")}
-    assert set(files["liggghts"]) == {"base.in", "fill.in", "wedge.stl"}
-    assert set(files["lammps"]) == {"base.in", "fill.in"}
+    assert set(files["liggghts"]) == {"base.in", "fill.in", "flow.in", "wedge.stl"}
+    assert set(files["lammps"]) == {"base.in", "fill.in", "flow.in"}
     assert files["liggghts"]["base.in"] == files["lammps"]["base.in"]  # create_atoms single: same syntax
     blocks = bed.pour_blocks(bed.geometry_of(TINY))
     lammps = files["lammps"]["fill.in"]
@@ -119,3 +121,42 @@ def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_throu
     flow = run.thermo[-1]
     if engine == "lammps":  # fix deposit: one grain every round(1 / (rate dt)) = 100 steps over 10000
         assert int(flow["inserted"][-1]) == round(TINY.rate * TINY.flow_time) == 100
+
+
+@pytest.mark.parametrize("engine", [pytest.param("liggghts", marks=pytest.mark.liggghts),
+                                    pytest.param("lammps", marks=pytest.mark.lammps)])
+def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path):
+    """Freezing (bed.flow_commands): the deep bed at the back is frozen at the flow's start and renewed
+    every interval; frozen grains do not move within an interval and are dumped with zero velocity."""
+    from granflow.dem import analysis
+    from granflow.dem.heap import run_heap
+    from granflow.dem.parsers import parse_dump
+
+    if shutil.which(ENGINES[engine].binary) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set but {engine} is not installed")
+        pytest.skip(f"{engine} is not installed")
+    setup = dataclasses.replace(TINY, freeze_depth=8.0, freeze_interval=0.05)
+    assert setup.flow_runs == 2
+    run = run_heap(setup, tmp_path, EngineProfile(engine=engine, timeout=120))
+    assert len(run.thermo) == 3 + 2  # start, settle, relax, flow in two intervals
+    frozen = [int(n) for n in re.findall(r"^GRANFLOW_FROZEN step=\d+ n=(\d+)", run.log, re.MULTILINE)]
+    assert len(frozen) == 2 and frozen[0] > 0
+    joined = analysis.join_thermo(run.thermo[-2:])
+    assert len(joined["Step"]) == len(run.thermo[-2]["Step"]) + len(run.thermo[-1]["Step"]) - 1
+    assert np.all(np.diff(joined["Step"]) > 0)
+    frames = parse_dump(tmp_path / "frames.dump")
+    assert len(frames) >= 2
+    g = bed.geometry_of(setup)
+    for before, after in zip(frames[:-1], frames[1:]):
+        c, b = after["columns"], before["columns"]
+        still = (c["vx"] == 0.0) & (c["vy"] == 0.0) & (c["vz"] == 0.0)
+        assert still.any()
+        # Frozen in both frames (one renewal between them): frozen throughout, so not moved at all.
+        was = {int(i): (x, z) for i, x, z, vx, vy, vz in zip(b["id"], b["x"], b["z"], b["vx"], b["vy"], b["vz"])
+               if vx == vy == vz == 0.0}
+        kept = [(int(i), x, z) for i, x, z in zip(c["id"][still], c["x"][still], c["z"][still]) if int(i) in was]
+        assert kept
+        assert all(was[i] == (x, z) for i, x, z in kept)
+        # and at least freeze_depth below the initial surface's top (nothing near the flow is frozen)
+        assert np.all(c["z"][still] / 1e-3 < g.surface_height(c["x"][still] / 1e-3) - 0.5 * setup.freeze_depth)

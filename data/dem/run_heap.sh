@@ -38,14 +38,18 @@ $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --rates 2000 4000
 $gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --dt 2e-5 --out data/dem/heap-hysteresis-below --workers 1
 #   $gf dem hysteresis data/dem/heap-hysteresis-above data/dem/heap-hysteresis-below --out data/dem/heap-hysteresis
-# Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths); L = 240 d runs
-# on 2 ranks (the <= 90 min check).
-$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
+# Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths) at Q = 2000
+# grains/s: bed 18 d deep at its thinnest, the bed deeper than 18 d frozen (--freeze-depth, which keeps
+# the cost linear in L; the guard checks the flow stays 2 d clear of it), started at 25 deg; L = 240 d
+# runs on 2 ranks (the <= 90 min check). Until its own L = 120 d runs land, Fig. S2 takes the hysteresis
+# test's (heap-hysteresis-above, started at 28 deg, no freezing) for that length.
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-240 --workers 1
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
 # theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there.
 #   $gf dem heap --geometry wedge --initial-angle 25 --lengths L_SAT --rates 1000 2000 4000 8000 --seeds 1 2 \
-#       --flow-time 8 --dt 2e-5 --out data/dem/heap-saturated-rates --workers 1
+#       --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --out data/dem/heap-saturated-rates --workers 1
+# (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.)
 

@@ -17,6 +17,7 @@ from granflow.units import vertical_thickness
 from granflow.dem.errors import OutputError
 from granflow.dem.parsers import parse_thermo
 
+_FROZEN = re.compile(r"^GRANFLOW_FROZEN step=(\d+) n=(\d+)", re.MULTILINE)
 _INSERTED = re.compile(r"Particle insertion (\w+): inserted (\d+) particle templates .* at step (\d+)")
 
 
@@ -278,6 +279,20 @@ def insertions(log_text, fix_id="feeder"):
     return [(int(m.group(3)), int(m.group(2))) for m in _INSERTED.finditer(log_text) if m.group(1) == fix_id]
 
 
+def join_thermo(blocks):
+    """One thermo series from consecutive runs; a run's first row, where it repeats the step the run
+    before ended on, is dropped."""
+    if len(blocks) == 1:
+        return blocks[0]
+    keep = [np.ones(len(blocks[0]["Step"]), bool)]
+    for before, block in zip(blocks[:-1], blocks[1:]):
+        mask = np.ones(len(block["Step"]), bool)
+        if len(mask) and len(before["Step"]) and block["Step"][0] == before["Step"][-1]:
+            mask[0] = False
+        keep.append(mask)
+    return {name: np.concatenate([np.asarray(b[name])[k] for b, k in zip(blocks, keep)]) for name in blocks[0]}
+
+
 def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, run_dir=None):
     """Steady state, surface angle, velocity profile, flowing thickness and interface angle of a heap run.
 
@@ -299,7 +314,8 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     Returns
     -------
     dict
-        Series (times, grains, surface angles), inflow and outflow counts, steady start, and for the
+        Series (times, grains, surface angles; with freezing, frozen_times and frozen_grains, the frozen
+        count each time the set was renewed), inflow and outflow counts, steady start, and for the
         steady part: theta_heap = theta_interface, the angle of the solid-fluid interface fitted to
         the crossover depths along x (the paper's theta_heap), with an error combining the fit's and
         the spread over time blocks; theta_surface, its check; parallel (the two within
@@ -310,9 +326,10 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
         intermittency flag.
     """
     blocks_of_log = parse_thermo(log_text)
-    if len(blocks_of_log) < 2:
-        raise OutputError("the heap log has fewer than two runs (settle, flow)", run_dir)
-    settle, flow = blocks_of_log[-2:]
+    flow_runs = getattr(setup, "flow_runs", 1)
+    if len(blocks_of_log) < 1 + flow_runs:
+        raise OutputError(f"the heap log has fewer than {1 + flow_runs} runs (settle, flow in {flow_runs})", run_dir)
+    flow = join_thermo(blocks_of_log[-flow_runs:])
     if "inserted" in flow:
         # LAMMPS: the flow run's thermo column `inserted` is fix deposit's running count, one grain a deposit.
         inserted = int(flow["inserted"][-1])
@@ -344,7 +361,9 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
         speeds.append(float(np.mean(v)))
     times, angles, grains, speeds = map(np.array, (times, angles, grains, speeds))
     start = steady_start(times, grains, angles, setup.rate, window=window)
+    frozen = [((int(m.group(1)) - step0) * setup.dt, int(m.group(2))) for m in _FROZEN.finditer(log_text)]
     result = {
+        "frozen_times": [t for t, _ in frozen], "frozen_grains": [n for _, n in frozen],
         "times": times.tolist(), "surface_angles": angles.tolist(), "grains": grains.tolist(),
         "surface_speed": speeds.tolist(), "inserted": inserted, "insertions": len(fed),
         "inserted_rate": inserted / setup.flow_time, "left_the_box": int(left), "steady_start": start,
@@ -393,7 +412,8 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
 PARALLEL_SIGMAS = 2.0
 #: Mean downslope speed above which a depth counts as flowing for the guard (about 0.1 sqrt(g d)). [m/s]
 GUARD_SPEED = 0.01
-#: The guard: the flowing region must stay this far above the glued base (the wedge, or the floor). [d]
+#: The guard: the flowing region must stay this far above the glued base (the wedge, or the floor) and
+#: above any frozen grain. [d]
 GUARD_MIN = 2.0
 #: Width of the x windows in which crossover depths are measured along the heap. [d]
 WINDOW_WIDTH = 6.0
@@ -407,7 +427,8 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
     rule of :func:`flowing_thickness`) gives an interface point below the mean surface line; a straight
     fit through them is the interface angle and its standard error. In each window the guard distance
     is the depth of the glued base (``setup.base_height``) below the surface minus the deepest depth
-    whose mean downslope speed exceeds GUARD_SPEED.
+    whose mean downslope speed exceeds GUARD_SPEED; with freezing, the base is the highest frozen grain
+    in the window where that lies above the glued base.
     """
     d = setup.diameter
     edges = np.arange(-1.0, 40.0 + 1e-9, 0.5)
@@ -416,6 +437,8 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
         n_windows = max(3, int((x_range[1] - x_range[0]) // WINDOW_WIDTH))
     sub_edges = np.linspace(x_range[0], x_range[1], n_windows + 1)
     depth_all, vel_all, win_all = [], [], []
+    frozen_top = np.full(n_windows, -np.inf)  # highest frozen grain per window over the frames [d]
+    freezing = bool(getattr(setup, "freeze_depth", 0.0))
     for i in indices:
         c = frames[i]["columns"]
         x, z = c["x"] / d, c["z"] / d
@@ -424,6 +447,11 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
         depth_all.append(depth_below_surface(x[inside], z[inside], a, intercept))
         vel_all.append(downslope_velocity(c["vx"][inside], c["vz"][inside], a))
         win_all.append(np.searchsorted(sub_edges, x[inside]) - 1)
+        if freezing:
+            # A frozen grain is dumped with a velocity of exactly zero (dem/bed.py, flow_commands).
+            frozen = inside & (c["vx"] == 0.0) & (c["vz"] == 0.0) & (c["vy"] == 0.0 if "vy" in c else True)
+            w_f = np.searchsorted(sub_edges, x[frozen]) - 1
+            np.maximum.at(frozen_top, w_f[(w_f >= 0) & (w_f < n_windows)], z[frozen][(w_f >= 0) & (w_f < n_windows)])
     depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
     centres, mean_v, counts = binned_profile(depth, vel, edges)
     layer = flowing_thickness(centres, mean_v, counts)
@@ -436,7 +464,9 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
         xm = 0.5 * (sub_edges[w] + sub_edges[w + 1])
         filled = np.isfinite(v_w) & (n_w >= 0.25 * np.median(n_w[n_w > 0])) if np.any(n_w > 0) else np.zeros(len(n_w), bool)
         moving = filled & (v_w > GUARD_SPEED)
-        base_depth = (intercept - tan_a * xm - float(setup.base_height(xm))) * cos_a
+        # The glued base, or the frozen bed above it where that is higher.
+        base_top = max(float(setup.base_height(xm)), float(frozen_top[w]))
+        base_depth = (intercept - tan_a * xm - base_top) * cos_a
         guard.append(base_depth - float(c_w[moving].max()) if moving.any() else math.nan)
         r_w = flowing_thickness(c_w, v_w, n_w)["thickness"]
         if math.isfinite(r_w):

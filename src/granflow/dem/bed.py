@@ -274,3 +274,83 @@ def glued_commands(centres, diameter):
     """Commands (the same on LIGGGHTS and LAMMPS) creating the glued grains (type 2) at the given centres (in d). [SI]"""
     return "".join(f"create_atoms 2 single {x * diameter:.9e} {y * diameter:.9e} {z * diameter:.9e} units box\n"
                    for x, y, z in centres)
+
+
+#: Freezing (an optional saving of the reduced heap): the surface is estimated in x bins of at least
+#: this width from the grains they hold, at PACKED_FRACTION. [d]
+FREEZE_BIN = 4.0
+#: At most this many bins (the freeze line is one formula in the deck). [-]
+FREEZE_MAX_BINS = 40
+#: A grain faster than this is never frozen, whatever its depth (about 0.03 sqrt(g d)). [m/s]
+FREEZE_SPEED = 0.003
+#: The smallest freeze depth accepted: below it the flowing layer itself would be frozen. [d]
+FREEZE_MIN_DEPTH = 8.0
+
+
+def freeze_bins(geometry):
+    """Edges of the x bins the freeze line is estimated in, from the back wall to the exit. [d]"""
+    n = max(1, min(FREEZE_MAX_BINS, math.floor(geometry.length / FREEZE_BIN)))
+    return np.linspace(0.0, geometry.length, n + 1)
+
+
+def flow_commands(setup, geometry, engine="liggghts"):
+    """The flow stage of heap_bed.in (both engines): one run of `flow_steps`, or, with
+    ``setup.freeze_depth > 0``, runs of `freeze_interval` between which the deep bed is frozen anew.
+
+    Freezing: at the start of the flow and after every interval, each x bin's surface height is
+    estimated from the free grains it holds (base height plus their volume at PACKED_FRACTION over the
+    bin's area); a free grain more than `freeze_depth` (vertical) below its bin's surface and slower than
+    FREEZE_SPEED is frozen: its velocity and spin are set to zero, `fix freeze` keeps its force and torque
+    zero, and contacts between frozen grains (and with the glued base) leave the neighbour list, so their
+    cost is gone. The frozen set is rebuilt every interval, so grains the surface comes down to are
+    released. Frozen grains are dumped with a velocity of exactly zero, which the analysis's guard reads.
+    A `GRANFLOW_FROZEN step=... n=...` line is printed each time. SI units.
+    """
+    d = setup.diameter
+    flow_steps = setup.steps(setup.flow_time)
+    if not setup.freeze_depth:
+        return f"run {flow_steps}\n"
+    chunk = max(1, setup.steps(setup.freeze_interval))
+    edges = freeze_bins(geometry)
+    grain_volume = math.pi / 6.0
+    out = ["# Freezing of the deep bed (granflow.dem.bed.flow_commands).\n",
+           "variable fstep equal step\n", "variable nfrozen equal count(frozen)\n"]
+    terms = []
+    for k, (x0, x1) in enumerate(zip(edges[:-1], edges[1:])):
+        xx = np.linspace(x0, x1, 41)
+        base = float(np.mean(geometry.base_height(xx))) + 1.0
+        per_grain = grain_volume / (PACKED_FRACTION * geometry.width * (x1 - x0))
+        out.append(f"region fzb{k} block {x0 * d:.9e} {x1 * d:.9e} INF INF INF INF units box\n")
+        out.append(f"variable fzh{k} equal {base * d:.9e}+{per_grain * d:.9e}*count(flow,fzb{k})\n")
+        terms.append(f"(x>={x0 * d:.9e}&&x<{x1 * d:.9e})*v_fzh{k}")
+    out.append("variable fzline atom " + "+".join(terms) + "\n")
+    out.append(f"variable fz atom (type==1)*(z<v_fzline-{setup.freeze_depth * d:.9e})*"
+               f"(vx*vx+vy*vy+vz*vz<{FREEZE_SPEED ** 2:.9e})\n")
+    spin = "omegax 0.0 omegay 0.0 omegaz 0.0" if engine == "liggghts" else "omega 0.0 0.0 0.0"
+
+    def freeze(first):
+        lines = [] if first else ["unfix frz\n"]
+        lines += ["neigh_modify exclude none\n", "neigh_modify exclude type 2 2\n"]
+        lines += [] if first else ["group frozen delete\n"]
+        lines += ["group frozen variable fz\n", "velocity frozen set 0.0 0.0 0.0\n",
+                  f"set group frozen {spin}\n",
+                  "neigh_modify exclude group frozen frozen\n", "neigh_modify exclude group frozen base\n",
+                  "fix frz frozen freeze\n", 'print "GRANFLOW_FROZEN step=${fstep} n=${nfrozen}"\n']
+        return lines
+
+    out += freeze(True)
+    done = 0
+    while done < flow_steps:
+        steps = min(chunk, flow_steps - done)
+        out.append(f"run {steps}\n")
+        done += steps
+        if done < flow_steps:
+            out += freeze(False)
+    return "".join(out)
+
+
+def flow_runs(setup):
+    """How many engine runs the flow stage of :func:`flow_commands` makes. [-]"""
+    if not setup.freeze_depth:
+        return 1
+    return math.ceil(setup.steps(setup.flow_time) / max(1, setup.steps(setup.freeze_interval)))

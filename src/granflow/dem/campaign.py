@@ -55,6 +55,10 @@ LOCK_NAME = "campaign.lock"
 PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
 
 
+#: Set-up fields added after folders were shipped: a folder that does not record one ran at its default.
+ABSENT_MEANS_DEFAULT = {"freeze_depth", "freeze_interval"}
+
+
 def setup_differs(a, b):
     """Whether two recorded set-up values differ (numbers to 1e-12 relative, as JSON gives them back)."""
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
@@ -277,7 +281,7 @@ def _row(result):
 
 
 HEAP_CSV_NAME = "heap.csv"
-HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height",
+HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "freeze_depth",
                       "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
@@ -294,7 +298,8 @@ def _heap_row(result):
     row["ranks"] = result.get("ranks", 1)
     row["engine"] = result.get("engine", "liggghts")  # results from before the column: LIGGGHTS, the only engine then
     # Results from before the reduced heap carry no geometry: they are filled boxes.
-    defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None}
+    defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None,
+                "freeze_depth": 0.0}
     row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
     return row
 
@@ -751,13 +756,21 @@ class Runner:
     def _check_same_setup(self):
         """ConfigError if this folder's campaign.json records another set-up (a time step, the grains, a
         footprint...) than this campaign's: resuming would mix two set-ups in one table. Fields set run
-        by run (:data:`PER_RUN`) and those the folder does not record (older folders) are not compared;
-        the plane's stop_energy has its own check, with its default for older folders."""
+        by run (:data:`PER_RUN`) and those the folder does not record (older folders) are not compared,
+        except those of :data:`ABSENT_MEANS_DEFAULT`, which the folder ran at their default; the plane's
+        stop_energy has its own check, with its default for older folders."""
         recorded = self._recorded().get("setup")
         if not isinstance(recorded, dict):
             return
+        defaults = {f.name: f.default for f in dataclasses.fields(self.setup)}
         for name, value in self.setup.to_dict().items():
-            if name in PER_RUN[self.kind] or name == "stop_energy" or name not in recorded:
+            if name in PER_RUN[self.kind] or name == "stop_energy":
+                continue
+            if name not in recorded:
+                # A field newer than the folder: the folder ran at its default (freezing off).
+                if name in ABSENT_MEANS_DEFAULT and setup_differs(defaults.get(name), value):
+                    raise ConfigError(f"campaign folder {self.out_dir} was run before {name} existed (at its "
+                                      f"default {defaults.get(name)!r}), not {value!r}: use another --out")
                 continue
             if setup_differs(recorded[name], value):
                 raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "

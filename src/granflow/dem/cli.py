@@ -44,6 +44,14 @@ def positive(text):
     return value
 
 
+def non_negative(text):
+    """argparse type: a finite number >= 0."""
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 0")
+    return value
+
+
 def count(text):
     """argparse type: an integer >= 1."""
     try:
@@ -180,7 +188,8 @@ def cmd_heap(args):
 
     setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length,
                       geometry=args.geometry, bed_depth=args.bed_depth, wedge_angle=args.wedge_angle,
-                      initial_angle=args.initial_angle, exit_height=args.exit_height, **material(args))
+                      initial_angle=args.initial_angle, exit_height=args.exit_height,
+                      freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval, **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     try:
@@ -278,6 +287,12 @@ def add_dem_parser(subparsers, parents=()):
                    "below it from deposition [%(default)s]")
     p.add_argument("--exit-height", type=positive, default=5.0,
                    help="wedge: initial surface height at the exit, in d [%(default)s]")
+    p.add_argument("--freeze-depth", type=non_negative, default=0.0,
+                   help="wedge: freeze grains deeper than this (vertically, in d) below the surface, renewed every "
+                   "--freeze-interval; each run's guard checks the flow stays clear of them; 0: no freezing "
+                   "[%(default)s]")
+    p.add_argument("--freeze-interval", type=positive, default=0.25,
+                   help="wedge, with --freeze-depth: how often the frozen set is renewed, s [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
 

@@ -54,6 +54,10 @@ class HeapSetup(GrainMaterial):
     initial_angle: float = 28.0  # the bed's initial surface: above theta_heap approaches from erosion [deg]
     exit_height: float = 5.0  # initial surface height above the floor at the exit [d]
     relax_time: float = 0.05  # after the cut, before the front wall goes [s]
+    #: Reduced heap only: grains deeper than this (vertically) below the surface are frozen, renewed every
+    #: freeze_interval (dem/bed.py, flow_commands); 0 leaves every grain free. [d]
+    freeze_depth: float = 0.0
+    freeze_interval: float = 0.25  # [s]
 
     def __post_init__(self):
         super().__post_init__()
@@ -64,6 +68,7 @@ class HeapSetup(GrainMaterial):
             raise ConfigError(f"geometry = {self.geometry!r} must be one of {GEOMETRIES}")
         if self.geometry == "wedge":
             bed.geometry_of(self)  # validates the wedge, the bed and the box together
+        self._check_freeze()
         check_coverage(self.base_coverage)
         check_seed(self.seed)
         if self.feed_length >= self.length / 2:
@@ -75,6 +80,23 @@ class HeapSetup(GrainMaterial):
                 f"rate = {self.rate:g} grains/s inserts {per_insertion:.0f} grains every {self.feed_every:g} s, "
                 f"more than the refill region holds (~{capacity:.0f}); lower feed_every or widen the box"
             )
+
+    def _check_freeze(self):
+        if not math.isfinite(self.freeze_depth) or self.freeze_depth < 0.0:
+            raise ConfigError(f"freeze_depth = {self.freeze_depth:g} d must be 0 (no freezing) or positive")
+        if not math.isfinite(self.freeze_interval) or self.freeze_interval <= 0.0:
+            raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s must be positive")
+        if not self.freeze_depth:
+            return
+        if self.geometry != "wedge":
+            raise ConfigError("freeze_depth applies to the reduced heap only (geometry wedge); the filled box "
+                              "is the reference it is checked against")
+        if self.freeze_depth < bed.FREEZE_MIN_DEPTH:
+            raise ConfigError(f"freeze_depth = {self.freeze_depth:g} d would freeze the flowing layer; give at "
+                              f"least {bed.FREEZE_MIN_DEPTH:g} d (and check the runs' guard distance)")
+        if self.freeze_interval > self.flow_time:
+            raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s is longer than flow_time = "
+                              f"{self.flow_time:g} s")
 
     def variables(self):
         """Deck variables: the material's, and rot_weight 1 for the shared thermo's kpg (translational plus
@@ -92,6 +114,11 @@ class HeapSetup(GrainMaterial):
         if self.geometry == "wedge":
             return bed.geometry_of(self).bed_grains()
         return round(self.length * self.width * self.pile_height * 0.6 / (math.pi / 6.0))
+
+    @property
+    def flow_runs(self):
+        """Engine runs of the flow stage: 1, or one per freeze interval. [-]"""
+        return bed.flow_runs(self) if self.freeze_depth else 1
 
     def base_height(self, x):
         """Height of the top of the glued grains under the heap at x (floor or wedge). [d]"""
@@ -146,7 +173,8 @@ class WedgeHeapRun(HeapRun):
         }
 
     def files(self, setup, engine="liggghts", **context):
-        """base.in (the glued grains) and fill.in (the pour) in the engine's commands; wedge.stl, the
+        """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
+        freezing) in the engine's commands; wedge.stl, the
         wedge's mesh, for LIGGGHTS only (the LAMMPS deck's wedge is a wall on an inclined plane region)."""
         geometry = bed.geometry_of(setup)
         blocks = bed.pour_blocks(geometry)
@@ -155,6 +183,7 @@ class WedgeHeapRun(HeapRun):
         files = {
             "base.in": bed.glued_commands(glued, setup.diameter),
             "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds, engine=engine),
+            "flow.in": bed.flow_commands(setup, geometry, engine=engine),
         }
         if engine == "liggghts":
             files["wedge.stl"] = bed.wedge_stl(geometry, setup.diameter)
@@ -166,8 +195,9 @@ class WedgeHeapRun(HeapRun):
                              "bed_grains": g.bed_grains()}}
 
     def read_results(self, setup, run_dir, run, **context):
-        if len(run.thermo) < 4:
-            raise OutputError("the reduced-heap log has fewer than four runs (start, settle, relax, flow)", run_dir)
+        if len(run.thermo) < 3 + setup.flow_runs:
+            raise OutputError(f"the reduced-heap log has fewer than {3 + setup.flow_runs} runs (start, settle, "
+                              f"relax, flow in {setup.flow_runs})", run_dir)
         return run
 
 
