@@ -10,7 +10,8 @@ wall is opened; the engine's own loop time of that flow run, per simulated secon
 grains are those in the box during it. A straight line through log(cost) against log(L) gives the
 exponent (target for the reduced heap: <= 1.2; the filled box is near 2). The reduced heap runs twice:
 with every grain free, and with the bed deeper than --freeze-depth frozen (dem/bed.py, flow_commands;
-the default freezes below the bed's own depth, so the bed is that deep everywhere). The pile is not at its
+the default freezes below the bed's own depth, so the bed is that deep everywhere), its flow in two
+intervals (one renewal of the frozen set, as a campaign's runs renew it every 0.25 s). The pile is not at its
 steady state after so short a flow, but the grain count and the packing are those of the runs, and
 the cost per grain-step does not depend on the rest. Run it with nothing else on the machine.
 """
@@ -23,6 +24,7 @@ import tempfile
 
 import numpy as np
 
+from granflow.dem.analysis import join_thermo
 from granflow.dem.engine import EngineProfile
 from granflow.dem.heap import HeapSetup, run_heap
 from granflow.dem.parsers import parse_thermo
@@ -34,13 +36,13 @@ def measure(geometry, length, root, flow_time, initial_angle=25.0, dt=1e-5, bed_
     setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
                       settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time,
                       initial_angle=initial_angle, dt=dt, bed_depth=bed_depth, freeze_depth=freeze_depth,
-                      freeze_interval=flow_time)
+                      freeze_interval=flow_time / 2 if freeze_depth else HeapSetup.freeze_interval)
     name = "frozen" if freeze_depth else geometry
     run = run_heap(setup, root / f"{name}-L{length:g}", EngineProfile())
     loops = _LOOP.findall(run.log)[-setup.flow_runs:]
     seconds = sum(float(s) for s, _, _ in loops)
     steps = sum(int(n) for _, n, _ in loops)
-    flow = parse_thermo(run.log)[-1]
+    flow = join_thermo(parse_thermo(run.log)[-setup.flow_runs:])
     grains = float(np.mean(flow["nflow"]))
     frozen = [int(n) for n in re.findall(r"^GRANFLOW_FROZEN step=\d+ n=(\d+)", run.log, re.MULTILINE)]
     cost = seconds / (steps * setup.dt)

@@ -135,6 +135,8 @@ def test_tiny_reduced_heap_builds_its_bed_and_nothing_falls_through(tmp_path):
     (dict(freeze_depth=4.0), "freeze_depth = 4 d would freeze the flowing layer"),
     (dict(freeze_depth=18.0, freeze_interval=0.0), "freeze_interval = 0 s must be positive"),
     (dict(freeze_depth=18.0, freeze_interval=5.0, flow_time=4.0), "freeze_interval = 5 s is longer than flow_time"),
+    (dict(freeze_depth=18.0, freeze_interval=0.001), "freeze_interval = 0.001 s is shorter than thermo_interval"),
+    (dict(freeze_interval=0.5), "freeze_interval = 0.5 s applies only with freeze_depth > 0"),
 ])
 def test_freezing_refuses_what_it_cannot_do(kw, message):
     with pytest.raises(ConfigError, match=re.escape(message)):
@@ -180,3 +182,21 @@ def test_thermo_of_the_intervals_is_joined_without_repeated_steps():
     assert joined["Step"].tolist() == [10.0, 20.0, 30.0, 40.0, 50.0]
     assert joined["nflow"].tolist() == [5.0, 6.0, 7.0, 8.0, 9.0]
     assert join_thermo([a]) is a
+
+
+def test_heap_tables_from_before_freezing_read_as_unfrozen(tmp_path):
+    import csv
+
+    from granflow.dem.campaign import HEAP_COLUMNS, HEAP_FREEZE_DEFAULTS, read_table
+
+    # A table as shipped before freezing: every column but the two freezing ones.
+    old = [c for c in HEAP_COLUMNS if c not in HEAP_FREEZE_DEFAULTS]
+    row = {c: "" for c in old} | {"length": "60.0", "width": "5.0", "rate": "2000.0", "seed": "1", "steady": "True",
+                                  "theta_heap": "23.0", "geometry": "wedge"}
+    with open(tmp_path / "heap.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=old)
+        writer.writeheader()
+        writer.writerow(row)
+    (got,) = read_table(tmp_path / "heap.csv")
+    assert {k: got[k] for k in HEAP_FREEZE_DEFAULTS} == HEAP_FREEZE_DEFAULTS == {"freeze_depth": 0.0, "freeze_interval": 0.25}
+    assert all(HeapSetup.__dataclass_fields__[k].default == v for k, v in HEAP_FREEZE_DEFAULTS.items())

@@ -292,7 +292,7 @@ def test_a_folder_is_not_resumed_with_another_set_up(tmp_path, capsys, kind, arg
 
 def test_a_folder_from_before_freezing_is_not_resumed_with_freezing(tmp_path, capsys):
     # A folder whose campaign.json has no freeze_depth (shipped before freezing) ran every grain free:
-    # resuming it with --freeze-depth would mix two set-ups in one table. Without it, it resumes.
+    # resuming it with --freeze-depth would mix two set-ups in one table.
     from granflow.dem.heap import HeapSetup
 
     out = tmp_path / "c"

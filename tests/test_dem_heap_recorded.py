@@ -99,3 +99,39 @@ def test_recorded_guard_sees_a_frozen_bed_reaching_into_the_flow(recorded):
     # The same frames read as a run without freezing: zero velocities do not move its base.
     plain = analysis.profile_block(frozen_frames, indices, lines, setup, x_range)
     assert plain["guard_windows"]["distance"] == pytest.approx(unfrozen["guard_windows"]["distance"], abs=0.3)
+
+
+def test_a_flow_in_freeze_intervals_is_read_as_one_run(recorded):
+    # A log as a frozen run writes it (dem/bed.py, flow_commands): a settle run, then the flow in two
+    # intervals, a GRANFLOW_FROZEN line at each renewal and the refill's insertion lines. Times count
+    # from the first interval's start, the refill and the grains over all intervals.
+    result, setup, frames = recorded[0], recorded[1], recorded[2]
+    frozen = dataclasses.replace(setup, freeze_depth=10.0, freeze_interval=setup.flow_time / 2)
+    assert frozen.flow_runs == 2
+    step0 = frames[0]["step"] - 20000
+    mid = step0 + frozen.steps(frozen.freeze_interval)
+    end = step0 + frozen.steps(frozen.flow_time)
+
+    def block(steps, grains):
+        rows = "".join(f"{s:10d} {n + 600:8d} {n:8d} 1e-5 0.5\n" for s, n in zip(steps, grains))
+        return f"    Step    Atoms          nflow            kef            kpg \n{rows}Loop time of 1.0 on 1 procs\n"
+
+    log = block([0, 100], [5000, 5000])
+    log += f"GRANFLOW_FROZEN step={step0} n=1200\n"
+    log += block([step0, mid], [5000, 5100])
+    log += "".join(f"INFO: Particle insertion feeder: inserted 20 particle templates (mass 1e-5) at step {s}\n"
+                   for s in range(step0 + 250, mid + 1, 250))
+    log += f"GRANFLOW_FROZEN step={mid} n=1300\n"
+    log += block([mid, end], [5100, 5050])
+    log += "".join(f"INFO: Particle insertion feeder: inserted 20 particle templates (mass 1e-5) at step {s}\n"
+                   for s in range(mid + 250, end + 1, 250))
+    got = analysis.heap_analysis(frozen, log, frames)
+    assert got["times"][0] == pytest.approx(20000 * frozen.dt)
+    assert got["frozen_times"] == pytest.approx([0.0, frozen.freeze_interval])
+    assert got["frozen_grains"] == [1200, 1300]
+    n_events = (end - step0) // 250
+    assert got["insertions"] == n_events and got["inserted"] == 20 * n_events
+    assert got["left_the_box"] == 20 * n_events - (5050 - 5000)  # the grains at the flow's start and end
+    # read as a one-run flow, only the last interval counts: the set-up says how many there are
+    plain = analysis.heap_analysis(setup, log, frames)
+    assert plain["left_the_box"] == 20 * n_events - (5050 - 5100)

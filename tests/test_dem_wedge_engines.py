@@ -126,10 +126,11 @@ def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_throu
 @pytest.mark.parametrize("engine", [pytest.param("liggghts", marks=pytest.mark.liggghts),
                                     pytest.param("lammps", marks=pytest.mark.lammps)])
 def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path):
-    """Freezing (bed.flow_commands): the deep bed at the back is frozen at the flow's start and renewed
-    every interval; frozen grains do not move within an interval and are dumped with zero velocity."""
+    """Freezing (bed.flow_commands): the deep bed at the back is frozen at the flow's start, where its
+    bin's surface estimate puts it, and renewed every interval; frozen grains do not move while frozen and
+    are dumped with zero velocity; the analysis reads the intervals as one flow."""
     from granflow.dem import analysis
-    from granflow.dem.heap import run_heap
+    from granflow.dem.heap import analyse_heap, run_heap
     from granflow.dem.parsers import parse_dump
 
     if shutil.which(ENGINES[engine].binary) is None:
@@ -158,5 +159,22 @@ def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path)
         kept = [(int(i), x, z) for i, x, z in zip(c["id"][still], c["x"][still], c["z"][still]) if int(i) in was]
         assert kept
         assert all(was[i] == (x, z) for i, x, z in kept)
-        # and at least freeze_depth below the initial surface's top (nothing near the flow is frozen)
-        assert np.all(c["z"][still] / 1e-3 < g.surface_height(c["x"][still] / 1e-3) - 0.5 * setup.freeze_depth)
+    # The first set is frozen on the bed as initial.dump has it: every grain more than freeze_depth below
+    # its bin's surface (the base plus the bin's grains at PACKED_FRACTION) and slower than FREEZE_SPEED.
+    c = parse_dump(tmp_path / "initial.dump")[0]["columns"]
+    d = setup.diameter
+    x, z = c["x"] / d, c["z"] / d
+    edges = bed.freeze_bins(g)
+    k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+    base = np.array([np.mean(g.base_height(np.linspace(a, b, 41))) + 1.0 for a, b in zip(edges[:-1], edges[1:])])
+    column = np.bincount(k, minlength=len(edges) - 1) * (math.pi / 6.0) / (
+        bed.PACKED_FRACTION * setup.width * np.diff(edges))
+    slow = c["vx"] ** 2 + c["vy"] ** 2 + c["vz"] ** 2 < bed.FREEZE_SPEED ** 2
+    expected = int(np.sum((z < base[k] + column[k] - setup.freeze_depth) & slow))
+    assert expected > 0 and abs(frozen[0] - expected) <= 2  # dump rounding at the freeze line
+    # and the run reads as one flow: the refill of both intervals, the renewals at 0 and 0.05 s
+    result = analyse_heap(setup, tmp_path, engine_log=run.log)
+    assert result["frozen_grains"] == frozen and result["frozen_times"] == pytest.approx([0.0, 0.05])
+    fed = [int(n) for n in re.findall(r"Particle insertion feeder: inserted (\d+) ", run.log)]
+    inserted = int(run.thermo[-1]["inserted"][-1]) if engine == "lammps" else sum(fed)
+    assert result["inserted"] == inserted > 0

@@ -72,7 +72,7 @@ stop_energy = "translational"
 rates = [1000, 2000]
 lengths = [30.0]
 seeds = [3]
-geometry = "box"
+geometry = "wedge"
 width = 4.0
 base_coverage = 0.5
 settle_time = 0.3
@@ -82,7 +82,7 @@ bed_depth = 10.0
 wedge_angle = 18.0
 initial_angle = 27.0
 exit_height = 4.0
-freeze_depth = 0.0
+freeze_depth = 9.0
 freeze_interval = 0.5
 
 [engine]
@@ -172,7 +172,7 @@ def test_every_key_of_a_full_file_reaches_its_set_up(tmp_path):
     assert heap.lengths == (30.0,) and heap.rates == (1000, 2000) and heap.seeds == (3,)
     h = heap.setup
     assert (h.friction, h.rolling_model, h.width, h.settle_time, h.flow_time, h.feed_length) == (0.3, "cdt", 4.0, 0.3, 2.0, 8.0)
-    assert (h.freeze_depth, h.freeze_interval) == (0.0, 0.5)
+    assert (h.geometry, h.freeze_depth, h.freeze_interval) == ("wedge", 9.0, 0.5)
     assert heap.out_dir == study.out_dir / "heap"
     assert study.profile.launcher == ("mpirun", "-np", "{ranks}") and study.profile.timeout == 3600.0
     assert (study.executor, study.workers, study.mu_eff, study.bootstrap) == ("local", 2, "stop-limit", 50)
@@ -230,7 +230,7 @@ MALFORMED = [
     ('[fit]', '[fitting]', '[fitting]', "[fitting] is not a section of a study"),
     ('friction = 0.3', 'frictoin = 0.3', 'frictoin', "material.frictoin is not a key of [material]"),
     ('low = 12.0', 'lowest = 12.0', 'lowest', "plane.lowest is not a key of [plane]"),
-    ('geometry = "box"', 'shape = "box"', 'shape', "heap.shape is not a key of [heap]"),
+    ('geometry = "wedge"', 'shape = "wedge"', 'shape', "heap.shape is not a key of [heap]"),
     ('ranks = 1', 'cores = 1', 'cores', "engine.cores is not a key of [engine]"),
     ('workers = 2', 'threads = 2', 'threads', "executor.threads is not a key of [executor]"),
     ('bootstrap = 50', 'boot = 50', 'boot', "fit.boot is not a key of [fit]"),
@@ -271,7 +271,7 @@ MALFORMED = [
     ('stop_energy = "translational"', 'stop_energy = "spin"', 'stop_energy', "plane.stop_energy: stop_energy = 'spin' "
      "must be one of ('total', 'translational')"),
     ('stop_energy = "translational"', 'stop_energy = 0', 'stop_energy', "plane.stop_energy = 0 must be a string"),
-    ('geometry = "box"', 'geometry = "cone"', 'geometry', "heap.geometry: geometry = 'cone' must be one of"),
+    ('geometry = "wedge"', 'geometry = "cone"', 'geometry', "heap.geometry: geometry = 'cone' must be one of"),
     ('rates = [1000, 2000]', 'rates = [1000, 1000]', 'rates', "heap.rates: rates: [1000, 1000] has repeated values"),
     ('engine = "liggghts"', 'engine = "gromacs"', 'engine = "gromacs"', "engine.engine: engine = 'gromacs' is not one of"),
     ('kind = "local"', 'kind = "slurm"', 'kind = "slurm"', "executor.kind = 'slurm' must be one of ['dask', 'local', 'submitit']"),

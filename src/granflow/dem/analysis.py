@@ -301,7 +301,8 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     setup : HeapSetup
         The run's set-up (geometry, rate, time step, grain diameter).
     log_text : str
-        The engine's log of the run (a settle run, then the flow run).
+        The engine's log of the run (a settle run, then the flow: one run, or one per freeze interval,
+        ``setup.flow_runs``).
     frames : list of dict
         Dump frames of the flow run, as :func:`granflow.dem.parsers.parse_dump` returns them.
     x_margins : (float, float)
@@ -328,7 +329,8 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     blocks_of_log = parse_thermo(log_text)
     flow_runs = getattr(setup, "flow_runs", 1)
     if len(blocks_of_log) < 1 + flow_runs:
-        raise OutputError(f"the heap log has fewer than {1 + flow_runs} runs (settle, flow in {flow_runs})", run_dir)
+        raise OutputError(f"the heap log has fewer than {1 + flow_runs} runs (settle, and the flow in {flow_runs} "
+                          f"interval(s))", run_dir)
     flow = join_thermo(blocks_of_log[-flow_runs:])
     if "inserted" in flow:
         # LAMMPS: the flow run's thermo column `inserted` is fix deposit's running count, one grain a deposit.
@@ -451,7 +453,9 @@ def profile_block(frames, indices, lines, setup, x_range, n_windows=None):
             # A frozen grain is dumped with a velocity of exactly zero (dem/bed.py, flow_commands).
             frozen = inside & (c["vx"] == 0.0) & (c["vz"] == 0.0) & (c["vy"] == 0.0 if "vy" in c else True)
             w_f = np.searchsorted(sub_edges, x[frozen]) - 1
-            np.maximum.at(frozen_top, w_f[(w_f >= 0) & (w_f < n_windows)], z[frozen][(w_f >= 0) & (w_f < n_windows)])
+            ok = (w_f >= 0) & (w_f < n_windows)
+            # the top of the grain (its centre + 0.5 d), as base_height is the top of the glued grains
+            np.maximum.at(frozen_top, w_f[ok], z[frozen][ok] + 0.5)
     depth, vel, win = (np.concatenate(v) for v in (depth_all, vel_all, win_all))
     centres, mean_v, counts = binned_profile(depth, vel, edges)
     layer = flowing_thickness(centres, mean_v, counts)

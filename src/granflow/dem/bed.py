@@ -298,11 +298,11 @@ def flow_commands(setup, geometry, engine="liggghts"):
     ``setup.freeze_depth > 0``, runs of `freeze_interval` between which the deep bed is frozen anew.
 
     Freezing: at the start of the flow and after every interval, each x bin's surface height is
-    estimated from the free grains it holds (base height plus their volume at PACKED_FRACTION over the
-    bin's area); a free grain more than `freeze_depth` (vertical) below its bin's surface and slower than
-    FREEZE_SPEED is frozen: its velocity and spin are set to zero, `fix freeze` keeps its force and torque
-    zero, and contacts between frozen grains (and with the glued base) leave the neighbour list, so their
-    cost is gone. The frozen set is rebuilt every interval, so grains the surface comes down to are
+    estimated from the grains of `flow` it holds, frozen ones included (base height plus their volume at
+    PACKED_FRACTION over the bin's area); a grain more than `freeze_depth` (vertical) below its bin's
+    surface and slower than FREEZE_SPEED is frozen: its velocity and spin are set to zero, `fix freeze`
+    keeps its force and torque zero, and contacts between frozen grains (and with the glued base) leave
+    the neighbour list, so their cost is gone. The frozen set is rebuilt every interval, so grains the surface comes down to are
     released. Frozen grains are dumped with a velocity of exactly zero, which the analysis's guard reads.
     A `GRANFLOW_FROZEN step=... n=...` line is printed each time. SI units.
     """
@@ -332,7 +332,7 @@ def flow_commands(setup, geometry, engine="liggghts"):
         lines = [] if first else ["unfix frz\n"]
         lines += ["neigh_modify exclude none\n", "neigh_modify exclude type 2 2\n"]
         lines += [] if first else ["group frozen delete\n"]
-        lines += ["group frozen variable fz\n", "velocity frozen set 0.0 0.0 0.0\n",
+        lines += ["group frozen variable fz\n", "velocity frozen set 0.0 0.0 0.0 units box\n",
                   f"set group frozen {spin}\n",
                   "neigh_modify exclude group frozen frozen\n", "neigh_modify exclude group frozen base\n",
                   "fix frz frozen freeze\n", 'print "GRANFLOW_FROZEN step=${fstep} n=${nfrozen}"\n']

@@ -281,7 +281,10 @@ def _row(result):
 
 
 HEAP_CSV_NAME = "heap.csv"
+#: Heap tables and results from before freezing: every grain free (the set-up's defaults).
+HEAP_FREEZE_DEFAULTS = {"freeze_depth": 0.0, "freeze_interval": 0.25}
 HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "freeze_depth",
+                      "freeze_interval",
                       "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
@@ -299,7 +302,7 @@ def _heap_row(result):
     row["engine"] = result.get("engine", "liggghts")  # results from before the column: LIGGGHTS, the only engine then
     # Results from before the reduced heap carry no geometry: they are filled boxes.
     defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None,
-                "freeze_depth": 0.0}
+                **HEAP_FREEZE_DEFAULTS}
     row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
     return row
 
@@ -346,7 +349,8 @@ def read_table(path):
 
     Booleans are bool (steady, intermittent, converged), counts and seeds int, names str, every other
     column float; an empty cell is None. A plane table from before the protocol columns gets them from
-    :func:`plane_defaults` (protocol "bisection", systematic_error None: unknown). Raises ValueError
+    :func:`plane_defaults` (protocol "bisection", systematic_error None: unknown); a heap table from
+    before freezing gets :data:`HEAP_FREEZE_DEFAULTS` (no freezing). Raises ValueError
     naming the file and row for a cell of the wrong type.
     """
     path = pathlib.Path(path)
@@ -361,6 +365,9 @@ def read_table(path):
         header = set(reader.fieldnames or ())
     if {"R_nominal", "theta_stop"} <= header and not set(CSV_COLUMNS) <= header:
         rows = [{name: r.get(name) for name in (*CSV_COLUMNS, *r)} for r in map(plane_defaults, rows)]
+    if {"theta_heap", "rate"} <= header:
+        missing = {k: v for k, v in HEAP_FREEZE_DEFAULTS.items() if k not in header}
+        rows = [r | missing for r in rows]
     return rows
 
 

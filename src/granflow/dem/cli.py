@@ -289,8 +289,8 @@ def add_dem_parser(subparsers, parents=()):
                    help="wedge: initial surface height at the exit, in d [%(default)s]")
     p.add_argument("--freeze-depth", type=non_negative, default=0.0,
                    help="wedge: freeze grains deeper than this (vertically, in d) below the surface, renewed every "
-                   "--freeze-interval; each run's guard checks the flow stays clear of them; 0: no freezing "
-                   "[%(default)s]")
+                   "--freeze-interval; at least 8 d; each run's guard checks the flow stays 2 d clear of them; "
+                   "0: no freezing [%(default)s]")
     p.add_argument("--freeze-interval", type=positive, default=0.25,
                    help="wedge, with --freeze-depth: how often the frozen set is renewed, s [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")

@@ -48,7 +48,8 @@ HEAP_POINT = ("geometry", "length", "width", "rate")
 #: A heap point across geometries (the reduced heap against the filled box: issue 10's equivalence).
 ACROSS_GEOMETRY_POINT = ("length", "width", "rate")
 #: Set-up columns that only one geometry has, or that the geometry sets: not compared across geometries.
-GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height")
+GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height",
+                    "freeze_depth", "freeze_interval")
 #: A plane table's set-up, and what makes its measurement what it is (a converged theta_stop, a descent at
 #: its rate and one bisection at one dwell are different numbers; rows from before these columns are
 #: bisections, :func:`granflow.dem.campaign.plane_defaults`).

@@ -87,7 +87,12 @@ class HeapSetup(GrainMaterial):
         if not math.isfinite(self.freeze_interval) or self.freeze_interval <= 0.0:
             raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s must be positive")
         if not self.freeze_depth:
+            if setup_differs_from_default(self, "freeze_interval"):
+                raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s applies only with freeze_depth > 0")
             return
+        if self.freeze_interval < self.thermo_interval:
+            raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s is shorter than thermo_interval = "
+                              f"{self.thermo_interval:g} s: each renewal rebuilds the neighbour lists")
         if self.geometry != "wedge":
             raise ConfigError("freeze_depth applies to the reduced heap only (geometry wedge); the filled box "
                               "is the reference it is checked against")
@@ -125,6 +130,11 @@ class HeapSetup(GrainMaterial):
         if self.geometry == "wedge":
             return bed.geometry_of(self).base_height(x) + 1.0
         return np.ones_like(np.asarray(x, dtype=float))
+
+
+def setup_differs_from_default(setup, name):
+    """Whether a set-up's field differs from the dataclass default."""
+    return getattr(setup, name) != type(setup).__dataclass_fields__[name].default
 
 
 class HeapRun(DeckTemplate):
@@ -195,9 +205,9 @@ class WedgeHeapRun(HeapRun):
                              "bed_grains": g.bed_grains()}}
 
     def read_results(self, setup, run_dir, run, **context):
-        if len(run.thermo) < 3 + setup.flow_runs:
-            raise OutputError(f"the reduced-heap log has fewer than {3 + setup.flow_runs} runs (start, settle, "
-                              f"relax, flow in {setup.flow_runs})", run_dir)
+        if len(run.thermo) != 3 + setup.flow_runs:
+            raise OutputError(f"the reduced-heap log has {len(run.thermo)} runs, not {3 + setup.flow_runs} (start, "
+                              f"settle, relax, and the flow in {setup.flow_runs} interval(s))", run_dir)
         return run
 
 
