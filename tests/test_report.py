@@ -203,3 +203,29 @@ def test_the_hysteresis_test_is_a_claim_and_a_section_with_its_verdict():
     lone = hysteresis_rows(side(28.0, [25.0]), [r | {"steady": False} for r in side(19.0, [22.0])], params=p)
     bare = confront(model_made(p), p, bootstrap=0, hysteresis=lone)
     assert bare.hysteresis == () and "hysteresis test" not in bare.markdown()
+
+
+def test_box_length_saturation_takes_the_two_longest_usable_reduced_heaps():
+    from granflow.report import SATURATION_TOLERANCE, box_length_saturation
+
+    def point(length, theta, surface, usable=True, geometry="wedge"):
+        return {"geometry": geometry, "length": length, "n_seeds": 2, "usable": usable, "theta": theta,
+                "theta_err": 0.4, "surface": surface, "surface_err": 0.06}
+
+    points = [point(45, 24.5, 24.0, geometry="box"), point(60, 23.9, 23.65), point(120, 22.9, 22.48),
+              point(240, 22.75, 22.40), point(480, 21.0, 21.0, usable=False)]
+    sat = box_length_saturation(points)
+    # L = 120 -> 240 d (the 480 d box is not usable, the box is another geometry)
+    assert sat["lengths"] == (120, 240) and sat["saturated"] is True and SATURATION_TOLERANCE == 0.3
+    assert sat["theta_change"] == pytest.approx(-0.15) and sat["surface_change"] == pytest.approx(-0.08)
+    assert sat["theta_change_err"] == pytest.approx(0.4 * 2 ** 0.5)
+    # the surface still falling by 0.5 deg: not saturated, whatever theta_heap does
+    falling = points[:3] + [point(240, 22.9, 21.98)]
+    assert box_length_saturation(falling)["saturated"] is False
+    assert box_length_saturation(points[:2]) is None  # one usable reduced-heap length
+    p = ModelParameters()
+    text = confront(model_made(p), p, bootstrap=0, box_length=points).markdown()
+    assert "## Box length (Fig. S2)" in text and "| wedge | 240 | 2 | 22.75 ± 0.40 | 22.40 ± 0.06 | yes |" in text
+    assert ("Saturation, reduced heap, L = 120 → 240 d: θ_heap changes by -0.15 ± 0.57°, the surface by "
+            "-0.08 ± 0.08°: saturated (both changes under 0.3° in size).") in text
+    assert "## Box length" not in confront(model_made(p), p, bootstrap=0).markdown()

@@ -227,6 +227,9 @@ class Confrontation:
         The DEM hysteresis test, one row per heap point approached from above and from below
         (:func:`granflow.dem.compare.hysteresis_rows`, with a ``source`` naming the two campaigns);
         empty where none was given.
+    box_length : tuple of dict
+        Fig. S2's points, per geometry and box length (:func:`granflow.reproduce.box_length_points`);
+        empty where none was given.
     """
 
     params: object
@@ -243,6 +246,7 @@ class Confrontation:
     claims: list
     bootstrap: int
     hysteresis: tuple = ()
+    box_length: tuple = ()
 
     @property
     def uses_paper_parameters(self):
@@ -282,7 +286,7 @@ def _fit_plans(datasets):
     return plans
 
 
-def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=()):
+def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), box_length=()):
     """Confront the model with `datasets`: the model at `params`, fits, model comparisons and claims.
 
     Parameters
@@ -297,6 +301,9 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=()):
     hysteresis : sequence of dict
         Rows of the DEM hysteresis test (:func:`granflow.dem.compare.hysteresis_rows`), weighed as the
         paper's decisive claim; points missing a side are left out.
+    box_length : sequence of dict
+        Fig. S2's points (:func:`granflow.reproduce.box_length_points`): the report's box-length section
+        and its saturation test (:func:`box_length_saturation`).
 
     Returns
     -------
@@ -326,7 +333,8 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=()):
     partial = Confrontation(params=params, datasets=dict(datasets), at_params=at, fits=fits, fit_data=fit_data,
                             fit_free=fit_free, ansatz=forms, ansatz_error=forms_error, bcre=one, two_constants=two,
                             comparison_label=label, claims=[], bootstrap=bootstrap,
-                            hysteresis=tuple(r for r in hysteresis if r.get("two_angles") is not None))
+                            hysteresis=tuple(r for r in hysteresis if r.get("two_angles") is not None),
+                            box_length=tuple(box_length))
     return dataclasses.replace(partial, claims=claims(partial))
 
 
@@ -516,11 +524,55 @@ def _hysteresis_section(result):
             *([f"Campaigns (above + below): {', '.join(sources)}.", ""] if sources else [])]
 
 
+#: Issue 10's saturation criterion: theta_heap changes by less than this between the two longest boxes. [deg]
+SATURATION_TOLERANCE = 0.3
+
+
+def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERANCE):
+    """Whether the heap angle has stopped changing with box length: the two longest usable boxes of one
+    geometry, the change of theta_heap (the interface) and of the surface angle between them with their
+    combined standard errors, and saturated = both changes under `tolerance` in size. None where the
+    geometry has fewer than two usable lengths. [deg, d]"""
+    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
+    if len(usable) < 2:
+        return None
+    a, b = usable[-2:]
+    out = {"geometry": geometry, "lengths": (a["length"], b["length"]), "tolerance": tolerance,
+           "n_seeds": (a["n_seeds"], b["n_seeds"])}
+    for key in ("theta", "surface"):
+        out[f"{key}_change"] = b[key] - a[key]
+        out[f"{key}_change_err"] = math.hypot(a[f"{key}_err"], b[f"{key}_err"])
+    out["saturated"] = bool(abs(out["theta_change"]) < tolerance and abs(out["surface_change"]) < tolerance)
+    return out
+
+
+def _box_length_section(result):
+    if not result.box_length:
+        return []
+    lines = ["## Box length (Fig. S2)", "",
+             "| geometry | L [d] | seeds | θ_heap (interface) [deg] | surface [deg] | usable |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for p in result.box_length:
+        lines.append(f"| {p['geometry']} | {p['length']:g} | {p['n_seeds']} | {p['theta']:.2f} ± {p['theta_err']:.2f} | "
+                     f"{p['surface']:.2f} ± {p['surface_err']:.2f} | {'yes' if p['usable'] else 'no'} |")
+    lines.append("")
+    sat = box_length_saturation(result.box_length)
+    if sat is None:
+        lines += ["Saturation: fewer than two usable lengths of the reduced heap.", ""]
+    else:
+        (l1, l2), tol = sat["lengths"], sat["tolerance"]
+        verdict = ("saturated" if sat["saturated"] else "not saturated") + f" (both changes under {tol:g}° in size)"
+        lines += [f"Saturation, reduced heap, L = {l1:g} → {l2:g} d: θ_heap changes by "
+                  f"{sat['theta_change']:+.2f} ± {sat['theta_change_err']:.2f}°, the surface by "
+                  f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}.", ""]
+    return lines
+
+
 def render_markdown(result):
     """The report of a :class:`Confrontation`, as Markdown (data, the model at the parameters used,
     fits, residuals, model comparisons, the hysteresis test, claims)."""
     lines = ["# granflow: the model against the data", ""]
     for section in (_parameters_section, _data_section, _at_params_section, _fits_section, _residuals_section,
-                    _comparisons_section, _hysteresis_section, _claims_section):
+                    _comparisons_section, _box_length_section, _hysteresis_section, _claims_section):
         lines += section(result)
     return "\n".join(lines) + "\n"

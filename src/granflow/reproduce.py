@@ -344,7 +344,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     start = time.perf_counter()
     data = datasets(plane_summary, heap_rates, plane_source=plane_folder, heap_source=heap_folder)
     confrontation = report.confront(data, params, bootstrap=bootstrap,
-                                    hysteresis=hysteresis_test(data_dir, params, log=log))
+                                    hysteresis=hysteresis_test(data_dir, params, log=log),
+                                    box_length=box_length_points(heap_lengths))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
