@@ -228,4 +228,6 @@ def test_box_length_saturation_takes_the_two_longest_usable_reduced_heaps():
     assert "## Box length (Fig. S2)" in text and "| wedge | 240 | 2 | 22.75 ± 0.40 | 22.40 ± 0.06 | yes |" in text
     assert ("Saturation, reduced heap, L = 120 → 240 d: θ_heap changes by -0.15 ± 0.57°, the surface by "
             "-0.08 ± 0.08°: saturated (both changes under 0.3° in size).") in text
+    falls = confront(model_made(p), p, bootstrap=0, box_length=falling).markdown()
+    assert "the surface by -0.50 ± 0.08°: not saturated (a change of 0.3° or more)." in falls
     assert "## Box length" not in confront(model_made(p), p, bootstrap=0).markdown()

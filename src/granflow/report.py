@@ -561,7 +561,8 @@ def _box_length_section(result):
         lines += ["Saturation: fewer than two usable lengths of the reduced heap.", ""]
     else:
         (l1, l2), tol = sat["lengths"], sat["tolerance"]
-        verdict = ("saturated" if sat["saturated"] else "not saturated") + f" (both changes under {tol:g}° in size)"
+        verdict = (f"saturated (both changes under {tol:g}° in size)" if sat["saturated"] else
+                   f"not saturated (a change of {tol:g}° or more)")
         lines += [f"Saturation, reduced heap, L = {l1:g} → {l2:g} d: θ_heap changes by "
                   f"{sat['theta_change']:+.2f} ± {sat['theta_change_err']:.2f}°, the surface by "
                   f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}.", ""]
