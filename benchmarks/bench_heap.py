@@ -4,6 +4,7 @@
     python benchmarks/bench_heap.py --lengths 45 90    # a quicker look
     python benchmarks/bench_heap.py --initial-angle 28 # the reduced heap overfilled as the equivalence runs
     python benchmarks/bench_heap.py --bed-depth 18 --dt 2e-5   # the set-up of the L >= 120 d campaigns
+    python benchmarks/bench_heap.py --variants wedge frozen    # freezing alone (no filled box: minutes)
 
 For each (geometry, L) the real heap deck runs with a short settle and a short flow after the front
 wall is opened; the engine's own loop time of that flow run, per simulated second, is the cost; the
@@ -65,11 +66,14 @@ def main():
     parser.add_argument("--bed-depth", type=float, default=14.0, help="reduced heap's bed depth, d [%(default)s]")
     parser.add_argument("--freeze-depth", type=float, help="frozen run's freeze depth, d [the bed depth]; 0: no "
                         "frozen run")
+    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen"), default=["box", "wedge", "frozen"],
+                        help="what to run: the filled box, the reduced heap, the reduced heap frozen [all three]")
     parser.add_argument("--out", help="keep the run directories here")
     args = parser.parse_args()
     root = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-heap-"))
     freeze = args.bed_depth if args.freeze_depth is None else args.freeze_depth
-    variants = [("box", 0.0), ("wedge", 0.0)] + ([("wedge", freeze)] if freeze else [])
+    known = {"box": ("box", 0.0), "wedge": ("wedge", 0.0), "frozen": ("wedge", freeze)}
+    variants = [known[v] for v in args.variants if v != "frozen" or freeze]
     rows = [measure(g, L, root, args.flow_time, args.initial_angle, args.dt, args.bed_depth, f)
             for L in args.lengths for g, f in variants]
     print(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'free':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
@@ -84,12 +88,13 @@ def main():
             print(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
                   f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}, "
                   f"free grains ~ L^{exponent(ls, [r['free'] for r in sel]):.2f}")
+    reference = names[0]  # the box where it ran, else the unfrozen reduced heap
     for L in args.lengths:
-        box = next(r for r in rows if r["geometry"] == "box" and r["L"] == L)
+        ref = next(r for r in rows if r["geometry"] == reference and r["L"] == L)
         for g in names[1:]:
             other = next(r for r in rows if r["geometry"] == g and r["L"] == L)
-            print(f"L = {L:g} d: the reduced heap ({g}) costs "
-                  f"{other['wall_per_simulated_s'] / box['wall_per_simulated_s']:.2f} of the filled box per simulated second")
+            print(f"L = {L:g} d: {g} costs {other['wall_per_simulated_s'] / ref['wall_per_simulated_s']:.2f} of "
+                  f"{reference} per simulated second")
 
 
 if __name__ == "__main__":
