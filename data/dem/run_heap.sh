@@ -47,6 +47,11 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --se
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
+# L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d): L = 480 d next, about 100 min a run
+# on 2 ranks (the free grains double). Started at 22 deg, just above the 240 d heap's 22.0 deg surface: from
+# 25 deg it would have about 47 000 grains more to erode, some 12-15 s of transient.
+$gf dem heap --geometry wedge --initial-angle 22 --lengths 480 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-480 --workers 1
 # theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there.
 #   $gf dem heap --geometry wedge --initial-angle 25 --lengths L_SAT --rates 1000 2000 4000 8000 --seeds 1 2 \
