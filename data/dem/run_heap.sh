@@ -39,8 +39,9 @@ $gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000
     --bed-depth 18 --dt 2e-5 --out data/dem/heap-hysteresis-below --workers 1
 #   $gf dem hysteresis data/dem/heap-hysteresis-above data/dem/heap-hysteresis-below --out data/dem/heap-hysteresis
 # Box length to saturation (theta_heap changing by < 0.3 deg between the last two lengths) at Q = 2000
-# grains/s: bed 18 d deep at its thinnest, the bed deeper than 18 d frozen (--freeze-depth, which keeps
-# the cost linear in L; the guard checks the flow stays 2 d clear of it), started at 25 deg; L = 240 d
+# grains/s: bed 18 d deep at its thinnest, the bed deeper than 18 d frozen (--freeze-depth, which takes
+# the bed's L^2 part out of the free grains; at 240 d it holds under a fifth of them; the guard checks
+# the flow stays 2 d clear of it), started at 25 deg; L = 240 d
 # runs on 2 ranks (the <= 90 min check). Until its own L = 120 d runs land, Fig. S2 takes the hysteresis
 # test's (heap-hysteresis-above, started at 28 deg, no freezing) for that length.
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
