@@ -87,7 +87,7 @@ class HeapSetup(GrainMaterial):
         if not math.isfinite(self.freeze_interval) or self.freeze_interval <= 0.0:
             raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s must be positive")
         if not self.freeze_depth:
-            if setup_differs_from_default(self, "freeze_interval"):
+            if self.freeze_interval != HeapSetup.freeze_interval:
                 raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s applies only with freeze_depth > 0")
             return
         if self.freeze_interval < self.thermo_interval:
@@ -123,18 +123,13 @@ class HeapSetup(GrainMaterial):
     @property
     def flow_runs(self):
         """Engine runs of the flow stage: 1, or one per freeze interval. [-]"""
-        return bed.flow_runs(self) if self.freeze_depth else 1
+        return bed.flow_runs(self)
 
     def base_height(self, x):
         """Height of the top of the glued grains under the heap at x (floor or wedge). [d]"""
         if self.geometry == "wedge":
             return bed.geometry_of(self).base_height(x) + 1.0
         return np.ones_like(np.asarray(x, dtype=float))
-
-
-def setup_differs_from_default(setup, name):
-    """Whether a set-up's field differs from the dataclass default."""
-    return getattr(setup, name) != type(setup).__dataclass_fields__[name].default
 
 
 class HeapRun(DeckTemplate):
