@@ -25,7 +25,7 @@ import tempfile
 
 import numpy as np
 
-from granflow.dem.analysis import join_thermo
+from granflow.dem.analysis import frozen_renewals, join_thermo
 from granflow.dem.engine import EngineProfile
 from granflow.dem.heap import HeapSetup, run_heap
 from granflow.dem.parsers import parse_thermo
@@ -45,7 +45,7 @@ def measure(geometry, length, root, flow_time, initial_angle=25.0, dt=1e-5, bed_
     steps = sum(int(n) for _, n, _ in loops)
     flow = join_thermo(parse_thermo(run.log)[-setup.flow_runs:])
     grains = float(np.mean(flow["nflow"]))
-    frozen = [int(n) for n in re.findall(r"^GRANFLOW_FROZEN step=\d+ n=(\d+)", run.log, re.MULTILINE)]
+    frozen = [n for _, n in frozen_renewals(run.log)]
     cost = seconds / (steps * setup.dt)
     return {"geometry": name, "L": length, "grains": grains, "free": grains - (np.mean(frozen) if frozen else 0.0),
             "wall_per_simulated_s": cost, "grain_steps_per_s": grains * steps / seconds}

@@ -253,6 +253,13 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
         (run,) = [r for r in got["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["state"] == "running" and (run["step"], run["steps"]) == (211250, 422500)
         text = status_text(got)
+        # On several ranks the engine's log lags its captured stdout: the more advanced one counts.
+        (running / "stdout.txt").write_text("Step Atoms KinEng\n  300000    14900  1.2e-05\n")
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["step"] == 300000
+        (running / "stdout.txt").write_text("Step Atoms KinEng\n  1000    14900  1.2e-05\n")
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["step"] == 211250
     assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
     # The probe left the lock free: a runner can take it at once.

@@ -141,7 +141,7 @@ def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path)
     assert setup.flow_runs == 2
     run = run_heap(setup, tmp_path, EngineProfile(engine=engine, timeout=120))
     assert len(run.thermo) == 3 + 2  # start, settle, relax, flow in two intervals
-    frozen = [int(n) for n in re.findall(r"^GRANFLOW_FROZEN step=\d+ n=(\d+)", run.log, re.MULTILINE)]
+    frozen = [n for _, n in analysis.frozen_renewals(run.log)]
     assert len(frozen) == 2 and frozen[0] > 0
     joined = analysis.join_thermo(run.thermo[-2:])
     assert len(joined["Step"]) == len(run.thermo[-2]["Step"]) + len(run.thermo[-1]["Step"]) - 1

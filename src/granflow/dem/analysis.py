@@ -21,6 +21,14 @@ _FROZEN = re.compile(r"^GRANFLOW_FROZEN step=(\d+) n=(\d+)", re.MULTILINE)
 _INSERTED = re.compile(r"Particle insertion (\w+): inserted (\d+) particle templates .* at step (\d+)")
 
 
+def frozen_renewals(log_text):
+    """(step, frozen grains) at each renewal of the frozen bed, from the lines `bed.flow_commands` prints.
+
+    Empty for a run without freezing.
+    """
+    return [(int(m.group(1)), int(m.group(2))) for m in _FROZEN.finditer(log_text)]
+
+
 def column_tops(x, y, z, x_edges, width, cell=1.0):
     """Free-surface height in each x bin: mean over y cells of the top of the highest grain. [d]
 
@@ -363,7 +371,7 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
         speeds.append(float(np.mean(v)))
     times, angles, grains, speeds = map(np.array, (times, angles, grains, speeds))
     start = steady_start(times, grains, angles, setup.rate, window=window)
-    frozen = [((int(m.group(1)) - step0) * setup.dt, int(m.group(2))) for m in _FROZEN.finditer(log_text)]
+    frozen = [((step - step0) * setup.dt, n) for step, n in frozen_renewals(log_text)]
     result = {
         "frozen_times": [t for t, _ in frozen], "frozen_grains": [n for _, n in frozen],
         "times": times.tolist(), "surface_angles": angles.tolist(), "grains": grains.tolist(),

@@ -494,8 +494,27 @@ def _planned_keys(recorded):
     return [job_key(float(r), seed) for r in recorded.get("thicknesses") or [] for seed in seeds]
 
 
+def _last_step(path):
+    """The step of the last thermo line in the tail of an engine's output file, or None."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(max(0, path.stat().st_size - 65536))
+            tail = fh.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(tail):
+        words = line.split()
+        if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
+            return int(words[0])
+    return None
+
+
 def _engine_progress(run_dir):
-    """(last step, total steps) of a heap run's engine log, from its deck's step counts; None if unknown."""
+    """(last step, total steps) of a heap run, from its deck's step counts; None if unknown.
+
+    Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
+    the engine flushes its log rarely, its stdout as it goes.
+    """
     from granflow.dem.engine import ENGINES
 
     try:
@@ -503,18 +522,9 @@ def _engine_progress(run_dir):
         total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    for family in ENGINES.values():
-        log = run_dir / family.log_name
-        if not log.exists():
-            continue
-        with open(log, "rb") as fh:
-            fh.seek(max(0, log.stat().st_size - 65536))
-            tail = fh.read().decode(errors="replace").splitlines()
-        for line in reversed(tail):
-            words = line.split()
-            if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
-                return int(words[0]), total
-    return None
+    names = sorted({family.log_name for family in ENGINES.values()} | {"stdout.txt"})
+    steps = [step for step in (_last_step(run_dir / name) for name in names) if step is not None]
+    return (max(steps), total) if steps else None
 
 
 def campaign_status(folder):
