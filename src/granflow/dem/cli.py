@@ -319,6 +319,17 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--out", help="also write OUT.csv and OUT.md")
     p.set_defaults(func=cmd_hysteresis)
 
+    p = dem_sub.add_parser("sweep", help="one knob, several plane campaigns: theta_stop(R) side by side",
+                           description="Per thickness: each campaign's mean stop angle over its seeds and its "
+                           "standard error, named by the set-up columns in which the campaigns differ, the spread "
+                           "of the means and, with --against, the trend per doubling of that knob and the last "
+                           "step (granflow.dem.sweep). Prints the Markdown table.")
+    p.add_argument("campaigns", nargs="+", help="two or more stop-angle tables (stop_angles.csv) or campaign folders")
+    p.add_argument("--against", help="a numeric set-up column that varies (dwell, length, ke_stop, ...): order by "
+                   "it and fit theta_stop against its log2")
+    p.add_argument("--out", help="also write OUT.csv and OUT.md")
+    p.set_defaults(func=cmd_sweep)
+
     p = dem_sub.add_parser("status", help="where campaign folders stand: runs done, running, stopped, to run, failed",
                            description="Reads each folder's campaign.json, results and run folders (writes "
                            "nothing, never waits on a runner): per folder a summary line and one line per run "
@@ -353,6 +364,17 @@ def cmd_hysteresis(args):
     print(compare.hysteresis_markdown(rows), end="")
     if args.out:
         for path in compare.write_hysteresis(rows, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
+def cmd_sweep(args):
+    from granflow.dem import sweep
+
+    table = sweep.sweep_tables(args.campaigns, against=args.against)
+    print(sweep.to_markdown(table), end="")
+    if args.out:
+        for path in sweep.write_sweep(table, args.out):
             print(f"wrote {path}")
     return 0
 

@@ -1,0 +1,196 @@
+"""One knob, several plane campaigns: θ_stop(R) side by side (issue 11's protocol studies).
+
+Each campaign folder (or its ``stop_angles.csv``) is one value of the knob: a dwell, a footprint, a
+base, ``ke_stop``, a protocol. Per nominal thickness R each campaign gives the mean stop angle over its
+seeds and that mean's standard error, as :func:`granflow.dem.compare.plane_points` computes them (the
+seed spread and each seed's bracket, uniform). The set-up columns in which the campaigns differ name
+them; a campaign whose own rows mix set-ups is refused.
+
+Per R the sweep reports the spread of the means (largest minus smallest: what the knob moves), and
+with ``against`` (a numeric set-up column that varies, e.g. ``dwell``) the knob's trend: the weighted
+least-squares slope of θ_stop against log2 of the knob, in degrees per doubling,
+
+.. math::
+
+    \\theta_i = a + b \\log_2 x_i, \\qquad w_i = 1 / \\sigma_i^2, \\qquad
+    \\sigma_b^2 = \\frac{\\sum w_i}{\\sum w_i \\sum w_i u_i^2 - (\\sum w_i u_i)^2}, \\quad u_i = \\log_2 x_i,
+
+with σ_b from the campaigns' own errors (not rescaled by the scatter), and the last step: the change of
+θ_stop between the two largest values of the knob and its combined error. A creep-like drift shows as a
+slope of one sign at every R; a saturating one as a last step smaller than the precision. Angles in
+degrees, thicknesses in grain diameters.
+"""
+
+from __future__ import annotations
+
+import math
+
+from granflow.dem.campaign import read_table
+from granflow.dem.compare import _PLANE_SETUP, _csv_text, _fmt, _table_path, _write_pair, plane_points, table_kind
+
+#: The columns whose values name a campaign of the sweep (its set-up, its measurement, its engine).
+SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
+
+
+def _one_value(rows, column, name):
+    values = {r.get(column) for r in rows}
+    if len(values) > 1:
+        raise ValueError(f"{name} mixes {column} values {sorted(values, key=str)}: one campaign, one set-up")
+    return values.pop()
+
+
+def _label(setup, varying):
+    return ", ".join(f"{c} {setup[c]:g}" if isinstance(setup[c], float) else f"{c} {setup[c]}" for c in varying)
+
+
+def _slope(points):
+    """Weighted slope of theta against log2(x) over (x, theta, sigma) points, and its error. [deg per doubling]"""
+    usable = [(math.log2(x), t, s) for x, t, s in points if s > 0.0]
+    if len(usable) < 2 or len({u for u, _, _ in usable}) < 2:
+        return None, None
+    w = [1.0 / s ** 2 for _, _, s in usable]
+    sw = sum(w)
+    su = sum(wi * u for wi, (u, _, _) in zip(w, usable))
+    suu = sum(wi * u * u for wi, (u, _, _) in zip(w, usable))
+    st = sum(wi * t for wi, (_, t, _) in zip(w, usable))
+    sut = sum(wi * u * t for wi, (u, t, _) in zip(w, usable))
+    det = sw * suu - su ** 2
+    return (sw * sut - su * st) / det, math.sqrt(sw / det)
+
+
+def sweep_rows(tables, names, *, against=None):
+    """Several plane campaigns of one protocol study, per thickness (module docstring).
+
+    Parameters
+    ----------
+    tables : sequence of list of dict
+        Typed stop-angle tables (:func:`granflow.dem.campaign.read_table`), at least two.
+    names : sequence of str
+        The tables' names, for messages and the ``campaign`` column.
+    against : str, optional
+        A set-up column that varies between the tables and holds positive numbers: the trend is taken
+        against log2 of it, and the campaigns are ordered by it.
+
+    Returns
+    -------
+    dict
+        ``varying`` (the set-up columns that differ), ``campaigns`` (per table: name, label, and its
+        set-up values), and ``rows``: one per nominal thickness, with per campaign ``theta_i``,
+        ``sigma_i``, ``n_seeds_i``, ``seeds_i`` (the seeds' bracket centres) and ``R_measured_i``
+        (i from 0, in the campaigns' order), and ``spread`` (largest minus smallest mean, None with
+        fewer than two), ``slope``, ``slope_sigma``, ``last_change`` and ``last_change_sigma`` (with
+        ``against``; None where fewer than two campaigns have the thickness).
+
+    Raises
+    ------
+    ValueError
+        Fewer than two tables, a table that is not a stop-angle table or mixes set-ups, tables that do
+        not differ in set-up, or an `against` that does not vary or is not a positive number.
+    """
+    if len(tables) < 2:
+        raise ValueError("a sweep needs at least two campaigns")
+    setups = []
+    for rows, name in zip(tables, names):
+        if table_kind(rows, name) != "plane":
+            raise ValueError(f"{name} is a heap table; a sweep compares stop-angle tables")
+        setups.append({c: _one_value(rows, c, name) for c in SWEEP_COLUMNS})
+    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1]
+    if not varying:
+        raise ValueError("the campaigns do not differ in set-up: nothing to sweep (granflow dem compare puts "
+                         "two seeds' sets side by side)")
+    order = list(range(len(tables)))
+    if against is not None:
+        if against not in varying:
+            raise ValueError(f"--against {against}: not a set-up column that varies here (these do: "
+                             f"{', '.join(varying)})")
+        for setup, name in zip(setups, names):
+            value = setup[against]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise ValueError(f"--against {against}: {name} has {against} = {value!r}, not a positive number")
+        order.sort(key=lambda i: setups[i][against])
+    campaigns = [{"name": names[i], "label": _label(setups[i], varying)} | {c: setups[i][c] for c in varying}
+                 for i in order]
+    points = [plane_points(tables[i]) for i in order]
+    seeds = [{} for _ in order]
+    for k, i in enumerate(order):
+        for r in tables[i]:
+            seeds[k].setdefault(float(r["R_nominal"]), []).append(0.5 * (r["bracket_low"] + r["bracket_high"]))
+    out = []
+    for R in sorted(set().union(*points)):
+        row = {"R_nominal": R}
+        have = []
+        for k, p in enumerate(points):
+            point = p.get(R)
+            row[f"theta_{k}"] = point["theta"] if point else None
+            row[f"sigma_{k}"] = point["sigma"] if point else None
+            row[f"n_seeds_{k}"] = point["n_seeds"] if point else 0
+            row[f"R_measured_{k}"] = point["R_measured"] if point else None
+            row[f"seeds_{k}"] = " / ".join(f"{t:.2f}" for t in seeds[k].get(R, []))
+            if point:
+                have.append((k, point["theta"], point["sigma"]))
+        thetas = [t for _, t, _ in have]
+        row["spread"] = max(thetas) - min(thetas) if len(have) > 1 else None
+        row.update(slope=None, slope_sigma=None, last_change=None, last_change_sigma=None)
+        if against is not None and len(have) > 1:
+            row["slope"], row["slope_sigma"] = _slope([(campaigns[k][against], t, s) for k, t, s in have])
+            (_, t0, s0), (_, t1, s1) = have[-2:]
+            row["last_change"], row["last_change_sigma"] = t1 - t0, math.hypot(s0, s1)
+        out.append(row)
+    return {"varying": varying, "against": against, "campaigns": campaigns, "rows": out}
+
+
+def sweep_tables(paths, *, against=None):
+    """:func:`sweep_rows` of campaign tables or folders (each a path)."""
+    found = [_table_path(p) for p in paths]
+    return sweep_rows([read_table(p) for p in found], [str(p) for p in found], against=against)
+
+
+def to_csv(sweep):
+    """The sweep as CSV text, one row per thickness and campaign (empty cells for None)."""
+    rows = []
+    for row in sweep["rows"]:
+        for k, campaign in enumerate(sweep["campaigns"]):
+            rows.append({"R_nominal": row["R_nominal"], "campaign": campaign["name"], "label": campaign["label"],
+                         **{c: campaign[c] for c in sweep["varying"]},
+                         "theta_stop": row[f"theta_{k}"], "sigma": row[f"sigma_{k}"],
+                         "n_seeds": row[f"n_seeds_{k}"], "seeds": row[f"seeds_{k}"],
+                         "R_measured": row[f"R_measured_{k}"], "spread": row["spread"], "slope": row["slope"],
+                         "slope_sigma": row["slope_sigma"], "last_change": row["last_change"],
+                         "last_change_sigma": row["last_change_sigma"]})
+    return _csv_text(rows, list(rows[0]))
+
+
+def to_markdown(sweep):
+    """The sweep as a Markdown table: one row per thickness, one column per campaign."""
+    labels = [c["label"] for c in sweep["campaigns"]]
+    head = "| R [d] | " + " | ".join(f"{label} [deg]" for label in labels) + " | spread [deg] |"
+    rule = "|---|" + "---|" * len(labels) + "---|"
+    if sweep["against"]:
+        head += f" slope per doubling of {sweep['against']} [deg] | last step [deg] |"
+        rule += "---|---|"
+    lines = [head, rule]
+    for row in sweep["rows"]:
+        cells = []
+        for k in range(len(labels)):
+            if row[f"theta_{k}"] is None:
+                cells.append("–")
+            else:
+                cells.append(f"{_fmt(row[f'theta_{k}'])} ± {_fmt(row[f'sigma_{k}'])} ({row[f'seeds_{k}']})")
+        spread = "–" if row["spread"] is None else _fmt(row["spread"])
+        line = f"| {_fmt(row['R_nominal'], 0)} | " + " | ".join(cells) + f" | {spread} |"
+        if sweep["against"]:
+            slope = "–" if row["slope"] is None else f"{row['slope']:+.2f} ± {row['slope_sigma']:.2f}"
+            last = ("–" if row["last_change"] is None
+                    else f"{row['last_change']:+.2f} ± {row['last_change_sigma']:.2f}")
+            line += f" {slope} | {last} |"
+        lines.append(line)
+    lines += ["", "θ_stop: mean over seeds ± its standard error (seed spread and brackets; in brackets each seed's "
+              "bracket centre); spread: largest minus smallest mean" +
+              (f"; slope: weighted fit against log2({sweep['against']}); last step: between the two largest "
+               f"{sweep['against']}" if sweep["against"] else "") + " (granflow.dem.sweep)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_sweep(sweep, out):
+    """Write `out`.csv and `out`.md (atomically); returns their paths."""
+    return _write_pair(out, to_csv(sweep), to_markdown(sweep))

@@ -1,0 +1,110 @@
+"""One knob, several plane campaigns side by side (granflow.dem.sweep, `granflow dem sweep`).
+
+The campaigns are made from the recorded campaign data/dem/plane-20x10 (two seeds per thickness) by
+changing one set-up column and shifting the stop angles by chosen amounts, so every expected number
+follows by hand: a shift moves a thickness's mean and leaves its standard error.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+import pytest
+
+from granflow.cli import main
+from granflow.dem import sweep
+from granflow.dem.campaign import CSV_COLUMNS, TABLES, read_table
+from granflow.dem.compare import plane_points
+
+DATA = pathlib.Path(__file__).parents[1] / "data" / "dem"
+RECORDED = DATA / "plane-20x10" / "stop_angles.csv"
+
+
+def variant(shift, drop=(), **changes):
+    """The recorded rows with every stop angle and bracket moved by `shift` deg and set-up `changes`."""
+    return [r | {"theta_stop": r["theta_stop"] + shift, "bracket_low": r["bracket_low"] + shift,
+                 "bracket_high": r["bracket_high"] + shift} | changes
+            for r in read_table(RECORDED) if r["R_nominal"] not in drop]
+
+
+def test_dwell_sweep_by_hand():
+    # Dwells 2, 0.5, 1 s (given out of order) shifted by +0.5, -0.5, 0: the knob's trend is exactly 0.5 deg
+    # per doubling at every R, the last step (1 -> 2 s) 0.5 deg, the spread 1 deg.
+    tables = [variant(0.5, dwell=2.0), variant(-0.5, dwell=0.5), variant(0.0, dwell=1.0)]
+    got = sweep.sweep_rows(tables, ["d2", "d05", "d1"], against="dwell")
+    assert got["varying"] == ["dwell"]
+    assert [c["label"] for c in got["campaigns"]] == ["dwell 0.5", "dwell 1", "dwell 2"]
+    recorded = plane_points(read_table(RECORDED))
+    assert [r["R_nominal"] for r in got["rows"]] == sorted(recorded)
+    for row in got["rows"]:
+        point = recorded[row["R_nominal"]]
+        assert [row[f"theta_{k}"] for k in range(3)] == pytest.approx([point["theta"] + s for s in (-0.5, 0, 0.5)])
+        assert row["sigma_0"] == pytest.approx(point["sigma"])
+        assert row["spread"] == pytest.approx(1.0)
+        assert row["slope"] == pytest.approx(0.5)
+        # Equal errors: the slope's error is sigma / sqrt(sum (u - mean u)^2) with u = -1, 0, 1.
+        assert row["slope_sigma"] == pytest.approx(point["sigma"] / math.sqrt(2.0))
+        assert row["last_change"] == pytest.approx(0.5)
+        assert row["last_change_sigma"] == pytest.approx(math.sqrt(2.0) * point["sigma"])
+        assert row["n_seeds_1"] == 2 and len(row["seeds_1"].split(" / ")) == 2
+
+
+def test_a_thickness_one_campaign_lacks_is_shown_missing():
+    got = sweep.sweep_rows([variant(0.0, dwell=1.0), variant(0.3, drop=(20.0,), dwell=4.0),
+                            variant(0.6, drop=(14.0, 20.0), dwell=2.0)], ["a", "b", "c"], against="dwell")
+    by_R = {r["R_nominal"]: r for r in got["rows"]}
+    # Ordered by dwell: 1, 2, 4 s. At R = 14 only dwells 1 and 4 s: spread 0.3, the last step 1 -> 4 s.
+    assert by_R[14.0]["theta_1"] is None and by_R[14.0]["n_seeds_1"] == 0
+    assert by_R[14.0]["spread"] == pytest.approx(0.3) and by_R[14.0]["last_change"] == pytest.approx(0.3)
+    # At R = 20 only one campaign: no spread, no trend.
+    assert by_R[20.0]["spread"] is None and by_R[20.0]["slope"] is None
+    text = sweep.to_markdown(got)
+    assert "| 20 |" in text and text.count("–") >= 4
+
+
+def test_two_knobs_name_the_campaigns_by_both():
+    got = sweep.sweep_rows([variant(0.0), variant(-0.4, length=100.0, width=20.0)], ["small", "paper"])
+    assert got["varying"] == ["length", "width"]
+    assert [c["label"] for c in got["campaigns"]] == ["length 20, width 10", "length 100, width 20"]
+    assert all(r["slope"] is None and r["spread"] == pytest.approx(0.4) for r in got["rows"])
+
+
+@pytest.mark.parametrize("tables, against, message", [
+    ([variant(0.0)], None, "at least two"),
+    ([variant(0.0), variant(0.5)], None, "do not differ"),
+    ([variant(0.0), variant(0.0)[:3] + variant(0.0, dwell=2.0)[3:]], None, "mixes dwell"),
+    ([variant(0.0), variant(0.0, dwell=2.0)], "ke_stop", "not a set-up column that varies"),
+    ([variant(0.0), variant(0.0, stop_energy="total")], "stop_energy", "not a positive number"),
+])
+def test_refusals(tables, against, message):
+    with pytest.raises(ValueError, match=message):
+        sweep.sweep_rows(tables, [f"t{i}" for i in range(len(tables))], against=against)
+
+
+def write_plane(path, rows):
+    TABLES["plane"].write(path, [{c: r[c] for c in CSV_COLUMNS} for r in rows])
+    return path
+
+
+def test_cli_prints_markdown_and_writes_csv_and_md(tmp_path, capsys):
+    b = write_plane(tmp_path / "d2" / "stop_angles.csv", variant(0.5, dwell=2.0))
+    assert main(["dem", "sweep", str(RECORDED.parent), str(b.parent), "--against", "dwell",
+                 "--out", str(tmp_path / "dwell")]) == 0
+    out = capsys.readouterr().out
+    assert "| R [d] | dwell 1 [deg] | dwell 2 [deg] |" in out and "slope per doubling of dwell" in out
+    assert (tmp_path / "dwell.md").read_text() == out.split("wrote")[0]
+    back = read_table(tmp_path / "dwell.csv")
+    assert len(back) == 2 * 6 and {r["label"] for r in back} == {"dwell 1", "dwell 2"}
+    assert all(r["slope"] == pytest.approx(0.5) for r in back)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["dem", "sweep", str(RECORDED), "nowhere"], "does not exist"),
+    (["dem", "sweep", str(RECORDED), str(DATA / "heap-rates" / "heap.csv")], "heap table"),
+    (["dem", "sweep", str(RECORDED), str(RECORDED)], "do not differ"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("granflow: error:") and message in err and len(err.strip().splitlines()) == 1
