@@ -93,3 +93,17 @@ def test_layer_history_end_markers_are_drawn_and_explained():
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["layer ends stopped", "layer ends stationary"]
     arrow = ax.texts[0]
     assert arrow.arrow_patch.shrinkB > 0 and ends[0].get_zorder() > arrow.get_zorder()
+
+
+def test_box_length_study_scales_to_usable_points_and_names_the_one_it_clips():
+    def point(length, theta, surface, usable, geometry="wedge"):
+        return {"geometry": geometry, "length": length, "theta": theta, "theta_err": 0.5, "surface": surface,
+                "surface_err": 0.1, "n_seeds": 2, "usable": usable}
+
+    points = [point(30.0, 38.6, 24.5, False, "box"), point(60.0, 25.0, 24.0, True), point(120.0, 23.0, 22.5, True)]
+    ax = plotting.plot_box_length_study(points)
+    low, high = ax.get_ylim()
+    # Usable span 22.4 (22.5 - 0.1) to 25.5 (25.0 + 0.5): padded by 0.1 of it plus 0.5 deg.
+    assert (low, high) == pytest.approx((22.4 - 0.81, 25.5 + 0.81))
+    notes = [t.get_text() for t in ax.texts]
+    assert "↑ L = 30 d: theta 38.6°" in notes and not any("surface 24.5" in n for n in notes)  # 24.5 lies inside

@@ -151,6 +151,15 @@ def test_box_length_study_plots_interface_and_surface_means_of_each_length(resul
     legend = " ".join(t.get_text() for t in ax.get_legend().get_texts())
     assert "interface" in legend and "surface" in legend
     assert ("not usable" in legend) is any(not p["usable"] for p in points)
+    # The angle axis spans the usable points and their errors; an unusable point outside it is named at
+    # the edge with its value.
+    low, high = ax.get_ylim()
+    for point in (p for p in points if p["usable"]):
+        assert low < point["theta"] - point["theta_err"] and point["theta"] + point["theta_err"] < high
+    clipped = [p for p in points if not p["usable"] and not low <= p["theta"] <= high]
+    notes = " ".join(t.get_text() for t in ax.texts)
+    for point in clipped:
+        assert f"L = {point['length']:g} d: theta {point['theta']:.1f}°" in notes
 
 
 def test_reproduce_writes_what_the_results_hold(results, tmp_path):

@@ -452,6 +452,31 @@ def plot_heap_points(points, *, ax=None, label=r"DEM $\theta_{heap}$ (this proje
 GEOMETRY_MARKERS = {"box": "o", "wedge": "s"}
 
 
+def _clip_to_usable(ax, points):
+    """Scale the angle axis to the usable points and their errors; name any unusable point left outside.
+
+    An unusable run's interface can be wildly off (that is why it is not used); it should not squash the
+    usable ones into a band. Each one clipped is written at the axis's edge with its value.
+    """
+    good = [(p[k], p.get(f"{k}_err")) for p in points if p["usable"] for k in ("theta", "surface")
+            if p[k] is not None and np.isfinite(p[k])]
+    if not good:
+        return
+    lows = [v - (e if e is not None and np.isfinite(e) else 0.0) for v, e in good]
+    highs = [v + (e if e is not None and np.isfinite(e) else 0.0) for v, e in good]
+    pad = 0.1 * (max(highs) - min(lows)) + 0.5
+    low, high = min(lows) - pad, max(highs) + pad
+    ax.set_ylim(low, high)
+    for p in points:
+        for key in ("theta", "surface"):
+            value = p[key]
+            if p["usable"] or value is None or not np.isfinite(value) or low <= value <= high:
+                continue
+            edge, va = (high, "top") if value > high else (low, "bottom")
+            ax.annotate(f"{'↑' if value > high else '↓'} L = {p['length']:g} d: {key} {value:.1f}°",
+                        (p["length"], edge), ha="left", va=va, fontsize="xx-small", color="0.3")
+
+
 def plot_box_length_study(points, *, ax=None):
     """Heap angle against box length (Fig. S2): per geometry, the interface angle (theta_heap, filled)
     and the surface angle (its check, hollow), each a mean over seeds with its standard error. Points
@@ -486,6 +511,7 @@ def plot_box_length_study(points, *, ax=None):
         for p in group:
             ax.annotate(f"{p['n_seeds']}", (p["length"], p["theta"]), textcoords="offset points", xytext=(4, 4),
                         fontsize="xx-small", color=ERO_COLOUR)
+    _clip_to_usable(ax, points)
     ax.set_xlabel("box length L [d]")
     ax.set_ylabel(r"angle [deg]")
     ax.legend(loc="best", fontsize="x-small", title="numbers: seeds per point", title_fontsize="xx-small")
