@@ -346,3 +346,37 @@ def test_hysteresis_gap_at_equal_thickness_moves_each_side_along_its_own_theta_o
     # One rate a side: no slope, no gap at equal R, and no such column.
     (one,) = compare.hysteresis_rows([r for r in above if r["rate"] == 2000.0], [r for r in below if r["rate"] == 2000.0])
     assert math.isnan(one["gap_equal_R"]) and "at equal R" not in compare.hysteresis_markdown([one])
+
+
+def test_across_width_matches_points_at_one_rate_per_width(tmp_path, capsys):
+    # Issue 10's width study: W = 5 d at Q = 2000 grains/s against W = 15 d at 6000 (both 400 grains/(s d)).
+    def runs(width, rate, values):
+        return [heap_row(120.0, rate, s, t, 0.2) | {"width": width, "rate_per_width": rate / width, "R": 7.0,
+                                                    "R_std": 0.1, "R_vertical": 7.5, "theta_surface": u,
+                                                    "theta_surface_std": 0.05, "bed_depth": 18.0}
+                for s, t, u in values]
+
+    narrow = runs(5.0, 2000.0, ((1, 22.8, 22.4), (2, 23.0, 22.6)))
+    wide = runs(15.0, 6000.0, ((1, 22.2, 22.1), (2, 22.4, 22.3)))
+    # By width and rate (the default) they are two different points.
+    assert all(r["agree"] is None for r in compare.compare_rows(narrow, wide))
+    (row,) = compare.compare_rows(narrow, wide, across_width=True)
+    assert (row["geometry"], row["length"], row["rate_per_width"]) == ("wedge", 120.0, 400.0)
+    assert (row["width_a"], row["width_b"]) == ("5", "15")
+    assert row["delta"] == pytest.approx(-0.6) and row["delta_surface"] == pytest.approx(-0.3)
+    # A set-up question: within 2 sigma, no 0.5 deg floor. sigma per side: the seeds' spread 0.1414 over
+    # sqrt(2), with each run's 0.2 deg: sqrt(0.01 + 2 * 0.04 / 4).
+    side = math.sqrt(0.1 ** 2 + 0.08 / 4)
+    assert row["tolerance"] == pytest.approx(2.0 * math.hypot(side, side)) and row["agree"] is False
+    with pytest.raises(ValueError, match="not both"):
+        compare.compare_rows(narrow, wide, across_width=True, across_geometry=True)
+    for name, rows in (("w5", narrow), ("w15", wide)):
+        (tmp_path / name).mkdir()
+        TABLES["heap"].write(tmp_path / name / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+    assert main(["dem", "compare", str(tmp_path / "w5"), str(tmp_path / "w15"), "--across-width",
+                 "--out", str(tmp_path / "width")]) == 0
+    out = capsys.readouterr().out
+    assert "| geometry, L [d], Q/W [grains/(s d)] | θ_heap W = 5 d [deg] | θ_heap W = 15 d [deg] |" in out
+    assert "| wedge, 120, 400 |" in out and "within 2σ" in out
+    (back,) = read_table(tmp_path / "width.csv")
+    assert back["width_b"] == 15.0 and back["delta"] == pytest.approx(-0.6)

@@ -53,6 +53,13 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 -
 # 25 deg it would have about 47 000 grains more to erode, some 12-15 s of transient.
 $gf dem heap --geometry wedge --initial-angle 22 --lengths 480 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-480 --workers 1
+# Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
+# A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
+# take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs
+# (started at 28 deg, no freezing: the same start here, so the pair differs in width alone).
+#   $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --width 15 --rates 6000 --seeds 1 2 --flow-time 8 \
+#       --bed-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-width-15 --workers 1
+#   $gf dem compare data/dem/heap-hysteresis-above data/dem/heap-width-15 --across-width --out data/dem/heap-width
 # theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there.
 #   $gf dem heap --geometry wedge --initial-angle 25 --lengths L_SAT --rates 1000 2000 4000 8000 --seeds 1 2 \

@@ -307,6 +307,9 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--across-geometry", action="store_true",
                    help="heap tables: match points by length, width and rate whatever the geometry (reduced "
                    "heap against filled box), agreement within 2 sigma")
+    p.add_argument("--across-width", action="store_true",
+                   help="heap tables: match points by geometry, length and refill rate per unit width whatever the "
+                   "width (W = 5 d against 15 d at the same grains/(s d)), agreement within 2 sigma")
     p.set_defaults(func=cmd_compare)
 
     p = dem_sub.add_parser("hysteresis", help="the hysteresis test: one heap approached from above and from below",
@@ -383,7 +386,7 @@ def cmd_compare(args):
     from granflow.dem import compare
 
     rows = compare.compare_tables(args.a, args.b, check_setup=not args.any_setup,
-                                  across_geometry=args.across_geometry)
+                                  across_geometry=args.across_geometry, across_width=args.across_width)
     print(compare.to_markdown(rows), end="")
     if args.out:
         for path in compare.write_comparison(rows, args.out):

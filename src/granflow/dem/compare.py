@@ -47,6 +47,8 @@ KINDS = ("plane", "heap")
 HEAP_POINT = ("geometry", "length", "width", "rate")
 #: A heap point across geometries (the reduced heap against the filled box: issue 10's equivalence).
 ACROSS_GEOMETRY_POINT = ("length", "width", "rate")
+#: A heap point across widths at one refill rate per unit width (issue 10's width study: W = 5 d against 15 d).
+ACROSS_WIDTH_POINT = ("geometry", "length", "rate_per_width")
 #: Set-up columns that only one geometry has, or that the geometry sets: not compared across geometries.
 GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height",
                     "freeze_depth", "freeze_interval")
@@ -203,7 +205,7 @@ def _setup_differences(rows_a, rows_b, columns):
     return out
 
 
-def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_geometry=False):
+def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_geometry=False, across_width=False):
     """The comparison of two typed campaign tables (as :func:`granflow.dem.campaign.read_table` reads them).
 
     Parameters
@@ -219,6 +221,10 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         (:data:`GEOMETRY_COLUMNS`) out of the set-up check, and judge agreement within 2 sigma with no
         0.5 deg floor (the question is then whether the two set-ups measure the same thing, not whether
         two codes do).
+    across_width : bool
+        Heap tables only: match points by geometry, length and refill rate per unit width whatever the
+        width (W = 5 d against W = 15 d at the same grains/(s d)), agreement within 2 sigma with no floor;
+        each side's widths are given (width_a, width_b).
 
     Returns
     -------
@@ -241,6 +247,10 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         raise ValueError(f"{names[0]} is a {kind} table and {names[1]} is not; compare tables of one kind")
     if across_geometry and kind != "heap":
         raise ValueError("across_geometry compares heap tables; these are stop-angle tables")
+    if across_width and kind != "heap":
+        raise ValueError("across_width compares heap tables; these are stop-angle tables")
+    if across_width and across_geometry:
+        raise ValueError("compare across geometries or across widths, not both at once")
     engine_a, engine_b = _engine(rows_a, names[0]), _engine(rows_b, names[1])
     setup = _PLANE_SETUP if kind == "plane" else _HEAP_SETUP
     if across_geometry:
@@ -258,12 +268,13 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
             text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
             raise ValueError(f"{names[0]} and {names[1]} differ in their set-up ({text}); "
                              f"pass check_setup=False (CLI --any-setup) to compare anyway")
-    key_names = ("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across_geometry else HEAP_POINT
+    key_names = (("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across_geometry
+                 else ACROSS_WIDTH_POINT if across_width else HEAP_POINT)
     if kind == "plane":
         side_a, side_b = plane_points(rows_a), plane_points(rows_b)
     else:
         side_a, side_b = heap_points(rows_a, key_names), heap_points(rows_b, key_names)
-    floor = 0.0 if across_geometry else TOLERANCE_FLOOR
+    floor = 0.0 if across_geometry or across_width else TOLERANCE_FLOOR
     nan_side = dict.fromkeys(SIDE_COLUMNS[kind], math.nan) | {"n_seeds": 0} | (
         {"n_usable": 0, "usable": None} if kind == "heap" else {})
     out = []
@@ -276,6 +287,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         row |= {f"{c}_a": a[c] for c in SIDE_COLUMNS[kind]} | {f"{c}_b": b[c] for c in SIDE_COLUMNS[kind]}
         if across_geometry:
             row |= {"geometry_a": _geometries(rows_a, key, key_names), "geometry_b": _geometries(rows_b, key, key_names)}
+        if across_width:
+            row |= {"width_a": _widths(rows_a, key, key_names), "width_b": _widths(rows_b, key, key_names)}
         row |= agreement(a["theta"], a["sigma"], b["theta"], b["sigma"], floor=floor)
         if kind == "heap":
             r = agreement(a["R"], a["R_sigma"], b["R"], b["R_sigma"], floor=0.0)
@@ -293,6 +306,11 @@ def _geometries(rows, key, key_names):
                             if tuple(r.get(c) for c in key_names) == key})) or "-"
 
 
+def _widths(rows, key, key_names):
+    return "+".join(f"{w:g}" for w in sorted({float(r["width"]) for r in rows
+                                              if _heap_key(r, key_names) == key})) or "-"
+
+
 def agreement(theta_a, sigma_a, theta_b, sigma_b, *, floor=TOLERANCE_FLOOR, sigmas=SIGMAS):
     """delta = theta_b - theta_a, its combined sigma, the tolerance max(floor, sigmas sigma) and agree.
 
@@ -306,21 +324,24 @@ def agreement(theta_a, sigma_a, theta_b, sigma_b, *, floor=TOLERANCE_FLOOR, sigm
     return {"delta": delta, "sigma": sigma, "tolerance": tolerance, "agree": abs(delta) <= tolerance}
 
 
-def compare_tables(path_a, path_b, *, check_setup=True, across_geometry=False):
+def compare_tables(path_a, path_b, *, check_setup=True, across_geometry=False, across_width=False):
     """:func:`compare_rows` of two table files (or campaign folders holding one)."""
     path_a, path_b = _table_path(path_a), _table_path(path_b)
     return compare_rows(read_table(path_a), read_table(path_b), check_setup=check_setup,
-                        names=(str(path_a), str(path_b)), across_geometry=across_geometry)
+                        names=(str(path_a), str(path_b)), across_geometry=across_geometry,
+                        across_width=across_width)
 
 
 def columns(rows):
     """The comparison table's columns, in order."""
     kind = "plane" if "R_nominal" in rows[0] else "heap"
     across = kind == "heap" and "geometry" not in rows[0]
-    key = ("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across else HEAP_POINT
+    widths = kind == "heap" and "width_a" in rows[0]
+    key = (("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across
+           else ACROSS_WIDTH_POINT if widths else HEAP_POINT)
     side = SIDE_COLUMNS[kind]
     return (*key, "engine_a", "engine_b", *(("setup_a", "setup_b") if "setup_a" in rows[0] else ()),
-            *(("geometry_a", "geometry_b") if across else ()),
+            *(("geometry_a", "geometry_b") if across else ()), *(("width_a", "width_b") if widths else ()),
             *(f"{c}_a" for c in side), *(f"{c}_b" for c in side), "delta", "sigma", "tolerance", "agree",
             *(("delta_R", "sigma_R", "tolerance_R", "agree_R", "delta_surface", "sigma_surface",
                "tolerance_surface", "agree_surface") if kind == "heap" else ()))
@@ -368,6 +389,8 @@ def _sides(row, kind):
     columns in which they differ when one engine's tables of two set-ups are compared (--any-setup)."""
     if kind == "heap" and "geometry_a" in row:
         a, b = row["geometry_a"], row["geometry_b"]
+    elif kind == "heap" and "width_a" in row:
+        a, b = f"W = {row['width_a']} d", f"W = {row['width_b']} d"
     elif row.get("setup_a") and max(len(row["setup_a"]), len(row["setup_b"])) <= SIDE_NAME_MAX:
         a, b = row["setup_a"], row["setup_b"]
         if row["engine_a"] != row["engine_b"]:
@@ -381,11 +404,12 @@ def to_markdown(rows):
     """The comparison as a Markdown table, with a closing line counting the points that agree."""
     kind = "plane" if "R_nominal" in rows[0] else "heap"
     across = kind == "heap" and "geometry_a" in rows[0]
+    widths = kind == "heap" and "width_a" in rows[0]
     a, b = _sides(rows[0], kind)
-    floor = "2σ" if across else f"max({TOLERANCE_FLOOR:g}°, {SIGMAS:g}σ)"
+    floor = "2σ" if across or widths else f"max({TOLERANCE_FLOOR:g}°, {SIGMAS:g}σ)"
     angle = "θ_stop" if kind == "plane" else "θ_heap"
     point = ("R [d]" if kind == "plane" else "L [d], W [d], Q [grains/s]" if across
-             else "geometry, L [d], W [d], Q [grains/s]")
+             else "geometry, L [d], Q/W [grains/(s d)]" if widths else "geometry, L [d], W [d], Q [grains/s]")
     head = f"| {point} | {angle} {a} [deg] | {angle} {b} [deg] | Δ = {b} − {a} [deg] | σ [deg] | {floor} [deg] | agree |"
     rule = "|---|---|---|---|---|---|---|"
     if kind == "heap":
@@ -398,8 +422,8 @@ def to_markdown(rows):
         if kind == "plane":
             key = _fmt(row["R_nominal"], 0)
         else:
-            key = ", ".join(([row["geometry"]] if not across else []) +
-                            [_fmt(row[c], 0) for c in ("length", "width", "rate")])
+            numbers = ("length", "rate_per_width") if widths else ("length", "width", "rate")
+            key = ", ".join(([row["geometry"]] if not across else []) + [_fmt(row[c], 0) for c in numbers])
         sides = [f"{_fmt(row[f'theta_{s}'])} ± {_fmt(row[f'sigma_{s}'])} ({_seeds(row, s)})" for s in "ab"]
         line = (f"| {key} | {sides[0]} | {sides[1]} | {_fmt(row['delta'])} | {_fmt(row['sigma'])} | "
                 f"{_fmt(row['tolerance'])} | {verdicts[row['agree']]} |")
