@@ -1,20 +1,20 @@
 """Heap cost against box length: the filled box against the reduced heap, side by side in one run.
 
-    python benchmarks/bench_heap.py                    # L = 45, 90, 180 d, both geometries (~30 min, 1 core)
-    python benchmarks/bench_heap.py --lengths 45 90    # a quicker look
-    python benchmarks/bench_heap.py --initial-angle 28 # the reduced heap overfilled as the equivalence runs
-    python benchmarks/bench_heap.py --bed-depth 18 --dt 2e-5   # the set-up of the L >= 120 d campaigns
-    python benchmarks/bench_heap.py --variants wedge frozen    # freezing alone (no filled box: minutes)
+    python benchmarks/bench_heap.py                    # L = 45, 90, 180 d, reduced heap free and frozen
+    python benchmarks/bench_heap.py --variants box wedge frozen   # with the filled box (~L^2: slow)
+    python benchmarks/bench_heap.py --lengths 90 180 360          # past the short heaps' end effects
+    python benchmarks/bench_heap.py --initial-angle 25 --bed-depth 18 --dt 2e-5   # the L = 240 d campaign's set-up
 
-For each (geometry, L) the real heap deck runs with a short settle and a short flow after the front
-wall is opened; the engine's own loop time of that flow run, per simulated second, is the cost; the
-grains are those in the box during it. A straight line through log(cost) against log(L) gives the
-exponent (target for the reduced heap: <= 1.2; the filled box is near 2). The reduced heap runs twice:
-with every grain free, and with the bed deeper than --freeze-depth frozen (dem/bed.py, flow_commands;
-the default freezes below the bed's own depth, so the bed is that deep everywhere), its flow in two
-intervals (one renewal of the frozen set, as a campaign's runs renew it every 0.25 s). The pile is not at its
-steady state after so short a flow, but the grain count and the packing are those of the runs, and
-the cost per grain-step does not depend on the rest. Run it with nothing else on the machine.
+For each (variant, L) the real heap deck runs with a short settle, then --flow-time of flow after the
+front wall is opened. The cost is the engine's own loop time per simulated second over the flow after
+--skip: the first moments after opening are the pile's front collapsing (in the L = 480 d campaign run
+the first 0.25 s interval took 1.4 times the second), not what a campaign's 8 s of flow cost. The
+grains are those in the box over the same part. The reduced heap runs twice, in the same --interval
+runs: with every grain free (its freeze depth beyond the box: the renewals and neighbour-list
+exclusions happen, of an empty set), and with the bed deeper than --freeze-depth frozen (dem/bed.py,
+flow_commands; the default freezes below the bed's own depth). The filled box runs its flow as one run,
+so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
+(target for the reduced heap: <= 1.2; the filled box is near 2). Run it with nothing else on the machine.
 """
 
 import argparse
@@ -26,6 +26,7 @@ import tempfile
 import numpy as np
 
 from granflow.dem.analysis import frozen_renewals, join_thermo
+from granflow.dem.bed import FREEZE_MIN_DEPTH
 from granflow.dem.engine import EngineProfile
 from granflow.dem.heap import HeapSetup, run_heap
 from granflow.dem.parsers import parse_thermo
@@ -33,22 +34,34 @@ from granflow.dem.parsers import parse_thermo
 _LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms")
 
 
-def measure(geometry, length, root, flow_time, initial_angle=25.0, dt=1e-5, bed_depth=14.0, freeze_depth=0.0):
+#: A freeze depth no grain reaches: the reduced heap "free", run in the same intervals as the frozen one. [d]
+UNREACHED_DEPTH = 1.0e4
+
+
+def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_depth=18.0, freeze_depth=0.0,
+            interval=0.125, skip=0.25, name=None):
+    """Run one heap and return its cost per simulated second over the flow runs that start after `skip`."""
+    intervals = geometry == "wedge"
     setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
                       settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time,
-                      initial_angle=initial_angle, dt=dt, bed_depth=bed_depth, freeze_depth=freeze_depth,
-                      freeze_interval=flow_time / 2 if freeze_depth else HeapSetup.freeze_interval)
-    name = "frozen" if freeze_depth else geometry
+                      initial_angle=initial_angle, dt=dt, bed_depth=bed_depth,
+                      freeze_depth=(freeze_depth or UNREACHED_DEPTH) if intervals else 0.0,
+                      freeze_interval=interval if intervals else HeapSetup.freeze_interval)
+    name = name or geometry
     run = run_heap(setup, root / f"{name}-L{length:g}", EngineProfile())
-    loops = _LOOP.findall(run.log)[-setup.flow_runs:]
-    seconds = sum(float(s) for s, _, _ in loops)
-    steps = sum(int(n) for _, n, _ in loops)
-    flow = join_thermo(parse_thermo(run.log)[-setup.flow_runs:])
+    n = setup.flow_runs
+    loops = _LOOP.findall(run.log)[-n:]
+    blocks = parse_thermo(run.log)[-n:]
+    frozen = [count for _, count in frozen_renewals(run.log)] or [0] * n
+    first = min(n - 1, math.ceil(skip / interval - 1e-9)) if intervals else 0
+    seconds = sum(float(s) for s, _, _ in loops[first:])
+    steps = sum(int(k) for _, k, _ in loops[first:])
+    flow = join_thermo(blocks[first:])
     grains = float(np.mean(flow["nflow"]))
-    frozen = [n for _, n in frozen_renewals(run.log)]
-    cost = seconds / (steps * setup.dt)
-    return {"geometry": name, "L": length, "grains": grains, "free": grains - (np.mean(frozen) if frozen else 0.0),
-            "wall_per_simulated_s": cost, "grain_steps_per_s": grains * steps / seconds}
+    free = grains - float(np.mean(frozen[first:]))
+    return {"geometry": name, "L": length, "grains": grains, "free": free,
+            "wall_per_simulated_s": seconds / (steps * setup.dt), "grain_steps_per_s": grains * steps / seconds,
+            "measured_s": steps * setup.dt, "skipped_s": first * interval if intervals else 0.0}
 
 
 def exponent(lengths, values):
@@ -59,28 +72,40 @@ def exponent(lengths, values):
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--lengths", type=float, nargs="+", default=[45.0, 90.0, 180.0])
-    parser.add_argument("--flow-time", type=float, default=0.1, help="simulated flow per run, s [%(default)s]")
-    parser.add_argument("--initial-angle", type=float, default=25.0,
-                        help="reduced heap's initial surface, deg; the box-length campaign's [%(default)s]")
-    parser.add_argument("--dt", type=float, default=1e-5, help="time step, s [%(default)s]")
-    parser.add_argument("--bed-depth", type=float, default=14.0, help="reduced heap's bed depth, d [%(default)s]")
-    parser.add_argument("--freeze-depth", type=float, help="frozen run's freeze depth, d [the bed depth]; 0: no "
-                        "frozen run")
-    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen"), default=["box", "wedge", "frozen"],
-                        help="what to run: the filled box, the reduced heap, the reduced heap frozen [all three]")
+    parser.add_argument("--flow-time", type=float, default=0.5, help="simulated flow per run, s [%(default)s]")
+    parser.add_argument("--skip", type=float, default=0.25,
+                        help="reduced heap: flow after opening not counted, s [%(default)s]")
+    parser.add_argument("--interval", type=float, default=0.125,
+                        help="reduced heap: flow runs (and renewals of the frozen set) this long, s [%(default)s]")
+    parser.add_argument("--initial-angle", type=float, default=22.0,
+                        help="initial surface, deg; near the steady heap's keeps the transient short [%(default)s]")
+    parser.add_argument("--dt", type=float, default=2e-5, help="time step, s [%(default)s]")
+    parser.add_argument("--bed-depth", type=float, default=18.0, help="reduced heap's bed depth, d [%(default)s]")
+    parser.add_argument("--freeze-depth", type=float, help="frozen run's freeze depth, d [the bed depth]")
+    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen"), default=["wedge", "frozen"],
+                        help="the filled box, the reduced heap with every grain free, the reduced heap frozen "
+                        "[%(default)s]")
     parser.add_argument("--out", help="keep the run directories here")
     args = parser.parse_args()
+    if not 0.0 <= args.skip < args.flow_time:
+        parser.error(f"--skip {args.skip:g} must be in [0, --flow-time {args.flow_time:g})")
+    if args.freeze_depth is not None and args.freeze_depth < FREEZE_MIN_DEPTH:
+        parser.error(f"--freeze-depth {args.freeze_depth:g} d: at least {FREEZE_MIN_DEPTH:g} d (leave out the "
+                     f"frozen variant instead of freezing nothing)")
     root = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-heap-"))
     freeze = args.bed_depth if args.freeze_depth is None else args.freeze_depth
     known = {"box": ("box", 0.0), "wedge": ("wedge", 0.0), "frozen": ("wedge", freeze)}
-    variants = [known[v] for v in args.variants if v != "frozen" or freeze]
-    rows = [measure(g, L, root, args.flow_time, args.initial_angle, args.dt, args.bed_depth, f)
-            for L in args.lengths for g, f in variants]
+    rows = [measure(known[v][0], L, root, args.flow_time, args.initial_angle, args.dt, args.bed_depth, known[v][1],
+                    args.interval, args.skip, name=v)
+            for L in args.lengths for v in args.variants]
+    skipped = max((r["skipped_s"] for r in rows), default=0.0)
+    print(f"flow {args.flow_time:g} s; the reduced heap's cost counted after {skipped:g} s, in runs of "
+          f"{args.interval:g} s; the filled box's over its whole flow")
     print(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'free':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
     for r in rows:
         print(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['free']:8.0f} {r['wall_per_simulated_s']:15.1f} "
               f"{r['grain_steps_per_s']:14.3g}")
-    names = [r["geometry"] for r in rows[:len(variants)]]
+    names = list(args.variants)
     for g in names:
         sel = [r for r in rows if r["geometry"] == g]
         if len(sel) >= 2:
@@ -88,7 +113,7 @@ def main():
             print(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
                   f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}, "
                   f"free grains ~ L^{exponent(ls, [r['free'] for r in sel]):.2f}")
-    reference = names[0]  # the box where it ran, else the unfrozen reduced heap
+    reference = names[0]  # the first variant given
     for L in args.lengths:
         ref = next(r for r in rows if r["geometry"] == reference and r["L"] == L)
         for g in names[1:]:

@@ -60,7 +60,7 @@ def test_a_thickness_one_campaign_lacks_is_shown_missing():
     # At R = 20 only one campaign: no spread, no trend.
     assert by_R[20.0]["spread"] is None and by_R[20.0]["slope"] is None
     text = sweep.to_markdown(got)
-    assert "| 20 |" in text and text.count("–") >= 4
+    assert "| 20 | - | 25" not in text and text.count(" - |") >= 4
 
 
 def test_two_knobs_name_the_campaigns_by_both():
@@ -76,10 +76,40 @@ def test_two_knobs_name_the_campaigns_by_both():
     ([variant(0.0), variant(0.0)[:3] + variant(0.0, dwell=2.0)[3:]], None, "mixes dwell"),
     ([variant(0.0), variant(0.0, dwell=2.0)], "ke_stop", "not a set-up column that varies"),
     ([variant(0.0), variant(0.0, stop_energy="total")], "stop_energy", "not a positive number"),
+    ([variant(0.0), variant(0.0, dwell=0.0)], "dwell", "not a positive number"),
+    ([variant(0.0), variant(0.0, dwell=-1.0)], "dwell", "not a positive number"),
+    ([variant(0.0), variant(0.0, dwell=2.0), variant(0.5, dwell=2.0)], "dwell", "same set-up"),
+    ([variant(0.0), variant(0.0, dwell=2.0, dt=2e-5)], "dwell", "dt vary too"),
 ])
 def test_refusals(tables, against, message):
     with pytest.raises(ValueError, match=message):
         sweep.sweep_rows(tables, [f"t{i}" for i in range(len(tables))], against=against)
+
+
+def test_the_trend_weighs_each_campaign_by_its_error():
+    # At R = 6 three dwells, 1, 2 and 4 s: thetas 23, 24 and 23.5 with errors 0.1, 0.2 and 0.4 (brackets
+    # widened to give them). By hand with u = 0, 1, 2 and w = 100, 25, 6.25: sum w = 131.25,
+    # sum w u = 37.5, sum w u^2 = 50, sum w theta = 3046.875, sum w u theta = 893.75;
+    # slope = (131.25 * 893.75 - 37.5 * 3046.875) / (131.25 * 50 - 37.5^2) = 3046.875 / 5156.25 = 0.590909...,
+    # its error sqrt(131.25 / 5156.25) = 0.15954... An unweighted fit would give 0.25.
+    def one(theta, sigma, dwell):
+        # One seed: its standard error is the bracket's width over sqrt(12).
+        half = 0.5 * sigma * math.sqrt(12.0)
+        row = [r for r in read_table(RECORDED) if r["R_nominal"] == 6.0][0]
+        return [row | {"theta_stop": theta, "bracket_low": theta - half, "bracket_high": theta + half, "dwell": dwell}]
+
+    got = sweep.sweep_rows([one(23.0, 0.1, 1.0), one(24.0, 0.2, 2.0), one(23.5, 0.4, 4.0)], "abc", against="dwell")
+    (row,) = got["rows"]
+    assert [row[f"sigma_{k}"] for k in range(3)] == pytest.approx([0.1, 0.2, 0.4])
+    assert row["slope"] == pytest.approx(3046.875 / 5156.25)
+    assert row["slope_sigma"] == pytest.approx(math.sqrt(131.25 / 5156.25))
+    assert row["last_change"] == pytest.approx(-0.5) and row["last_change_sigma"] == pytest.approx(math.hypot(0.2, 0.4))
+
+
+def test_a_table_without_engine_reads_as_liggghts():
+    old = [r | {"engine": None} for r in variant(0.0)]
+    got = sweep.sweep_rows([old, variant(0.2, dwell=2.0)], ["old", "new"])
+    assert got["varying"] == ["dwell"]
 
 
 def write_plane(path, rows):

@@ -515,14 +515,14 @@ def _engine_progress(run_dir):
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
     the engine flushes its log rarely, its stdout as it goes.
     """
-    from granflow.dem.engine import ENGINES
+    from granflow.dem.engine import ENGINES, STDOUT_NAME
 
     try:
         deck = json.loads((run_dir / "params.json").read_text())["deck"]
         total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    names = sorted({family.log_name for family in ENGINES.values()} | {"stdout.txt"})
+    names = sorted({family.log_name for family in ENGINES.values()} | {STDOUT_NAME})
     steps = [step for step in (_last_step(run_dir / name) for name in names) if step is not None]
     return (max(steps), total) if steps else None
 

@@ -230,7 +230,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     -------
     list of dict
         One per point present in either table, sorted: the point's key (R_nominal, or geometry, length,
-        width, rate), engine_a, engine_b, each side's columns (:data:`SIDE_COLUMNS`, suffixed _a and _b),
+        width, rate; across geometries length, width, rate; across widths geometry, length,
+        rate_per_width, with each side's widths width_a and width_b), engine_a, engine_b, each side's columns (:data:`SIDE_COLUMNS`, suffixed _a and _b),
         delta = theta_b - theta_a, sigma (combined), tolerance = max(0.5, 2 sigma) and agree
         (|delta| <= tolerance); heap tables add delta_R, sigma_R, tolerance_R = 2 sigma_R and agree_R
         for the vertical thickness. A point missing from one table, or without a result there, has NaN

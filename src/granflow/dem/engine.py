@@ -28,6 +28,8 @@ from granflow.dem.errors import ConfigError, LostGrains, RunFailed, RunIncomplet
 from granflow.dem.parsers import parse_thermo
 
 DECK_NAME = "in.deck"
+#: The engine's captured standard output in its run folder (current where its own log is buffered).
+STDOUT_NAME = "stdout.txt"
 _TAIL_LINES = 25
 #: Seconds an interrupted engine gets between SIGTERM and SIGKILL.
 KILL_GRACE = 3.0
@@ -393,7 +395,7 @@ def run_deck(profile, run_dir, deck_text, files=None):
     log_path = run_dir / profile.log_name
     log_path.unlink(missing_ok=True)
     start = time.perf_counter()
-    with open(run_dir / "stdout.txt", "w") as out, open(run_dir / "stderr.txt", "w") as err:
+    with open(run_dir / STDOUT_NAME, "w") as out, open(run_dir / "stderr.txt", "w") as err:
         try:
             proc = subprocess.Popen(_tied_to_parent(profile.argv()), cwd=run_dir, stdout=out, stderr=err,
                                     env=profile.environment(), start_new_session=True)
@@ -414,7 +416,7 @@ def run_deck(profile, run_dir, deck_text, files=None):
     wall = time.perf_counter() - start
     text = log_path.read_text(errors="replace") if log_path.exists() else ""
     if not text:
-        text = (run_dir / "stdout.txt").read_text(errors="replace")
+        text = (run_dir / STDOUT_NAME).read_text(errors="replace")
     stderr_text = (run_dir / "stderr.txt").read_text(errors="replace")
     check_log(text + ("\n" + stderr_text if returncode != 0 else ""), returncode, run_dir, family)
     return EngineRun(run_dir=run_dir, log=text, thermo=parse_thermo(text), wall_time=wall,

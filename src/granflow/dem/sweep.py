@@ -33,7 +33,7 @@ SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
 
 
 def _one_value(rows, column, name):
-    values = {r.get(column) for r in rows}
+    values = {(r.get(column) or "liggghts") if column == "engine" else r.get(column) for r in rows}
     if len(values) > 1:
         raise ValueError(f"{name} mixes {column} values {sorted(values, key=str)}: one campaign, one set-up")
     return values.pop()
@@ -85,24 +85,40 @@ def sweep_rows(tables, names, *, against=None):
     ------
     ValueError
         Fewer than two tables, a table that is not a stop-angle table or mixes set-ups, tables that do
-        not differ in set-up, or an `against` that does not vary or is not a positive number.
+        not differ in set-up or two with the same set-up, or an `against` that does not vary, varies
+        together with another column, or is not a positive number.
     """
     if len(tables) < 2:
         raise ValueError("a sweep needs at least two campaigns")
+    if len(names) != len(tables):
+        raise ValueError(f"{len(tables)} tables and {len(names)} names")
     setups = []
     for rows, name in zip(tables, names):
         if table_kind(rows, name) != "plane":
             raise ValueError(f"{name} is a heap table; a sweep compares stop-angle tables")
         setups.append({c: _one_value(rows, c, name) for c in SWEEP_COLUMNS})
-    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1]
+    # A column some table lacks (an older table) names nothing: it is left out.
+    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1 and all(s[c] is not None for s in setups)]
     if not varying:
         raise ValueError("the campaigns do not differ in set-up: nothing to sweep (granflow dem compare puts "
                          "two seeds' sets side by side)")
+    seen = {}
+    for setup, name in zip(setups, names):
+        key = tuple(setup[c] for c in varying)
+        if key in seen:
+            raise ValueError(f"{seen[key]} and {name} have the same set-up ({_label(setup, varying)}): one "
+                             f"campaign per value")
+        seen[key] = name
     order = list(range(len(tables)))
     if against is not None:
         if against not in varying:
             raise ValueError(f"--against {against}: not a set-up column that varies here (these do: "
                              f"{', '.join(varying)})")
+        others = [c for c in varying if c != against]
+        if others:
+            raise ValueError(f"--against {against}: {', '.join(others)} vary too, so the trend would not be "
+                             f"{against}'s alone; sweep campaigns that differ in {against} only, or leave out "
+                             f"--against")
         for setup, name in zip(setups, names):
             value = setup[against]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
@@ -113,7 +129,7 @@ def sweep_rows(tables, names, *, against=None):
     points = [plane_points(tables[i]) for i in order]
     seeds = [{} for _ in order]
     for k, i in enumerate(order):
-        for r in tables[i]:
+        for r in sorted(tables[i], key=lambda r: r["seed"]):
             seeds[k].setdefault(float(r["R_nominal"]), []).append(0.5 * (r["bracket_low"] + r["bracket_high"]))
     out = []
     for R in sorted(set().union(*points)):
@@ -126,7 +142,7 @@ def sweep_rows(tables, names, *, against=None):
             row[f"n_seeds_{k}"] = point["n_seeds"] if point else 0
             row[f"R_measured_{k}"] = point["R_measured"] if point else None
             row[f"seeds_{k}"] = " / ".join(f"{t:.2f}" for t in seeds[k].get(R, []))
-            if point:
+            if point and math.isfinite(point["theta"]) and math.isfinite(point["sigma"]):
                 have.append((k, point["theta"], point["sigma"]))
         thetas = [t for _, t, _ in have]
         row["spread"] = max(thetas) - min(thetas) if len(have) > 1 else None
@@ -172,15 +188,14 @@ def to_markdown(sweep):
     for row in sweep["rows"]:
         cells = []
         for k in range(len(labels)):
-            if row[f"theta_{k}"] is None:
-                cells.append("–")
+            if row[f"theta_{k}"] is None or not math.isfinite(row[f"theta_{k}"]):
+                cells.append("-")
             else:
                 cells.append(f"{_fmt(row[f'theta_{k}'])} ± {_fmt(row[f'sigma_{k}'])} ({row[f'seeds_{k}']})")
-        spread = "–" if row["spread"] is None else _fmt(row["spread"])
-        line = f"| {_fmt(row['R_nominal'], 0)} | " + " | ".join(cells) + f" | {spread} |"
+        line = f"| {_fmt(row['R_nominal'], 0)} | " + " | ".join(cells) + f" | {_fmt(row['spread'])} |"
         if sweep["against"]:
-            slope = "–" if row["slope"] is None else f"{row['slope']:+.2f} ± {row['slope_sigma']:.2f}"
-            last = ("–" if row["last_change"] is None
+            slope = "-" if row["slope"] is None else f"{row['slope']:+.2f} ± {row['slope_sigma']:.2f}"
+            last = ("-" if row["last_change"] is None
                     else f"{row['last_change']:+.2f} ± {row['last_change_sigma']:.2f}")
             line += f" {slope} | {last} |"
         lines.append(line)
