@@ -48,11 +48,15 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --se
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
-# L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d): L = 480 d next, about 100 min a run
-# on 2 ranks (the free grains double). Started at 22 deg, just above the 240 d heap's 22.0 deg surface: from
-# 25 deg it would have about 47 000 grains more to erode, some 12-15 s of transient.
-$gf dem heap --geometry wedge --initial-angle 22 --lengths 480 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-480 --workers 1
+# L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d). L = 480 d started at 22 deg (2026-12-16,
+# stopped after 2.8 s of flow, no result): from a surface below theta_stop of the flowing layer the flow
+# front advances by deposition at about 60 d/s (x = 114 d at 2.05 s, 160 d at 2.8 s), so it would reach
+# the exit only at about 8 s: never steady within the flow, and each 0.25 s cost 200-270 s on 2 ranks
+# (70 000-74 000 grains, 12 700-24 800 frozen), about 2.5 h a run. From 25 deg, as L = 240 d, the front
+# runs fast but some 44 000 grains more must be eroded. Next: L = 360 d, the same set-up as 240 d (so the
+# same folder), about 100-110 min a run on 2 ranks, one seed per session:
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 # Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
 # A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
 # take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs

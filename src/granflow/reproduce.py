@@ -41,7 +41,7 @@ HEAP_LENGTHS = "dem/heap-lengths"
 #: later folder's run: the hysteresis test's L = 120 d heaps from above stand for L = 120 d until the
 #: box-length study (bed 18 d, frozen below 18 d) has its own. Absent folders are skipped.
 HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
-                         "dem/heap-hysteresis-above", "dem/heap-wedge-lengths", "dem/heap-wedge-lengths-480")
+                         "dem/heap-hysteresis-above", "dem/heap-wedge-lengths")
 #: The DEM hysteresis test's campaign pairs (from above, from below), each folder's usable runs at
 #: equal (geometry, L, W, Q): the L = 60 d pilot, then the test at L >= 120 d. Absent pairs are skipped.
 HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-below"),
