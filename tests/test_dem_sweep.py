@@ -112,6 +112,16 @@ def test_a_table_without_engine_reads_as_liggghts():
     assert got["varying"] == ["dwell"]
 
 
+def test_a_column_that_does_not_apply_still_tells_campaigns_apart():
+    # Two descents (their rates) beside a bisection (rate None): three campaigns, the bisection's label
+    # without a rate.
+    got = sweep.sweep_rows([variant(0.0), variant(-0.3, protocol="descent", rate=1.0),
+                            variant(-0.1, protocol="descent", rate=0.25)], ["b", "d1", "d025"])
+    assert got["varying"] == ["protocol", "rate"]
+    assert [c["label"] for c in got["campaigns"]] == ["protocol bisection", "protocol descent, rate 1",
+                                                      "protocol descent, rate 0.25"]
+
+
 def write_plane(path, rows):
     TABLES["plane"].write(path, [{c: r[c] for c in CSV_COLUMNS} for r in rows])
     return path

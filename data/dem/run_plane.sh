@@ -6,13 +6,13 @@
 # the translational kinetic energy alone (`--stop-energy translational`); the defaults are now `converged`
 # and `total` (translational plus rotational), and a folder refuses to be resumed with another protocol or
 # another stop energy.
-# `bash data/dem/run_plane.sh --issue11` runs the studies of issue 11 instead (not run yet; below).
+# `bash data/dem/run_plane.sh --issue11` runs the studies of issue 11 instead (below; (1) is done).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
 if [[ "${1:-}" == "--issue11" ]]; then
-    # Issue 11, a stop angle that converges: the studies below are NOT run yet. Each writes its own folder
+    # Issue 11, a stop angle that converges: (1) is done (2026-12-16), the rest in progress. Each writes its own folder
     # (results per run, stop_angles.csv); rerun to resume. Every run here counts rotational kinetic energy
     # in "stopped" (kpg = translational + rotational); the shipped folders above counted translation only.
     # Costs are wall-time estimates on 2 cores with 2 workers, from the shipped campaign's (about 6e6

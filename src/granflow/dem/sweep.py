@@ -40,7 +40,8 @@ def _one_value(rows, column, name):
 
 
 def _label(setup, varying):
-    return ", ".join(f"{c} {setup[c]:g}" if isinstance(setup[c], float) else f"{c} {setup[c]}" for c in varying)
+    return ", ".join(f"{c} {setup[c]:g}" if isinstance(setup[c], float) else f"{c} {setup[c]}" for c in varying
+                     if setup[c] is not None)
 
 
 def _slope(points):
@@ -97,8 +98,9 @@ def sweep_rows(tables, names, *, against=None):
         if table_kind(rows, name) != "plane":
             raise ValueError(f"{name} is a heap table; a sweep compares stop-angle tables")
         setups.append({c: _one_value(rows, c, name) for c in SWEEP_COLUMNS})
-    # A column some table lacks (an older table) names nothing: it is left out.
-    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1 and all(s[c] is not None for s in setups)]
+    # None is a value here: a column that does not apply to a protocol (a bisection's rate) still tells the
+    # campaigns apart where it does (two descents' rates); a label leaves it out.
+    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1]
     if not varying:
         raise ValueError("the campaigns do not differ in set-up: nothing to sweep (granflow dem compare puts "
                          "two seeds' sets side by side)")
