@@ -106,6 +106,14 @@ def test_the_trend_weighs_each_campaign_by_its_error():
     assert row["last_change"] == pytest.approx(-0.5) and row["last_change_sigma"] == pytest.approx(math.hypot(0.2, 0.4))
 
 
+def test_rounding_noise_is_not_a_set_up():
+    # A descent's precision is rate x check interval: 0.25 x 0.08 gives 0.019999999999999574 on one row and
+    # 0.020000000000003126 on another (as the shipped descent-1 table has). One set-up, not two.
+    noisy = [r | {"precision": 0.02 + (4e-15 if i % 2 else -4e-16)} for i, r in enumerate(variant(0.0))]
+    got = sweep.sweep_rows([noisy, variant(0.1, dwell=2.0, precision=0.02)], ["a", "b"])
+    assert got["varying"] == ["dwell"]
+
+
 def test_a_table_without_engine_reads_as_liggghts():
     old = [r | {"engine": None} for r in variant(0.0)]
     got = sweep.sweep_rows([old, variant(0.2, dwell=2.0)], ["old", "new"])

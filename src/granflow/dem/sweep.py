@@ -32,8 +32,19 @@ from granflow.dem.compare import _PLANE_SETUP, _csv_text, _fmt, _table_path, _wr
 SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
 
 
+def _value(row, column):
+    """A set-up value as the sweep compares it: floats to 12 digits (a descent's precision, rate times the
+    check interval, carries rounding noise), a missing engine as LIGGGHTS."""
+    value = row.get(column)
+    if column == "engine":
+        return value or "liggghts"
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.12g}")
+    return value
+
+
 def _one_value(rows, column, name):
-    values = {(r.get(column) or "liggghts") if column == "engine" else r.get(column) for r in rows}
+    values = {_value(r, column) for r in rows}
     if len(values) > 1:
         raise ValueError(f"{name} mixes {column} values {sorted(values, key=str)}: one campaign, one set-up")
     return values.pop()
