@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
 if [[ "${1:-}" == "--issue11" ]]; then
-    # Issue 11, a stop angle that converges: (1) is done (2026-12-16), the rest in progress. Each writes its own folder
+    # Issue 11, a stop angle that converges: (1) is done (2026-12-16), (2) too, the rest in progress. Each writes its own folder
     # (results per run, stop_angles.csv); rerun to resume. Every run here counts rotational kinetic energy
     # in "stopped" (kpg = translational + rotational); the shipped folders above counted translation only.
     # Costs are wall-time estimates on 2 cores with 2 workers, from the shipped campaign's (about 6e6
