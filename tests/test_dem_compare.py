@@ -81,6 +81,16 @@ def test_one_seed_has_only_its_bracket_for_error():
     assert row["n_seeds_a"] == 1 and row["sigma_a"] == pytest.approx(WIDTH / math.sqrt(12.0))
 
 
+def test_rounding_noise_in_a_set_up_float_is_not_a_difference():
+    # A descent's precision is rate x check interval: 0.25 * 0.02 gives 0.005000000000000001 on one run and
+    # 0.005 on another; the two are one set-up (12 digits, as sweep reads them), 0.0051 is another.
+    a = read_table(RECORDED)
+    noisy = shifted(a, {}, width=10.0 + 1e-14)
+    assert compare.compare_rows(a, noisy)
+    with pytest.raises(ValueError, match="differ in their set-up"):
+        compare.compare_rows(a, shifted(a, {}, width=10.0 + 1e-9))
+
+
 def test_tables_of_different_set_ups_kinds_or_mixed_engines_are_refused(tmp_path):
     a = read_table(RECORDED)
     with pytest.raises(ValueError, match=r"differ in their set-up \(width: \[10.0\] vs \[5.0\]\)"):

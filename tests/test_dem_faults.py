@@ -6,11 +6,13 @@ import json
 import os
 import pathlib
 import stat
+import sys
+from unittest import mock
 
 import pytest
 
 from granflow.cli import main
-from granflow.dem.campaign import (CSV_NAME, HEAP_CSV_NAME, TABLES, Campaign, CampaignLock, HeapCampaign,
+from granflow.dem.campaign import (CSV_NAME, command_history, HEAP_CSV_NAME, TABLES, Campaign, CampaignLock, HeapCampaign,
                                    gather, read_table)
 from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import CampaignBusy, ConfigError
@@ -111,6 +113,27 @@ def test_a_campaign_with_a_failed_run_exits_non_zero_after_saving(tmp_path, caps
     assert not (out / "results" / "R2-s1.json").exists()
     assert read_table(out / CSV_NAME) == []  # the table is written, with what succeeded: nothing
     assert json.loads((out / "campaign.json").read_text())["kind"] == "plane"
+
+
+def test_campaign_json_keeps_every_command_that_ran_into_the_folder(tmp_path, capsys):
+    # A folder grows by resumes (another length, another seed); `command` is the latest, `commands` all of
+    # them once each, oldest first. The engine fails at once, so nothing runs.
+    failing = tmp_path / "failing-engine"
+    failing.write_text("#!/bin/sh\nexit 3\n")
+    failing.chmod(failing.stat().st_mode | stat.S_IXUSR)
+    out = tmp_path / "c"
+    first = ["dem", "plane", "--R", "2", "--out", str(out), "--binary", str(failing)]
+    second = first[:4] + ["4"] + first[4:]
+    for argv in (first, second, first):
+        with mock.patch.object(sys, "argv", ["granflow", *argv]):
+            assert main(argv) == 1
+    recorded = json.loads((out / "campaign.json").read_text())
+    assert recorded["command"] == " ".join(["granflow", *first])
+    assert recorded["commands"] == [" ".join(["granflow", *first]), " ".join(["granflow", *second])]
+    # a folder shipped before the list starts it with its one command
+    assert command_history({"command": "granflow dem heap --lengths 240"}, "granflow dem heap --lengths 360") == [
+        "granflow dem heap --lengths 240", "granflow dem heap --lengths 360"]
+    assert command_history({}, "granflow dem plane") == ["granflow dem plane"]
 
 
 @pytest.mark.parametrize("model", ROLLING_MODELS)

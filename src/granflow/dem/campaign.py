@@ -66,6 +66,18 @@ def setup_differs(a, b):
     return a != b
 
 
+def command_history(recorded, command):
+    """Every command that has run into a campaign folder, oldest first, `command` last among the new.
+
+    A folder grows by resumes that add lengths, rates or seeds at one set-up; campaign.json's `command`
+    is the latest, `commands` all of them (a folder from before this list starts it with its `command`).
+    """
+    history = recorded.get("commands")
+    if not isinstance(history, list) or not all(isinstance(c, str) for c in history):
+        history = [recorded["command"]] if isinstance(recorded.get("command"), str) else []
+    return history if command in history else [*history, command]
+
+
 def recorded_profile(profile):
     """The engine profile as campaign.json records it: the family's own executables by name.
 
@@ -847,9 +859,10 @@ class Runner:
             results = self.out_dir / "results"
             results.mkdir(parents=True, exist_ok=True)
             remove_stale_tmp(results)
+            command = " ".join(["granflow", *sys.argv[1:]])
             write_json(self.out_dir / "campaign.json", self.describe() | {
                 "kind": self.kind, "profile": recorded_profile(self.profile),
-                "command": " ".join(["granflow", *sys.argv[1:]]),
+                "command": command, "commands": command_history(self._recorded(), command),
             })
             warn = (lambda message: log(f"warning: {message}"))
             todo = self.pending(warn)

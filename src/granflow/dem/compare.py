@@ -87,8 +87,20 @@ def table_kind(rows, name="table"):
     raise ValueError(f"{name} is neither a stop-angle table (theta_stop) nor a heap table (theta_heap)")
 
 
+def setup_value(row, column):
+    """A recorded set-up value as comparisons read it: floats to 12 digits (a descent's precision, rate
+    times the check interval, carries rounding noise), a missing engine as LIGGGHTS (tables from before
+    the engine column)."""
+    value = row.get(column)
+    if column == "engine":
+        return str(value or "liggghts")
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.12g}")
+    return value
+
+
 def _engine(rows, name):
-    engines = sorted({str(r.get("engine") or "liggghts") for r in rows})
+    engines = sorted({setup_value(r, "engine") for r in rows})
     if len(engines) != 1:
         raise ValueError(f"{name} mixes engines {engines}; compare one engine's table with another's")
     return engines[0]
@@ -106,18 +118,19 @@ def _mean_error(values, errors):
 def plane_points(rows):
     """Per nominal thickness: the engine's mean stop angle over seeds and its standard error.
 
-    Returns {R_nominal: dict(R_measured, theta, sigma, seed_std, low, high, n_seeds)}; low and high
-    are the union of the seeds' brackets (:func:`granflow.dem.campaign.summarize`). [deg, d]
+    Returns {R_nominal: dict(R_measured, theta, sigma, seed_std, low, high, n_seeds, centres)}; low and
+    high are the union of the seeds' brackets (:func:`granflow.dem.campaign.summarize`), centres the
+    seeds' bracket centres in seed order. [deg, d]
     """
     out = {}
     for line in summarize(rows):
-        group = [r for r in rows if float(r["R_nominal"]) == line["R_nominal"]]
+        group = sorted((r for r in rows if float(r["R_nominal"]) == line["R_nominal"]), key=lambda r: r["seed"])
         centres = [0.5 * (float(r["bracket_low"]) + float(r["bracket_high"])) for r in group]
         widths = [(float(r["bracket_high"]) - float(r["bracket_low"])) / math.sqrt(12.0) for r in group]
         mean, sigma, spread = _mean_error(centres, widths)
         out[line["R_nominal"]] = {"R_measured": line["R_measured"], "theta": mean, "sigma": sigma,
                                   "seed_std": spread, "low": line["low"], "high": line["high"],
-                                  "n_seeds": line["n_seeds"]}
+                                  "n_seeds": line["n_seeds"], "centres": centres}
     return out
 
 
@@ -198,8 +211,8 @@ def _setup_differences(rows_a, rows_b, columns):
     """Set-up columns whose values differ between (or within) the two tables: name -> (values A, values B)."""
     out = {}
     for column in columns:
-        a = {r.get(column) for r in rows_a}
-        b = {r.get(column) for r in rows_b}
+        a = {setup_value(r, column) for r in rows_a}
+        b = {setup_value(r, column) for r in rows_b}
         if a != b:
             out[column] = (sorted(a, key=str), sorted(b, key=str))
     return out

@@ -26,25 +26,15 @@ from __future__ import annotations
 import math
 
 from granflow.dem.campaign import read_table
-from granflow.dem.compare import _PLANE_SETUP, _csv_text, _fmt, _table_path, _write_pair, plane_points, table_kind
+from granflow.dem.compare import (_PLANE_SETUP, _csv_text, _fmt, _table_path, _write_pair, plane_points,
+                                   setup_value, table_kind)
 
 #: The columns whose values name a campaign of the sweep (its set-up, its measurement, its engine).
 SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
 
 
-def _value(row, column):
-    """A set-up value as the sweep compares it: floats to 12 digits (a descent's precision, rate times the
-    check interval, carries rounding noise), a missing engine as LIGGGHTS."""
-    value = row.get(column)
-    if column == "engine":
-        return value or "liggghts"
-    if isinstance(value, float) and math.isfinite(value):
-        return float(f"{value:.12g}")
-    return value
-
-
 def _one_value(rows, column, name):
-    values = {_value(r, column) for r in rows}
+    values = {setup_value(r, column) for r in rows}
     if len(values) > 1:
         raise ValueError(f"{name} mixes {column} values {sorted(values, key=str)}: one campaign, one set-up")
     return values.pop()
@@ -140,10 +130,6 @@ def sweep_rows(tables, names, *, against=None):
     campaigns = [{"name": names[i], "label": _label(setups[i], varying)} | {c: setups[i][c] for c in varying}
                  for i in order]
     points = [plane_points(tables[i]) for i in order]
-    seeds = [{} for _ in order]
-    for k, i in enumerate(order):
-        for r in sorted(tables[i], key=lambda r: r["seed"]):
-            seeds[k].setdefault(float(r["R_nominal"]), []).append(0.5 * (r["bracket_low"] + r["bracket_high"]))
     out = []
     for R in sorted(set().union(*points)):
         row = {"R_nominal": R}
@@ -154,7 +140,7 @@ def sweep_rows(tables, names, *, against=None):
             row[f"sigma_{k}"] = point["sigma"] if point else None
             row[f"n_seeds_{k}"] = point["n_seeds"] if point else 0
             row[f"R_measured_{k}"] = point["R_measured"] if point else None
-            row[f"seeds_{k}"] = " / ".join(f"{t:.2f}" for t in seeds[k].get(R, []))
+            row[f"seeds_{k}"] = " / ".join(f"{t:.2f}" for t in point["centres"]) if point else ""
             if point and math.isfinite(point["theta"]) and math.isfinite(point["sigma"]):
                 have.append((k, point["theta"], point["sigma"]))
         thetas = [t for _, t, _ in have]
