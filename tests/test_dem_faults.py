@@ -282,7 +282,17 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
         assert run["step"] == 300000
         (running / "stdout.txt").write_text("Step Atoms KinEng\n  1000    14900  1.2e-05\n")
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
-        assert run["step"] == 211250
+        assert run["step"] == 211250 and run["pace"] is None
+        # A finished engine run (one frozen interval: 12500 steps in 150 s, as LIGGGHTS 3.8 reports it)
+        # sets the pace of what is left: (422500 - 211250) / (12500 / 150) s = 42.25 min. A 1-step run
+        # (the deck's first) is no pace.
+        (running / "log.liggghts").write_text(
+            "Loop time of 150 on 2 procs for 12500 steps with 70000 atoms, finish time Wed Dec 16 17:50:34 2026\n"
+            "Loop time of 1.4 on 2 procs for 1 steps with 70000 atoms, finish time Wed Dec 16 17:50:36 2026\n"
+            "Step Atoms KinEng\n  211250    14800  1.4e-05\n")
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["pace"] == pytest.approx(12500 / 150)
+        assert "step 211250 of 422500 (50%), about 42 min left at its last pace" in status_text(campaign_status(folder))
     assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
     # The probe left the lock free: a runner can take it at once.

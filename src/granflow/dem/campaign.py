@@ -30,6 +30,7 @@ import math
 import multiprocessing
 import os
 import pathlib
+import re
 import shutil
 import signal
 import sys
@@ -521,11 +522,46 @@ def _last_step(path):
     return None
 
 
+#: The shortest engine run whose loop time :func:`_last_loop_rate` takes as the pace of what follows. [steps]
+PACE_MIN_STEPS = 1000
+_LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps")
+
+
+def _tail(path, size=65536):
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(max(0, path.stat().st_size - size))
+            return fh.read().decode(errors="replace").splitlines()
+    except OSError:
+        return []
+
+
+def _last_step(path):
+    """The step of the last thermo line in the tail of an engine's output file, or None."""
+    for line in reversed(_tail(path)):
+        words = line.split()
+        if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
+            return int(words[0])
+    return None
+
+
+def _last_loop_rate(path):
+    """Steps per wall second of the last engine run of at least PACE_MIN_STEPS steps that the tail of an
+    engine's output reports ("Loop time of T on P procs for N steps", both engines), or None."""
+    for line in reversed(_tail(path)):
+        match = _LOOP.search(line)
+        if match and int(match.group(2)) >= PACE_MIN_STEPS and float(match.group(1)) > 0.0:
+            return int(match.group(2)) / float(match.group(1))
+    return None
+
+
 def _engine_progress(run_dir):
-    """(last step, total steps) of a heap run, from its deck's step counts; None if unknown.
+    """(last step, total steps, pace) of a heap run, from its deck's step counts; None if unknown.
 
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
-    the engine flushes its log rarely, its stdout as it goes.
+    the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the last finished
+    engine run's (a frozen heap's flow runs in intervals, each one reported), None before one: the
+    settling of a full pour is slower per step than the flow, so the average since the start misleads.
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
 
@@ -535,8 +571,11 @@ def _engine_progress(run_dir):
     except (OSError, ValueError, KeyError, TypeError):
         return None
     names = sorted({family.log_name for family in ENGINES.values()} | {STDOUT_NAME})
-    steps = [step for step in (_last_step(run_dir / name) for name in names) if step is not None]
-    return (max(steps), total) if steps else None
+    found = [(step, name) for step, name in ((_last_step(run_dir / n), n) for n in names) if step is not None]
+    if not found:
+        return None
+    step, name = max(found)
+    return step, total, _last_loop_rate(run_dir / name)
 
 
 def campaign_status(folder):
@@ -549,7 +588,8 @@ def campaign_status(folder):
         campaign.json asks for (and any other the folder holds), in order, with key, state ("done",
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
         started but no runner holds the folder now: it is redone on resume, "to run"), and for a running
-        heap run step, steps and elapsed [s] (since its deck was written) where its engine log says.
+        heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
+        finished engine run's, or None] where its engine log says.
 
     Raises
     ------
@@ -584,7 +624,7 @@ def campaign_status(folder):
             if runner is not None:
                 progress = _engine_progress(run_dir)
                 if progress is not None:
-                    run["step"], run["steps"] = progress
+                    run["step"], run["steps"], run["pace"] = progress
                     run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
@@ -611,7 +651,9 @@ def status_text(status):
         if "step" in run and run["steps"] > 0:
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
-            if share > 0.02:
+            if run.get("pace"):
+                text += f", about {(run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
+            elif share > 0.02:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
         lines.append(text)
     return "\n".join(lines)
