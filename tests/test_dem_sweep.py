@@ -48,6 +48,12 @@ def test_dwell_sweep_by_hand():
         assert row["last_change"] == pytest.approx(0.5)
         assert row["last_change_sigma"] == pytest.approx(math.sqrt(2.0) * point["sigma"])
         assert row["n_seeds_1"] == 2 and len(row["seeds_1"].split(" / ")) == 2
+        # the cost: the seeds' mean simulated time, as recorded
+        times = [r["simulated_time"] for r in read_table(RECORDED) if r["R_nominal"] == row["R_nominal"]]
+        assert row["simulated_0"] == pytest.approx(sum(times) / len(times))
+    text = sweep.to_markdown(got)
+    r14 = [r["simulated_time"] for r in read_table(RECORDED) if r["R_nominal"] == 14.0]
+    assert f"| 14 | {sum(r14) / 2:.1f} | {sum(r14) / 2:.1f} | {sum(r14) / 2:.1f} |" in text
 
 
 def test_a_thickness_one_campaign_lacks_is_shown_missing():

@@ -45,6 +45,15 @@ def _label(setup, varying):
                      if setup[c] is not None)
 
 
+def _mean_simulated(rows, R):
+    """Mean simulated time of a campaign's runs at nominal thickness R (the table's: the preparation, the
+    same at one set-up, and every probe, pass or descent), or None where a run lacks it. [s]"""
+    times = [r.get("simulated_time") for r in rows if float(r["R_nominal"]) == R]
+    if not times or any(not isinstance(t, (int, float)) or not math.isfinite(t) for t in times):
+        return None
+    return sum(times) / len(times)
+
+
 def _slope(points):
     """Weighted slope of theta against log2(x) over (x, theta, sigma) points, and its error. [deg per doubling]"""
     usable = [(math.log2(x), t, s) for x, t, s in points if s > 0.0]
@@ -78,8 +87,9 @@ def sweep_rows(tables, names, *, against=None):
     dict
         ``varying`` (the set-up columns that differ), ``campaigns`` (per table: name, label, and its
         set-up values), and ``rows``: one per nominal thickness, with per campaign ``theta_i``,
-        ``sigma_i``, ``n_seeds_i``, ``seeds_i`` (the seeds' bracket centres) and ``R_measured_i``
-        (i from 0, in the campaigns' order), and ``spread`` (largest minus smallest mean, None with
+        ``sigma_i``, ``n_seeds_i``, ``seeds_i`` (the seeds' bracket centres), ``R_measured_i`` and
+        ``simulated_i`` (the runs' mean simulated time, what the protocol costs; i from 0, in the
+        campaigns' order), and ``spread`` (largest minus smallest mean, None with
         fewer than two), ``slope``, ``slope_sigma``, ``last_change`` and ``last_change_sigma`` (with
         ``against``; None where fewer than two campaigns have the thickness).
 
@@ -141,6 +151,7 @@ def sweep_rows(tables, names, *, against=None):
             row[f"n_seeds_{k}"] = point["n_seeds"] if point else 0
             row[f"R_measured_{k}"] = point["R_measured"] if point else None
             row[f"seeds_{k}"] = " / ".join(f"{t:.2f}" for t in point["centres"]) if point else ""
+            row[f"simulated_{k}"] = _mean_simulated(tables[order[k]], R)
             if point and math.isfinite(point["theta"]) and math.isfinite(point["sigma"]):
                 have.append((k, point["theta"], point["sigma"]))
         thetas = [t for _, t, _ in have]
@@ -169,7 +180,8 @@ def to_csv(sweep):
                          **{c: campaign[c] for c in sweep["varying"]},
                          "theta_stop": row[f"theta_{k}"], "sigma": row[f"sigma_{k}"],
                          "n_seeds": row[f"n_seeds_{k}"], "seeds": row[f"seeds_{k}"],
-                         "R_measured": row[f"R_measured_{k}"], "spread": row["spread"], "slope": row["slope"],
+                         "R_measured": row[f"R_measured_{k}"], "simulated_time": row[f"simulated_{k}"],
+                         "spread": row["spread"], "slope": row["slope"],
                          "slope_sigma": row["slope_sigma"], "last_change": row["last_change"],
                          "last_change_sigma": row["last_change_sigma"]})
     return _csv_text(rows, list(rows[0]))
@@ -201,7 +213,14 @@ def to_markdown(sweep):
     lines += ["", "θ_stop: mean over seeds ± its standard error (seed spread and brackets; in brackets each seed's "
               "bracket centre); spread: largest minus smallest mean" +
               (f"; slope: weighted fit against log2({sweep['against']}); last step: between the two largest "
-               f"{sweep['against']}" if sweep["against"] else "") + " (granflow.dem.sweep)."]
+               f"{sweep['against']}" if sweep["against"] else "") + " (granflow.dem.sweep).", ""]
+    lines += ["| R [d] | " + " | ".join(f"{label} [s]" for label in labels) + " |",
+              "|---|" + "---|" * len(labels)]
+    for row in sweep["rows"]:
+        cells = ["-" if row[f"simulated_{k}"] is None else f"{row[f'simulated_{k}']:.1f}" for k in range(len(labels))]
+        lines.append(f"| {_fmt(row['R_nominal'], 0)} | " + " | ".join(cells) + " |")
+    lines += ["", "Cost: simulated time per run, mean over seeds (the preparation, the same at one set-up, and the "
+              "probes, passes or the descent)."]
     return "\n".join(lines) + "\n"
 
 
