@@ -293,6 +293,24 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["pace"] == pytest.approx(12500 / 150)
         assert "step 211250 of 422500 (50%), about 42 min left at its last pace" in status_text(campaign_status(folder))
+        assert "grains" not in run  # the deck's dt unknown: no balance
+        # The heap deck's thermo lines (step, atoms, flowing grains, KE, KE per grain) during the flow, at
+        # dt = 2e-5 s: 57025 grains at step 205000, 56824 at 211250 (0.125 s later) but the window is
+        # 0.1 s = 5000 steps back: from step 206000 (56900 grains), -76 grains in 0.105 s.
+        (running / "params.json").write_text(json.dumps({"deck": {"settle_steps": 20000, "relax_steps": 2500,
+                                                                  "flow_steps": 400000, "dt": 2e-5}}))
+        (running / "log.liggghts").write_text(
+            "   205000    58233          57025  0.00053215926     0.73785717\n"
+            "   206000    58100          56900  0.00053       0.73\n"
+            "   211250    58032          56824  0.00052285144     0.72794785\n")
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["grains"] == 56824 and run["grains_rate"] == pytest.approx(-76 / (5250 * 2e-5))
+        assert "56824 grains in the box, -724 per simulated s over the last 0.1 s" in status_text(campaign_status(folder))
+        # while the bed settles (before step 22500) the grains poured are no balance
+        (running / "log.liggghts").write_text("   9000    58233          57025  0.1     0.7\n"
+                                              "   10000    58233          58025  0.1     0.7\n")
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert run["step"] == 10000 and "grains" not in run
     assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
     # The probe left the lock free: a runner can take it at once.

@@ -545,6 +545,36 @@ def _last_step(path):
     return None
 
 
+#: How far back `dem status` looks for the change of the grains in a heap's box. [s]
+BALANCE_WINDOW = 0.1
+
+
+def _grains_balance(lines, dt, window=BALANCE_WINDOW):
+    """(grains in the box, their change per simulated second) from a heap deck's thermo lines
+    (step, atoms, flowing grains, ...): between the last line and the one about `window` before it
+    (the earliest the lines hold if they reach back less far). None without two lines apart. [-, 1/s]
+
+    A steady heap loses what it is fed: the change is near zero. An eroding one (started steeper than
+    its steady angle) loses grains, a building one (started shallower) gains them.
+    """
+    rows = []
+    for line in lines:
+        words = line.split()
+        if len(words) >= 3 and words[0].isdigit() and words[1].isdigit():
+            try:
+                rows.append((int(words[0]), float(words[2])))
+            except ValueError:
+                continue
+    if len(rows) < 2:
+        return None
+    step, grains = rows[-1]
+    back = [r for r in rows if r[0] <= step - window / dt]
+    first = back[-1] if back else rows[0]
+    if first[0] >= step:
+        return None
+    return grains, (grains - first[1]) / ((step - first[0]) * dt)
+
+
 def _last_loop_rate(path):
     """Steps per wall second of the last engine run of at least PACE_MIN_STEPS steps that the tail of an
     engine's output reports ("Loop time of T on P procs for N steps", both engines), or None."""
@@ -556,12 +586,13 @@ def _last_loop_rate(path):
 
 
 def _engine_progress(run_dir):
-    """(last step, total steps, pace) of a heap run, from its deck's step counts; None if unknown.
+    """(last step, total steps, pace, balance) of a heap run, from its deck's step counts; None if unknown.
 
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
     the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the last finished
     engine run's (a frozen heap's flow runs in intervals, each one reported), None before one: the
     settling of a full pour is slower per step than the flow, so the average since the start misleads.
+    The balance, during the flow only, is :func:`_grains_balance` (None before the flow or unknown).
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
 
@@ -575,7 +606,11 @@ def _engine_progress(run_dir):
     if not found:
         return None
     step, name = max(found)
-    return step, total, _last_loop_rate(run_dir / name)
+    try:
+        balance = _grains_balance(_tail(run_dir / name), float(deck["dt"])) if step > total - int(deck["flow_steps"]) else None
+    except (KeyError, TypeError, ValueError):
+        balance = None
+    return step, total, _last_loop_rate(run_dir / name), balance
 
 
 def campaign_status(folder):
@@ -589,7 +624,8 @@ def campaign_status(folder):
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
         started but no runner holds the folder now: it is redone on resume, "to run"), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
-        finished engine run's, or None] where its engine log says.
+        finished engine run's, or None] where its engine log says, and during the flow grains (in the
+        box) and grains_rate (their change per simulated second, :func:`_grains_balance`).
 
     Raises
     ------
@@ -624,7 +660,9 @@ def campaign_status(folder):
             if runner is not None:
                 progress = _engine_progress(run_dir)
                 if progress is not None:
-                    run["step"], run["steps"], run["pace"] = progress
+                    run["step"], run["steps"], run["pace"], balance = progress
+                    if balance is not None:
+                        run["grains"], run["grains_rate"] = balance
                     run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
@@ -655,6 +693,9 @@ def status_text(status):
                 text += f", about {(run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
             elif share > 0.02:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
+            if "grains" in run:
+                text += (f"; {run['grains']:.0f} grains in the box, {run['grains_rate']:+.0f} per simulated s "
+                         f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
         lines.append(text)
     return "\n".join(lines)
 
