@@ -82,8 +82,9 @@ def test_one_seed_has_only_its_bracket_for_error():
 
 
 def test_rounding_noise_in_a_set_up_float_is_not_a_difference():
-    # A descent's precision is rate x check interval: 0.25 * 0.02 gives 0.005000000000000001 on one run and
-    # 0.005 on another; the two are one set-up (12 digits, as sweep reads them), 0.0051 is another.
+    # A descent's precision is rate x check interval, which carries rounding noise (0.1 * 0.05 gives
+    # 0.005000000000000001): values within 1e-12 relative are one set-up (setup_differs, as resuming and
+    # sweep read them), 1e-10 apart are two.
     a = read_table(RECORDED)
     noisy = shifted(a, {}, width=10.0 + 1e-14)
     assert compare.compare_rows(a, noisy)
@@ -390,3 +391,17 @@ def test_across_width_matches_points_at_one_rate_per_width(tmp_path, capsys):
     assert "| wedge, 120, 400 |" in out and "within 2σ" in out
     (back,) = read_table(tmp_path / "width.csv")
     assert back["width_b"] == 15.0 and back["delta"] == pytest.approx(-0.6)
+
+
+def test_one_rule_for_same_set_up_values():
+    from granflow.dem.campaign import distinct_values, setup_differs
+
+    # numbers to 1e-12 relative, either side of a rounding boundary (12-digit rounding would split these)
+    assert not setup_differs(0.12345678901249998, 0.12345678901250001)
+    assert not setup_differs(0.1 * 0.05, 0.005) and setup_differs(0.005, 0.0051)
+    assert not setup_differs(2, 2.0)
+    # NaN is like NaN, a bool only like a bool, None like None
+    assert not setup_differs(math.nan, math.nan) and setup_differs(math.nan, 1.0)
+    assert setup_differs(True, 1) and not setup_differs(True, True)
+    assert not setup_differs(None, None) and setup_differs(None, 0.0)
+    assert distinct_values([0.1 * 0.05, 0.005, None, 0.5, None]) == [0.1 * 0.05, None, 0.5]

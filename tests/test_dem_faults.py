@@ -5,9 +5,8 @@ campaign with failed runs, typed tables, the engine configuration."""
 import json
 import os
 import pathlib
+import shlex
 import stat
-import sys
-from unittest import mock
 
 import pytest
 
@@ -116,20 +115,28 @@ def test_a_campaign_with_a_failed_run_exits_non_zero_after_saving(tmp_path, caps
 
 
 def test_campaign_json_keeps_every_command_that_ran_into_the_folder(tmp_path, capsys):
-    # A folder grows by resumes (another length, another seed); `command` is the latest, `commands` all of
-    # them once each, oldest first. The engine fails at once, so nothing runs.
+    # A folder grows by resumes (another length, another seed); `command` is the latest, `commands` each
+    # once, in the order they first ran: the command line main() was given (not the process's own, here
+    # pytest's), without --traceback. The engine fails at once, so nothing runs.
     failing = tmp_path / "failing-engine"
     failing.write_text("#!/bin/sh\nexit 3\n")
     failing.chmod(failing.stat().st_mode | stat.S_IXUSR)
     out = tmp_path / "c"
     first = ["dem", "plane", "--R", "2", "--out", str(out), "--binary", str(failing)]
     second = first[:4] + ["4"] + first[4:]
-    for argv in (first, second, first):
-        with mock.patch.object(sys, "argv", ["granflow", *argv]):
-            assert main(argv) == 1
+    for argv in (first, second, ["--traceback", *first]):
+        assert main(argv) == 1
     recorded = json.loads((out / "campaign.json").read_text())
-    assert recorded["command"] == " ".join(["granflow", *first])
-    assert recorded["commands"] == [" ".join(["granflow", *first]), " ".join(["granflow", *second])]
+    assert recorded["command"] == shlex.join(["granflow", *first])
+    assert recorded["commands"] == [shlex.join(["granflow", *first]), shlex.join(["granflow", *second])]
+    # a run from Python (no command line) keeps the folder's commands
+    campaign = Campaign(out, (2.0,), (1,), profile=EngineProfile(binary=str(failing)))
+    campaign.run()
+    assert json.loads((out / "campaign.json").read_text())["commands"] == recorded["commands"]
+    assert json.loads((out / "campaign.json").read_text())["command"] == recorded["command"]
+    # from Python (no command line) nothing is added; an empty list falls back to the old command
+    assert command_history({"commands": ["a"]}, None) == ["a"]
+    assert command_history({"command": "a", "commands": []}, "b") == ["a", "b"]
     # a folder shipped before the list starts it with its one command
     assert command_history({"command": "granflow dem heap --lengths 240"}, "granflow dem heap --lengths 360") == [
         "granflow dem heap --lengths 240", "granflow dem heap --lengths 360"]
@@ -294,6 +301,15 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
         assert run["pace"] == pytest.approx(12500 / 150)
         assert "step 211250 of 422500 (50%), about 42 min left at its last pace" in status_text(campaign_status(folder))
         assert "grains" not in run  # the deck's dt unknown: no balance
+        # A long run's thermo lines push the last loop line back past the first 64 KiB read (LAMMPS's
+        # wording, 1 rank): it is still found. Past the last step the time left is 0, not negative.
+        (running / "log.liggghts").write_text(
+            "Loop time of 50 on 1 procs for 2500 steps with 14000 atoms\n"
+            + "".join(f"  {k}    14800  1.4e-05\n" for k in range(0, 430000, 50)))
+        (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
+        assert (running / "log.liggghts").stat().st_size > 65536
+        assert run["step"] == 429950 and run["pace"] == pytest.approx(50.0)
+        assert "about 0 min left at its last pace" in status_text(campaign_status(folder))
         # The heap deck's thermo lines (step, atoms, flowing grains, KE, KE per grain) during the flow, at
         # dt = 2e-5 s: 57025 grains at step 205000, 56824 at 211250 (0.125 s later) but the window is
         # 0.1 s = 5000 steps back: from step 206000 (56900 grains), -76 grains in 0.105 s.

@@ -7,6 +7,8 @@ follows by hand: a shift moves a thickness's mean and leaves its standard error.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 import pathlib
 
@@ -48,12 +50,31 @@ def test_dwell_sweep_by_hand():
         assert row["last_change"] == pytest.approx(0.5)
         assert row["last_change_sigma"] == pytest.approx(math.sqrt(2.0) * point["sigma"])
         assert row["n_seeds_1"] == 2 and len(row["seeds_1"].split(" / ")) == 2
-        # the cost: the seeds' mean simulated time, as recorded
-        times = [r["simulated_time"] for r in read_table(RECORDED) if r["R_nominal"] == row["R_nominal"]]
-        assert row["simulated_0"] == pytest.approx(sum(times) / len(times))
-    text = sweep.to_markdown(got)
-    r14 = [r["simulated_time"] for r in read_table(RECORDED) if r["R_nominal"] == 14.0]
-    assert f"| 14 | {sum(r14) / 2:.1f} | {sum(r14) / 2:.1f} | {sum(r14) / 2:.1f} |" in text
+        assert row["simulated_0"] is not None
+
+
+def test_the_cost_is_each_campaigns_own_mean_simulated_time():
+    # Given out of dwell order, each campaign with its own times: 10 s more per doubling of the dwell; a
+    # run without a simulated time gives no cost for its thickness ("-"), the others keep theirs.
+    def timed(dwell, extra):
+        return [r | {"simulated_time": r["simulated_time"] + extra} for r in variant(0.0, dwell=dwell)]
+
+    broken = [r | {"simulated_time": None} if (r["R_nominal"], r["seed"]) == (6.0, 2) else r
+              for r in timed(4.0, 20.0)]
+    got = sweep.sweep_rows([timed(2.0, 10.0), broken, timed(1.0, 0.0)], ["d2", "d4", "d1"], against="dwell")
+    recorded = read_table(RECORDED)
+    for row in got["rows"]:
+        times = [r["simulated_time"] for r in recorded if r["R_nominal"] == row["R_nominal"]]
+        mean = sum(times) / len(times)
+        assert row["simulated_0"] == pytest.approx(mean) and row["simulated_1"] == pytest.approx(mean + 10.0)
+        assert row["simulated_2"] == (None if row["R_nominal"] == 6.0 else pytest.approx(mean + 20.0))
+    cost = sweep.to_markdown(got).split("Cost:")[0].split("(granflow.dem.sweep).")[1]
+    r14 = sum(r["simulated_time"] for r in recorded if r["R_nominal"] == 14.0) / 2
+    assert f"| 14 | {r14:.1f} | {r14 + 10:.1f} | {r14 + 20:.1f} |" in cost
+    assert "| 6 | " in cost and cost.split("| 6 | ")[1].split("\n")[0].endswith("| - |")
+    written = {(r["label"], float(r["R_nominal"])): r["simulated_time"]
+               for r in csv.DictReader(io.StringIO(sweep.to_csv(got)))}
+    assert written[("dwell 4", 6.0)] == "" and float(written[("dwell 4", 14.0)]) == pytest.approx(r14 + 20.0)
 
 
 def test_a_thickness_one_campaign_lacks_is_shown_missing():
@@ -65,8 +86,8 @@ def test_a_thickness_one_campaign_lacks_is_shown_missing():
     assert by_R[14.0]["spread"] == pytest.approx(0.3) and by_R[14.0]["last_change"] == pytest.approx(0.3)
     # At R = 20 only one campaign: no spread, no trend.
     assert by_R[20.0]["spread"] is None and by_R[20.0]["slope"] is None
-    text = sweep.to_markdown(got)
-    assert "| 20 | - | 25" not in text and text.count(" - |") >= 4
+    angles = sweep.to_markdown(got).split("(granflow.dem.sweep).")[0]
+    assert "| 20 | - | 25" not in angles and angles.count(" - |") >= 4
 
 
 def test_two_knobs_name_the_campaigns_by_both():

@@ -6,6 +6,7 @@ import argparse
 import math
 import os
 import re
+import shlex
 import sys
 
 import numpy as np
@@ -299,6 +300,7 @@ def main(argv=None):
     argv = [a for a in argv[:end] if a != "--traceback"] + argv[end:]
     try:
         args = parser.parse_args(argv)
+        args.command_line = shlex.join(["granflow", *argv])  # what campaign folders record
         status = args.func(args)
     except BrokenPipeError as exc:
         if not _stdout_reader_left():

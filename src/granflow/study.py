@@ -679,9 +679,10 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
 # Running, fitting, writing
 
 
-def run_study(study, log=print):
+def run_study(study, log=print, command=None):
     """Run the study's campaigns (resumable), then :func:`analyse`. Returns the exit status: 0, or 1
-    when some run failed (the others are kept and analysed; rerun to retry the failed ones).
+    when some run failed (the others are kept and analysed; rerun to retry the failed ones). `command`
+    (the CLI's command line) is what the campaign folders record as made them.
 
     Raises
     ------
@@ -693,6 +694,7 @@ def run_study(study, log=print):
     executor = make_executor(study.executor, study.executor_options, study.workers)
     failed = []
     for campaign in study.campaigns:
+        campaign.command = command
         campaign.run(executor=executor, workers=study.workers if executor is None else None, log=log)
         failed += [f"{campaign.kind}/{key}" for key in campaign.failed]
     try:
@@ -1013,7 +1015,7 @@ def cmd_study(args):
     for line in describe_plan(study):
         print(line)
     try:
-        return run_study(study)
+        return run_study(study, command=getattr(args, "command_line", None))
     except Interrupted as exc:
         import sys
 

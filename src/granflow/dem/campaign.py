@@ -61,22 +61,42 @@ ABSENT_MEANS_DEFAULT = {"freeze_depth", "freeze_interval"}
 
 
 def setup_differs(a, b):
-    """Whether two recorded set-up values differ (numbers to 1e-12 relative, as JSON gives them back)."""
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+    """Whether two recorded set-up values differ: numbers to 1e-12 relative (as JSON gives them back,
+    and as a descent's precision, rate times check interval, carries rounding noise), two NaNs alike,
+    a bool only like a bool. The one rule for "same set-up": resuming, compare and sweep use it."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is not type(b) or a != b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        if math.isnan(a) or math.isnan(b):
+            return not (math.isnan(a) and math.isnan(b))
         return not math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
     return a != b
 
 
+def distinct_values(values):
+    """The values that differ by :func:`setup_differs`, each once, in the order first seen."""
+    out = []
+    for value in values:
+        if all(setup_differs(value, seen) for seen in out):
+            out.append(value)
+    return out
+
+
 def command_history(recorded, command):
-    """Every command that has run into a campaign folder, oldest first, `command` last among the new.
+    """The commands that have run into a campaign folder, each once, in the order they first ran, with
+    `command` (the one running now; None from Python, which adds nothing).
 
     A folder grows by resumes that add lengths, rates or seeds at one set-up; campaign.json's `command`
-    is the latest, `commands` all of them (a folder from before this list starts it with its `command`).
+    is the latest, `commands` this list (a folder from before the list, or with an empty one, starts it
+    with its `command`).
     """
     history = recorded.get("commands")
     if not isinstance(history, list) or not all(isinstance(c, str) for c in history):
-        history = [recorded["command"]] if isinstance(recorded.get("command"), str) else []
-    return history if command in history else [*history, command]
+        history = []
+    old = recorded.get("command")
+    if not history and isinstance(old, str):
+        history = [old]
+    return history if command is None or command in history else [*history, command]
 
 
 def recorded_profile(profile):
@@ -507,21 +527,6 @@ def _planned_keys(recorded):
     return [job_key(float(r), seed) for r in recorded.get("thicknesses") or [] for seed in seeds]
 
 
-def _last_step(path):
-    """The step of the last thermo line in the tail of an engine's output file, or None."""
-    try:
-        with open(path, "rb") as fh:
-            fh.seek(max(0, path.stat().st_size - 65536))
-            tail = fh.read().decode(errors="replace").splitlines()
-    except OSError:
-        return None
-    for line in reversed(tail):
-        words = line.split()
-        if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
-            return int(words[0])
-    return None
-
-
 #: The shortest engine run whose loop time :func:`_last_loop_rate` takes as the pace of what follows. [steps]
 PACE_MIN_STEPS = 1000
 _LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps")
@@ -575,14 +580,29 @@ def _grains_balance(lines, dt, window=BALANCE_WINDOW):
     return grains, (grains - first[1]) / ((step - first[0]) * dt)
 
 
+#: The most of an engine's output :func:`_last_loop_rate` reads back, from its end. [bytes]
+PACE_MAX_READ = 1 << 24
+
+
 def _last_loop_rate(path):
-    """Steps per wall second of the last engine run of at least PACE_MIN_STEPS steps that the tail of an
-    engine's output reports ("Loop time of T on P procs for N steps", both engines), or None."""
-    for line in reversed(_tail(path)):
-        match = _LOOP.search(line)
-        if match and int(match.group(2)) >= PACE_MIN_STEPS and float(match.group(1)) > 0.0:
-            return int(match.group(2)) / float(match.group(1))
-    return None
+    """Steps per wall second of the last engine run of at least PACE_MIN_STEPS steps that an engine's
+    output reports ("Loop time of T on P procs for N steps", both engines), or None. The output is read
+    back from its end in growing pieces, up to PACE_MAX_READ (a long run's thermo lines push the last
+    loop line far back)."""
+    size = 65536
+    while True:
+        lines = _tail(path, size)
+        for line in reversed(lines):
+            match = _LOOP.search(line)
+            if match and int(match.group(2)) >= PACE_MIN_STEPS and float(match.group(1)) > 0.0:
+                return int(match.group(2)) / float(match.group(1))
+        try:
+            whole = size >= path.stat().st_size
+        except OSError:
+            return None
+        if whole or size >= PACE_MAX_READ:
+            return None
+        size *= 8
 
 
 def _engine_progress(run_dir):
@@ -690,7 +710,7 @@ def status_text(status):
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
             if run.get("pace"):
-                text += f", about {(run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
+                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
             elif share > 0.02:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
             if "grains" in run:
@@ -827,9 +847,13 @@ def _check_values(name, values, positive=True):
 class Runner:
     """What plane and heap campaigns share: validation, job specs, resuming, the lock, the executor
     loop with signal handling, the table. A subclass sets `kind`, builds `self.setups` (key -> set-up)
-    and says `options`, `describe` and `headline`."""
+    and says `options`, `describe` and `headline`.
+
+    `command`, None unless set (the CLI sets the command line that runs it), is recorded in
+    campaign.json with every command that has run into the folder (:func:`command_history`)."""
 
     kind = ""
+    command = None
 
     def options(self):
         return {}
@@ -942,10 +966,11 @@ class Runner:
             results = self.out_dir / "results"
             results.mkdir(parents=True, exist_ok=True)
             remove_stale_tmp(results)
-            command = " ".join(["granflow", *sys.argv[1:]])
+            recorded = self._recorded()
+            command = self.command if self.command is not None else recorded.get("command")
             write_json(self.out_dir / "campaign.json", self.describe() | {
                 "kind": self.kind, "profile": recorded_profile(self.profile),
-                "command": command, "commands": command_history(self._recorded(), command),
+                "command": command, "commands": command_history(recorded, self.command),
             })
             warn = (lambda message: log(f"warning: {message}"))
             todo = self.pending(warn)

@@ -175,6 +175,7 @@ def cmd_plane(args):
                        stop_energy=args.stop_energy, **material(args))
     campaign = Campaign(args.out, tuple(args.R), tuple(args.seeds), setup, _profile(args), low=args.low,
                         precision=precision, protocol=args.protocol, longest_dwell=longest, rate=rate)
+    campaign.command = getattr(args, "command_line", None)
     try:
         rows = campaign.run(workers=args.workers)
     except Interrupted as exc:
@@ -192,6 +193,7 @@ def cmd_heap(args):
                       freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval, **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
+    campaign.command = getattr(args, "command_line", None)
     try:
         rows = campaign.reanalyse() if args.reanalyse else campaign.run(workers=args.workers)
     except Interrupted as exc:
@@ -326,7 +328,8 @@ def add_dem_parser(subparsers, parents=()):
                            description="Per thickness: each campaign's mean stop angle over its seeds and its "
                            "standard error, named by the set-up columns in which the campaigns differ, the spread "
                            "of the means and, with --against, the trend per doubling of that knob and the last "
-                           "step (granflow.dem.sweep). Prints the Markdown table.")
+                           "step (granflow.dem.sweep); then each campaign's mean simulated time per run (what it costs). "
+                           "Prints the two Markdown tables.")
     p.add_argument("campaigns", nargs="+", help="two or more stop-angle tables (stop_angles.csv) or campaign folders")
     p.add_argument("--against", help="a numeric set-up column that varies (dwell, length, ke_stop, ...): order by "
                    "it and fit theta_stop against its log2")
@@ -336,8 +339,10 @@ def add_dem_parser(subparsers, parents=()):
     p = dem_sub.add_parser("status", help="where campaign folders stand: runs done, running, stopped, to run, failed",
                            description="Reads each folder's campaign.json, results and run folders (writes "
                            "nothing, never waits on a runner): per folder a summary line and one line per run "
-                           "not done; a running heap run with its engine step and the time it has left at its "
-                           "pace so far. A stopped run (started, no runner now) is redone on resume.")
+                           "not done; a running heap run with its engine step, the time it has left at the pace "
+                           "of its last finished engine run, and during the flow the grains in its box and their "
+                           "change per simulated second (near zero once steady). A stopped run (started, no "
+                           "runner now) is redone on resume.")
     p.add_argument("folders", nargs="+", help="campaign folders (--out of dem plane / dem heap)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="[%(default)s]")
     p.set_defaults(func=cmd_status)

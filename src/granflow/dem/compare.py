@@ -32,8 +32,8 @@ import pathlib
 
 import numpy as np
 
-from granflow.dem.campaign import (CSV_NAME, HEAP_CSV_NAME, HEAP_SETUP_COLUMNS, PER_RUN, SETUP_COLUMNS, read_table,
-                                   summarize)
+from granflow.dem.campaign import (CSV_NAME, HEAP_CSV_NAME, HEAP_SETUP_COLUMNS, PER_RUN, SETUP_COLUMNS,
+                                   distinct_values, read_table, setup_differs, summarize)
 from granflow.dem.files import write_atomic
 
 #: Longest side name a comparison's Markdown takes from the set-up columns that differ. [characters]
@@ -88,14 +88,11 @@ def table_kind(rows, name="table"):
 
 
 def setup_value(row, column):
-    """A recorded set-up value as comparisons read it: floats to 12 digits (a descent's precision, rate
-    times the check interval, carries rounding noise), a missing engine as LIGGGHTS (tables from before
-    the engine column)."""
+    """A recorded set-up value as comparisons read it: a missing engine as LIGGGHTS (tables from before
+    the engine column). Values are then compared by :func:`granflow.dem.campaign.setup_differs`."""
     value = row.get(column)
     if column == "engine":
         return str(value or "liggghts")
-    if isinstance(value, float) and math.isfinite(value):
-        return float(f"{value:.12g}")
     return value
 
 
@@ -211,9 +208,9 @@ def _setup_differences(rows_a, rows_b, columns):
     """Set-up columns whose values differ between (or within) the two tables: name -> (values A, values B)."""
     out = {}
     for column in columns:
-        a = {setup_value(r, column) for r in rows_a}
-        b = {setup_value(r, column) for r in rows_b}
-        if a != b:
+        a = distinct_values(setup_value(r, column) for r in rows_a)
+        b = distinct_values(setup_value(r, column) for r in rows_b)
+        if len(a) != len(b) or any(all(setup_differs(x, y) for y in b) for x in a):
             out[column] = (sorted(a, key=str), sorted(b, key=str))
     return out
 

@@ -17,15 +17,17 @@ least-squares slope of θ_stop against log2 of the knob, in degrees per doubling
 
 with σ_b from the campaigns' own errors (not rescaled by the scatter), and the last step: the change of
 θ_stop between the two largest values of the knob and its combined error. A creep-like drift shows as a
-slope of one sign at every R; a saturating one as a last step smaller than the precision. Angles in
-degrees, thicknesses in grain diameters.
+slope of one sign at every R; a saturating one as a last step smaller than the precision. Beside the
+angles, what each campaign cost: the mean simulated time of its runs per thickness (the table's
+``simulated_time``, the preparation included). Angles in degrees, thicknesses in grain diameters,
+times in seconds.
 """
 
 from __future__ import annotations
 
 import math
 
-from granflow.dem.campaign import read_table
+from granflow.dem.campaign import distinct_values, read_table, setup_differs
 from granflow.dem.compare import (_PLANE_SETUP, _csv_text, _fmt, _table_path, _write_pair, plane_points,
                                    setup_value, table_kind)
 
@@ -34,10 +36,10 @@ SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
 
 
 def _one_value(rows, column, name):
-    values = {setup_value(r, column) for r in rows}
+    values = distinct_values(setup_value(r, column) for r in rows)
     if len(values) > 1:
         raise ValueError(f"{name} mixes {column} values {sorted(values, key=str)}: one campaign, one set-up")
-    return values.pop()
+    return values[0] if values else None
 
 
 def _label(setup, varying):
@@ -111,17 +113,17 @@ def sweep_rows(tables, names, *, against=None):
         setups.append({c: _one_value(rows, c, name) for c in SWEEP_COLUMNS})
     # None is a value here: a column that does not apply to a protocol (a bisection's rate) still tells the
     # campaigns apart where it does (two descents' rates); a label leaves it out.
-    varying = [c for c in SWEEP_COLUMNS if len({s[c] for s in setups}) > 1]
+    varying = [c for c in SWEEP_COLUMNS if len(distinct_values(s[c] for s in setups)) > 1]
     if not varying:
         raise ValueError("the campaigns do not differ in set-up: nothing to sweep (granflow dem compare puts "
                          "two seeds' sets side by side)")
-    seen = {}
+    seen = []
     for setup, name in zip(setups, names):
-        key = tuple(setup[c] for c in varying)
-        if key in seen:
-            raise ValueError(f"{seen[key]} and {name} have the same set-up ({_label(setup, varying)}): one "
-                             f"campaign per value")
-        seen[key] = name
+        for other, other_name in seen:
+            if not any(setup_differs(setup[c], other[c]) for c in varying):
+                raise ValueError(f"{other_name} and {name} have the same set-up ({_label(setup, varying)}): one "
+                                 f"campaign per value")
+        seen.append((setup, name))
     order = list(range(len(tables)))
     if against is not None:
         if against not in varying:
@@ -188,7 +190,8 @@ def to_csv(sweep):
 
 
 def to_markdown(sweep):
-    """The sweep as a Markdown table: one row per thickness, one column per campaign."""
+    """The sweep as two Markdown tables, one row per thickness and one column per campaign: θ_stop (with
+    the spread and, with ``against``, the trend), then the mean simulated time per run."""
     labels = [c["label"] for c in sweep["campaigns"]]
     head = "| R [d] | " + " | ".join(f"{label} [deg]" for label in labels) + " | spread [deg] |"
     rule = "|---|" + "---|" * len(labels) + "---|"
