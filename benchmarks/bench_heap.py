@@ -14,13 +14,15 @@ runs: with every grain free (its freeze depth beyond the box: the renewals and n
 exclusions happen, of an empty set), and with the bed deeper than --freeze-depth frozen (dem/bed.py,
 flow_commands; the default freezes below the bed's own depth). The filled box runs its flow as one run,
 so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
-(target for the reduced heap: <= 1.2; the filled box is near 2). Run it with nothing else on the machine.
+(target for the reduced heap: <= 1.2; the filled box is near 2). A second table says where the counted
+loop time went (the engine's own breakdown: pair, neighbour lists, communication, output, fixes) and
+how many ghost grains each owned grain carries (the 5 d periodic width makes them many), to tell which
+part grows faster than the grains. Run it with nothing else on the machine.
 """
 
 import argparse
 import math
 import pathlib
-import re
 import tempfile
 
 import numpy as np
@@ -29,9 +31,7 @@ from granflow.dem.analysis import frozen_renewals, join_thermo
 from granflow.dem.bed import FREEZE_MIN_DEPTH
 from granflow.dem.engine import EngineProfile
 from granflow.dem.heap import HeapSetup, run_heap
-from granflow.dem.parsers import parse_thermo
-
-_LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms")
+from granflow.dem.parsers import TIMING_SECTIONS, parse_thermo, parse_timing
 
 
 #: A freeze depth no grain reaches: the reduced heap "free", run in the same intervals as the frozen one. [d]
@@ -50,18 +50,23 @@ def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_
     name = name or geometry
     run = run_heap(setup, root / f"{name}-L{length:g}", EngineProfile())
     n = setup.flow_runs
-    loops = _LOOP.findall(run.log)[-n:]
+    loops = parse_timing(run.log)[-n:]
     blocks = parse_thermo(run.log)[-n:]
     frozen = [count for _, count in frozen_renewals(run.log)] or [0] * n
     first = min(n - 1, math.ceil(skip / interval - 1e-9)) if intervals else 0
-    seconds = sum(float(s) for s, _, _ in loops[first:])
-    steps = sum(int(k) for _, k, _ in loops[first:])
+    counted = loops[first:]
+    seconds = sum(r["loop"] for r in counted)
+    steps = sum(r["steps"] for r in counted)
     flow = join_thermo(blocks[first:])
     grains = float(np.mean(flow["nflow"]))
     free = grains - float(np.mean(frozen[first:]))
+    # where the loop time went (LIGGGHTS counts its fixes in Other), and ghosts per owned grain
+    shares = {k: sum(r.get(k, 0.0) for r in counted) / seconds for k in TIMING_SECTIONS}
+    ghosts = [r["nghost"] / r["nlocal"] for r in counted if r.get("nlocal")]
     return {"geometry": name, "L": length, "grains": grains, "free": free,
             "wall_per_simulated_s": seconds / (steps * setup.dt), "grain_steps_per_s": grains * steps / seconds,
-            "measured_s": steps * setup.dt, "skipped_s": first * interval if intervals else 0.0}
+            "measured_s": steps * setup.dt, "skipped_s": first * interval if intervals else 0.0,
+            "shares": shares, "ghosts_per_grain": float(np.mean(ghosts)) if ghosts else math.nan}
 
 
 def exponent(lengths, values):
@@ -105,6 +110,12 @@ def main():
     for r in rows:
         print(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['free']:8.0f} {r['wall_per_simulated_s']:15.1f} "
               f"{r['grain_steps_per_s']:14.3g}")
+    print("where the counted loop time went [% of it] (LIGGGHTS 3.8 counts its fixes in Other), and ghost "
+          "grains per owned one:")
+    print(f"{'geometry':>8} {'L [d]':>6} " + " ".join(f"{k:>7}" for k in TIMING_SECTIONS) + f" {'ghosts':>7}")
+    for r in rows:
+        print(f"{r['geometry']:>8} {r['L']:6.0f} " + " ".join(f"{100 * r['shares'][k]:7.1f}" for k in TIMING_SECTIONS)
+              + f" {r['ghosts_per_grain']:7.2f}")
     names = list(args.variants)
     for g in names:
         sel = [r for r in rows if r["geometry"] == g]
@@ -113,6 +124,9 @@ def main():
             print(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
                   f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}, "
                   f"free grains ~ L^{exponent(ls, [r['free'] for r in sel]):.2f}")
+            parts = [(k, [r["shares"][k] * r["wall_per_simulated_s"] for r in sel]) for k in TIMING_SECTIONS]
+            print(f"{g}: per section, cost ~ " + ", ".join(f"{k} L^{exponent(ls, v):.2f}" for k, v in parts
+                                                           if all(x > 0.0 for x in v)))
     reference = names[0]  # the first variant given
     for L in args.lengths:
         ref = next(r for r in rows if r["geometry"] == reference and r["L"] == L)

@@ -7,7 +7,7 @@ import pytest
 
 from granflow.dem.engine import check_log, engine_version
 from granflow.dem.errors import LostGrains, OutputError, RunFailed, RunIncomplete, TimestepWarning
-from granflow.dem.parsers import parse_ave_time, parse_dump, parse_thermo
+from granflow.dem.parsers import parse_ave_time, parse_dump, parse_thermo, parse_timing
 from granflow.dem.plane import PlaneSetup, measure_thickness
 
 DATA = pathlib.Path(__file__).parent / "data"
@@ -27,6 +27,30 @@ def test_thermo_skips_warning_lines_and_reads_text():
     text = "Step Atoms kpg\n0 10 1.5\nWARNING: something\n100 10 2.5\nLoop time of 1.0 on 1 procs\n"
     (block,) = parse_thermo(text)
     np.testing.assert_array_equal(block["kpg"], [1.5, 2.5])
+
+
+def test_timing_breakdowns_of_both_engines_recorded_logs():
+    # LIGGGHTS 3.8 (a probe's 15 runs): "Pair  time (%) = T (P)" lines, no Modify line; the sections add
+    # up to the loop time within the rounding of the printed numbers.
+    runs = parse_timing(DATA / "probe.log")
+    assert len(runs) == 15
+    first = runs[0]
+    assert (first["loop"], first["procs"], first["steps"], first["atoms"]) == (0.048938, 1, 2000, 137)
+    assert first["pair"] == 0.0399823 and first["other"] == 0.00700872 and "modify" not in first
+    assert (first["nlocal"], first["nghost"]) == (137.0, 117.0)
+    assert sum(first[k] for k in ("pair", "neigh", "comm", "output", "other")) == pytest.approx(first["loop"], rel=1e-4)
+    # LAMMPS (the recorded heap log): the section table's average column, Modify apart, Other's lone cell.
+    runs = parse_timing(DATA / "lammps_heap.log.gz")
+    assert len(runs) == 5
+    first = runs[0]
+    assert (first["loop"], first["steps"], first["atoms"]) == (0.136114, 2000, 391)
+    assert first["modify"] == 0.078449 and first["other"] == 0.002106 and first["nghost"] == 248.0
+    assert sum(first[k] for k in ("pair", "neigh", "comm", "output", "modify", "other")) == pytest.approx(
+        first["loop"], rel=1e-3)
+    # a run cut short has no loop line: nothing; a loop line on its own: the loop alone
+    assert parse_timing("Step Atoms\n0 10\n") == []
+    assert parse_timing("Loop time of 2.5 on 2 procs for 100 steps with 50 atoms, finish time x\n") == [
+        {"loop": 2.5, "procs": 2, "steps": 100, "atoms": 50}]
 
 
 def test_prepare_log_has_settle_kick_and_flow_runs():

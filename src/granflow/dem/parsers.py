@@ -1,4 +1,5 @@
-"""Parsers for what LIGGGHTS writes: the log's thermo blocks, fix ave/time files, dump custom files.
+"""Parsers for what LIGGGHTS writes: the log's thermo blocks and timing breakdowns, fix ave/time files,
+dump custom files.
 
 Each parser takes the text itself or a path (gzip-compressed if it ends in .gz), maps columns by the
 header's names and never needs the engine installed.
@@ -57,6 +58,53 @@ def parse_thermo(source):
                 continue
     close()
     return blocks
+
+
+#: The sections of a run's timing breakdown, as :func:`parse_timing` names them.
+TIMING_SECTIONS = ("pair", "neigh", "comm", "output", "modify", "other")
+_LIGGGHTS_SECTION = {"Pair": "pair", "Neigh": "neigh", "Comm": "comm", "Outpt": "output", "Modify": "modify",
+                     "Other": "other"}
+_LAMMPS_SECTION = {"Pair": "pair", "Neigh": "neigh", "Comm": "comm", "Output": "output", "Modify": "modify",
+                   "Other": "other"}
+
+
+def parse_timing(source):
+    """Where each run's wall time went: one dict per "Loop time of" line of a LIGGGHTS or LAMMPS log.
+
+    Each dict holds loop [s], procs, steps, atoms, the sections of :data:`TIMING_SECTIONS` [s] that the
+    breakdown gives (LIGGGHTS 3.8: "Pair  time (%) = T (P)", no Modify line, so its fixes count in
+    Other; LAMMPS: the "Section | min | avg | max | %varavg | %total" table, its average column), and
+    nlocal, nghost (the average per rank) where printed. A run cut short has no line and no dict.
+    """
+    runs = []
+    for line in _text(source).splitlines():
+        words = line.split()
+        if line.startswith("Loop time of"):
+            # Loop time of T on P procs for N steps with A atoms[, finish time ...]
+            try:
+                runs.append({"loop": float(words[3]), "procs": int(words[5]), "steps": int(words[8]),
+                             "atoms": int(words[11].rstrip(","))})
+            except (IndexError, ValueError):
+                continue
+        elif not runs:
+            continue
+        elif len(words) >= 5 and words[1] == "time" and words[2] == "(%)" and words[0] in _LIGGGHTS_SECTION:
+            try:
+                runs[-1][_LIGGGHTS_SECTION[words[0]]] = float(words[4])
+            except ValueError:
+                continue
+        elif "|" in line and words and words[0] in _LAMMPS_SECTION:
+            cells = [c.strip() for c in line.split("|")]
+            try:
+                runs[-1][_LAMMPS_SECTION[words[0]]] = float(cells[2])
+            except (IndexError, ValueError):
+                continue
+        elif words and words[0] in ("Nlocal:", "Nghost:") and len(words) > 1:
+            try:
+                runs[-1][words[0][:-1].lower()] = float(words[1])
+            except ValueError:
+                continue
+    return runs
 
 
 def parse_ave_time(source):
