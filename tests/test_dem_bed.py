@@ -1,6 +1,7 @@
 """The reduced heap's geometry (engine-free) and one tiny real run of it."""
 
 import math
+import pathlib
 import re
 
 import numpy as np
@@ -137,6 +138,8 @@ def test_tiny_reduced_heap_builds_its_bed_and_nothing_falls_through(tmp_path):
     (dict(freeze_depth=18.0, freeze_interval=5.0, flow_time=4.0), "freeze_interval = 5 s is longer than flow_time"),
     (dict(freeze_depth=18.0, freeze_interval=0.001), "freeze_interval = 0.001 s is shorter than thermo_interval"),
     (dict(freeze_interval=0.5), "freeze_interval = 0.5 s applies only with freeze_depth > 0"),
+    (dict(freeze_line="bins"), "freeze_line = 'bins' applies only with freeze_depth > 0"),
+    (dict(freeze_depth=18.0, freeze_line="smooth"), "freeze_line = 'smooth' must be one of ('linear', 'bins')"),
 ])
 def test_freezing_refuses_what_it_cannot_do(kw, message):
     with pytest.raises(ConfigError, match=re.escape(message)):
@@ -172,6 +175,39 @@ def test_freezing_runs_the_flow_in_intervals_over_a_per_bin_surface():
     assert bed.flow_commands(plain, g) == "run 110000\n" and plain.flow_runs == 1
 
 
+def _freeze_line(terms, heights, x):
+    """The deck's freeze line at x [m], evaluated as the engines would: the bins' heights v_fzh<k> [m]."""
+    text = "+".join(terms).replace("&&", " and ")
+    text = re.sub(r"v_fzh(\d+)", lambda m: repr(float(heights[int(m.group(1))])), text)
+    return eval(text, {"x": x})  # noqa: S307 - the deck's own arithmetic, built here
+
+
+@pytest.mark.parametrize("length", [60.0, 240.0, 360.0])
+def test_the_linear_freeze_line_follows_a_sloping_surface_and_the_bins_do_not(length):
+    # A planar surface z = 200 d - x tan(21.8 deg): each bin's mean height is the surface's at the bin's
+    # centre. The linear line gives the surface back everywhere (one term active at each x, none
+    # overlapping); the flat bins lie too high by half a bin's drop at its downhill end (1.8 d at 9 d bins).
+    d, tan = 1e-3, math.tan(math.radians(21.8))
+    setup = HeapSetup(geometry="wedge", length=length, freeze_depth=18.0)
+    edges = bed.freeze_bins(bed.geometry_of(setup))
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    heights = [(200.0 - c * tan) * d for c in centres]
+    linear = bed.freeze_line_terms(edges, d, "linear")
+    bins = bed.freeze_line_terms(edges, d, "bins")
+    assert len(linear) == len(edges) - 2 and len(bins) == len(edges) - 1
+    for x in np.linspace(0.0, length - 1e-6, 997):
+        surface = (200.0 - x * tan) * d
+        assert _freeze_line(linear, heights, x * d) == pytest.approx(surface, abs=1e-12)
+    width = edges[1] - edges[0]
+    just_before_edge = edges[1] - 1e-6
+    assert (_freeze_line(bins, heights, just_before_edge * d) - (200.0 - just_before_edge * tan) * d) / d == \
+        pytest.approx(0.5 * width * tan, rel=1e-4)
+    # the deck uses the setup's line; one bin is flat whatever the shape
+    text = bed.flow_commands(setup, bed.geometry_of(setup))
+    assert "variable fzline atom " + "+".join(linear) + "\n" in text
+    assert bed.freeze_line_terms(np.array([0.0, 4.0]), d, "linear") == bed.freeze_line_terms(np.array([0.0, 4.0]), d, "bins")
+
+
 def test_thermo_of_the_intervals_is_joined_without_repeated_steps():
     from granflow.dem.analysis import join_thermo
 
@@ -199,4 +235,26 @@ def test_heap_tables_from_before_freezing_read_as_unfrozen(tmp_path):
         writer.writerow(row)
     (got,) = read_table(tmp_path / "heap.csv")
     assert {k: got[k] for k in HEAP_FREEZE_DEFAULTS} == HEAP_FREEZE_DEFAULTS == {"freeze_depth": 0.0, "freeze_interval": 0.25}
+    assert got["freeze_line"] is None
     assert all(HeapSetup.__dataclass_fields__[k].default == v for k, v in HEAP_FREEZE_DEFAULTS.items())
+
+
+def test_heap_tables_from_before_the_freeze_line_read_as_flat_bins_where_frozen(tmp_path):
+    import csv
+
+    from granflow.dem.campaign import HEAP_COLUMNS, read_table
+
+    old = [c for c in HEAP_COLUMNS if c != "freeze_line"]
+    rows = [{c: "" for c in old} | {"length": "240.0", "width": "5.0", "rate": "2000.0", "seed": str(seed),
+                                    "steady": "True", "theta_heap": "21.8", "geometry": "wedge",
+                                    "freeze_depth": depth, "freeze_interval": "0.25"}
+            for seed, depth in ((1, "18.0"), (2, "0.0"))]
+    with open(tmp_path / "heap.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=old)
+        writer.writeheader()
+        writer.writerows(rows)
+    frozen, free = read_table(tmp_path / "heap.csv")
+    assert frozen["freeze_line"] == "bins" and free["freeze_line"] is None
+    # the shipped tables are read the same way: the L = 240 and 360 d heaps ran flat bins
+    shipped = read_table(pathlib.Path(__file__).parents[1] / "data" / "dem" / "heap-wedge-lengths" / "heap.csv")
+    assert shipped and all(r["freeze_line"] == "bins" for r in shipped)

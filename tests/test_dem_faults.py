@@ -377,8 +377,28 @@ def test_a_folder_from_before_freezing_is_not_resumed_with_freezing(tmp_path, ca
     argv = ["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--geometry", "wedge"]
     assert main([*argv, "--freeze-depth", "18"]) == 2
     (err,) = capsys.readouterr().err.strip().splitlines()
-    assert "was run before freeze_depth existed (at its default 0.0), not 18.0" in err
+    assert "was run before freeze_depth existed (as 0.0), not 18.0" in err
     assert not (out / "results").exists()
+
+
+def test_a_frozen_folder_from_before_the_freeze_line_resumes_only_with_its_own_line(tmp_path, capsys):
+    # A folder frozen before the freeze line was recorded ran it flat per bin: the default (linear) is
+    # refused in one line that says how to resume; --freeze-line bins gets past the set-up check (and
+    # the engine, here `true`, then fails the run: exit 1, nothing recorded).
+    from granflow.dem.heap import HeapSetup
+
+    out = tmp_path / "c"
+    out.mkdir()
+    setup = HeapSetup(geometry="wedge", freeze_depth=18.0).to_dict()
+    del setup["freeze_line"]
+    (out / "campaign.json").write_text(json.dumps({"kind": "heap", "profile": {"engine": "liggghts"}, "setup": setup}))
+    argv = ["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--geometry", "wedge",
+            "--freeze-depth", "18"]
+    assert main(argv) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "was run before freeze_line existed (as 'bins'), not 'linear'" in err and "--freeze-line bins" in err
+    assert main([*argv, "--freeze-line", "bins"]) == 1
+    assert json.loads((out / "campaign.json").read_text())["setup"]["freeze_line"] == "bins"
 
 
 def test_freezing_a_filled_box_is_refused_in_one_line(tmp_path, capsys):

@@ -84,6 +84,7 @@ initial_angle = 27.0
 exit_height = 4.0
 freeze_depth = 9.0
 freeze_interval = 0.5
+freeze_line = "bins"
 
 [engine]
 engine = "liggghts"

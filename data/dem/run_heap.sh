@@ -44,19 +44,27 @@ $gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000
 # the flow stays 2 d clear of it), started at 25 deg; L = 240 d
 # runs on 2 ranks (the <= 90 min check). Until its own L = 120 d runs land, Fig. S2 takes the hysteresis
 # test's (heap-hysteresis-above, started at 28 deg, no freezing) for that length.
+# (These ran before --freeze-line, with the line flat per bin: rerun with --freeze-line bins.)
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
 # L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d). L = 480 d started at 22 deg (2026-12-16,
 # stopped after 2.8 s of flow, no result): from a surface below theta_stop of the flowing layer the flow
 # front advances by deposition at about 60 d/s (x = 114 d at 2.05 s, 160 d at 2.8 s), so it would reach
 # the exit only at about 8 s: never steady within the flow, and each 0.25 s cost 200-270 s on 2 ranks
 # (70 000-74 000 grains, 12 700-24 800 frozen), about 2.5 h a run. From 25 deg, as L = 240 d, the front
 # runs fast but some 44 000 grains more must be eroded. Next: L = 360 d, the same set-up as 240 d (so the
-# same folder), about 100-110 min a run on 2 ranks, one seed per session:
+# same folder), 99 min a run on 2 ranks (seed 1, 2026-12-16: steady from 5.3 s, but its guard failed, the
+# flow 1.3 d from the frozen bed: the freeze line was flat per 9 d bin, 1.8 d too high at each bin's
+# downhill end; the rows of this folder record freeze_line "bins", which resuming it needs):
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
+# L = 360 d again with the freeze line straight between the bins' centres (the default since), seeds 1
+# and 2, one per session (about 100 min each on 2 ranks); the same set-up otherwise, so Fig. S2 and the
+# saturation test take it beside the folder above:
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
-    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
 # Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
 # A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
 # take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs

@@ -39,9 +39,10 @@ HEAP_RATES = "dem/heap-rates"
 HEAP_LENGTHS = "dem/heap-lengths"
 #: Every campaign whose runs at HEAP_STUDY_RATE go on Fig. S2, per (geometry, length, width, seed) the
 #: later folder's run: the hysteresis test's L = 120 d heaps from above stand for L = 120 d until the
-#: box-length study (bed 18 d, frozen below 18 d) has its own. Absent folders are skipped.
+#: box-length study (bed 18 d, frozen below 18 d) has its own; its longer heaps run with the straight
+#: freeze line (heap-wedge-lengths-linear, the same set-up otherwise). Absent folders are skipped.
 HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
-                         "dem/heap-hysteresis-above", "dem/heap-wedge-lengths")
+                         "dem/heap-hysteresis-above", "dem/heap-wedge-lengths", "dem/heap-wedge-lengths-linear")
 #: The DEM hysteresis test's campaign pairs (from above, from below), each folder's usable runs at
 #: equal (geometry, L, W, Q): the L = 60 d pilot, then the test at L >= 120 d. Absent pairs are skipped.
 HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-below"),

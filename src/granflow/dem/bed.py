@@ -285,6 +285,9 @@ FREEZE_MAX_BINS = 40
 FREEZE_SPEED = 0.003
 #: The smallest freeze depth accepted: below it the flowing layer itself would be frozen. [d]
 FREEZE_MIN_DEPTH = 8.0
+#: The freeze line's shapes: straight between the bins' centres (where a bin's mean surface height is a
+#: planar surface's own height), or flat across each bin (the first campaigns').
+FREEZE_LINES = ("linear", "bins")
 
 
 def freeze_bins(geometry):
@@ -293,14 +296,35 @@ def freeze_bins(geometry):
     return np.linspace(0.0, geometry.length, n + 1)
 
 
+def freeze_line_terms(edges, d, shape="linear"):
+    """The freeze line as terms of an atom-style variable (both engines), over the bins' heights
+    ``v_fzh<k>``: flat per bin ("bins"), or straight between bin centres ("linear"). [SI]"""
+    if shape not in FREEZE_LINES:
+        raise ConfigError(f"freeze_line = {shape!r} must be one of {FREEZE_LINES}")
+    n = len(edges) - 1
+    if shape == "bins" or n == 1:
+        return [f"(x>={x0 * d:.9e}&&x<{x1 * d:.9e})*v_fzh{k}" for k, (x0, x1) in enumerate(zip(edges[:-1], edges[1:]))]
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    terms = []
+    for j in range(n - 1):
+        lo = edges[0] if j == 0 else centres[j]
+        hi = edges[-1] if j == n - 2 else centres[j + 1]
+        c0, c1 = centres[j] * d, centres[j + 1] * d
+        terms.append(f"(x>={lo * d:.9e}&&x<{hi * d:.9e})*(v_fzh{j}+(v_fzh{j + 1}-v_fzh{j})*(x-{c0:.9e})/{c1 - c0:.9e})")
+    return terms
+
+
 def flow_commands(setup, geometry, engine="liggghts"):
     """The flow stage of heap_bed.in (both engines): one run of `flow_steps`, or, with
     ``setup.freeze_depth > 0``, runs of `freeze_interval` between which the deep bed is frozen anew.
 
     Freezing: at the start of the flow and after every interval, each x bin's surface height is
     estimated from the grains of `flow` it holds, frozen ones included (base height plus their volume at
-    PACKED_FRACTION over the bin's area); a grain more than `freeze_depth` (vertical) below its bin's
-    surface and slower than FREEZE_SPEED is frozen: its velocity and spin are set to zero, `fix freeze`
+    PACKED_FRACTION over the bin's area). The surface line runs straight between the bins' centres
+    (``setup.freeze_line`` "linear"; beyond the first and last centre it continues their segment) or flat
+    across each bin ("bins": on a slope the line then lies too high at a bin's downhill end, by half the
+    bin's drop). A grain more than `freeze_depth` (vertical) below that line and slower than FREEZE_SPEED
+    is frozen: its velocity and spin are set to zero, `fix freeze`
     keeps its force and torque zero, and contacts between frozen grains (and with the glued base) leave
     the neighbour list, so their cost is gone. The frozen set is rebuilt every interval, so grains the surface comes down to are
     released. Frozen grains are dumped with a velocity of exactly zero, which the analysis's guard reads.
@@ -315,15 +339,13 @@ def flow_commands(setup, geometry, engine="liggghts"):
     grain_volume = math.pi / 6.0
     out = ["# Freezing of the deep bed (granflow.dem.bed.flow_commands).\n",
            "variable fstep equal step\n", "variable nfrozen equal count(frozen)\n"]
-    terms = []
     for k, (x0, x1) in enumerate(zip(edges[:-1], edges[1:])):
         xx = np.linspace(x0, x1, 41)
         base = float(np.mean(geometry.base_height(xx))) + 1.0
         per_grain = grain_volume / (PACKED_FRACTION * geometry.width * (x1 - x0))
         out.append(f"region fzb{k} block {x0 * d:.9e} {x1 * d:.9e} INF INF INF INF units box\n")
         out.append(f"variable fzh{k} equal {base * d:.9e}+{per_grain * d:.9e}*count(flow,fzb{k})\n")
-        terms.append(f"(x>={x0 * d:.9e}&&x<{x1 * d:.9e})*v_fzh{k}")
-    out.append("variable fzline atom " + "+".join(terms) + "\n")
+    out.append("variable fzline atom " + "+".join(freeze_line_terms(edges, d, setup.freeze_line)) + "\n")
     out.append(f"variable fz atom (type==1)*(z<v_fzline-{setup.freeze_depth * d:.9e})*"
                f"(vx*vx+vy*vy+vz*vz<{FREEZE_SPEED ** 2:.9e})\n")
     spin = "omegax 0.0 omegay 0.0 omegaz 0.0" if engine == "liggghts" else "omega 0.0 0.0 0.0"

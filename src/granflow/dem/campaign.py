@@ -56,8 +56,21 @@ LOCK_NAME = "campaign.lock"
 PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
 
 
-#: Set-up fields added after folders were shipped: a folder that does not record one ran at its default.
-ABSENT_MEANS_DEFAULT = {"freeze_depth", "freeze_interval"}
+def absent_setup_value(name, recorded):
+    """What a set-up field added after folders were shipped means where a folder's recorded set-up
+    lacks it: freezing off (freeze_depth 0, its interval the default) and, with freezing, the freeze
+    line flat per bin ("bins", the only one then). Raises KeyError for any other field."""
+    if name == "freeze_depth":
+        return 0.0
+    if name == "freeze_interval":
+        return 0.25
+    if name == "freeze_line":
+        return "bins" if recorded.get("freeze_depth") else None
+    raise KeyError(name)
+
+
+#: The fields :func:`absent_setup_value` knows.
+ABSENT_MEANS_DEFAULT = ("freeze_depth", "freeze_interval", "freeze_line")
 
 
 def setup_differs(a, b):
@@ -317,7 +330,7 @@ HEAP_CSV_NAME = "heap.csv"
 #: Heap tables and results from before freezing: every grain free (the set-up's defaults).
 HEAP_FREEZE_DEFAULTS = {"freeze_depth": 0.0, "freeze_interval": 0.25}
 HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "freeze_depth",
-                      "freeze_interval",
+                      "freeze_interval", "freeze_line",
                       "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
@@ -337,6 +350,8 @@ def _heap_row(result):
     defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None,
                 **HEAP_FREEZE_DEFAULTS}
     row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
+    if "freeze_line" not in result["setup"]:
+        row["freeze_line"] = absent_setup_value("freeze_line", result["setup"])
     return row
 
 
@@ -353,7 +368,8 @@ TABLES = {
 
 _BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable", "converged"}
 _INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
-_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base", "stop_energy"}
+_STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base", "stop_energy",
+                "freeze_line"}
 
 
 def _typed(name, text):
@@ -383,7 +399,8 @@ def read_table(path):
     Booleans are bool (steady, intermittent, converged), counts and seeds int, names str, every other
     column float; an empty cell is None. A plane table from before the protocol columns gets them from
     :func:`plane_defaults` (protocol "bisection", systematic_error None: unknown); a heap table from
-    before freezing gets :data:`HEAP_FREEZE_DEFAULTS` (no freezing). Raises ValueError
+    before freezing gets :data:`HEAP_FREEZE_DEFAULTS` (no freezing), and one from before the freeze line
+    was recorded the line it ran (:func:`absent_setup_value`). Raises ValueError
     naming the file and row for a cell of the wrong type.
     """
     path = pathlib.Path(path)
@@ -401,6 +418,8 @@ def read_table(path):
     if {"theta_heap", "rate"} <= header:
         missing = {k: v for k, v in HEAP_FREEZE_DEFAULTS.items() if k not in header}
         rows = [r | missing for r in rows]
+        if "freeze_line" not in header:
+            rows = [r | {"freeze_line": absent_setup_value("freeze_line", r)} for r in rows]
     return rows
 
 
@@ -898,15 +917,17 @@ class Runner:
         recorded = self._recorded().get("setup")
         if not isinstance(recorded, dict):
             return
-        defaults = {f.name: f.default for f in dataclasses.fields(self.setup)}
         for name, value in self.setup.to_dict().items():
             if name in PER_RUN[self.kind] or name == "stop_energy":
                 continue
             if name not in recorded:
-                # A field newer than the folder: the folder ran at its default (freezing off).
-                if name in ABSENT_MEANS_DEFAULT and setup_differs(defaults.get(name), value):
-                    raise ConfigError(f"campaign folder {self.out_dir} was run before {name} existed (at its "
-                                      f"default {defaults.get(name)!r}), not {value!r}: use another --out")
+                # A field newer than the folder: the folder ran as absent_setup_value says (freezing off;
+                # with freezing, the freeze line flat per bin).
+                if name in ABSENT_MEANS_DEFAULT and setup_differs(absent_setup_value(name, recorded), value):
+                    hint = (" (give --freeze-line bins to resume it)" if name == "freeze_line" else "")
+                    raise ConfigError(f"campaign folder {self.out_dir} was run before {name} existed (as "
+                                      f"{absent_setup_value(name, recorded)!r}), not {value!r}: use another "
+                                      f"--out{hint}")
                 continue
             if setup_differs(recorded[name], value):
                 raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "

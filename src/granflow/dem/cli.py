@@ -190,7 +190,9 @@ def cmd_heap(args):
     setup = HeapSetup(width=args.width, flow_time=args.flow_time, feed_length=args.feed_length,
                       geometry=args.geometry, bed_depth=args.bed_depth, wedge_angle=args.wedge_angle,
                       initial_angle=args.initial_angle, exit_height=args.exit_height,
-                      freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval, **material(args))
+                      freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval,
+                      freeze_line=args.freeze_line if args.freeze_line is not None else HeapSetup.freeze_line,
+                      **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     campaign.command = getattr(args, "command_line", None)
@@ -295,6 +297,9 @@ def add_dem_parser(subparsers, parents=()):
                    "0: no freezing [%(default)s]")
     p.add_argument("--freeze-interval", type=positive, default=0.25,
                    help="wedge, with --freeze-depth: how often the frozen set is renewed, s [%(default)s]")
+    p.add_argument("--freeze-line", choices=("linear", "bins"), default=None,
+                   help="wedge, with --freeze-depth: the freeze line straight between the x bins' centres, or "
+                   "flat per bin (as folders from before this option ran) [linear]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
 

@@ -58,6 +58,10 @@ class HeapSetup(GrainMaterial):
     #: freeze_interval (dem/bed.py, flow_commands); 0 leaves every grain free. [d]
     freeze_depth: float = 0.0
     freeze_interval: float = 0.25  # [s]
+    #: The freeze line's shape (dem/bed.py, flow_commands): "linear" between the x bins' centres, or
+    #: "bins", flat across each bin (the campaigns before it; at 9 d bins it comes 1.8 d up at a bin's
+    #: downhill end). With freeze_depth 0 it is recorded as None (and None with freezing is "linear").
+    freeze_line: str | None = "linear"
 
     def __post_init__(self):
         super().__post_init__()
@@ -89,7 +93,14 @@ class HeapSetup(GrainMaterial):
         if not self.freeze_depth:
             if self.freeze_interval != HeapSetup.freeze_interval:
                 raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s applies only with freeze_depth > 0")
+            if self.freeze_line not in (None, HeapSetup.freeze_line):
+                raise ConfigError(f"freeze_line = {self.freeze_line!r} applies only with freeze_depth > 0")
+            object.__setattr__(self, "freeze_line", None)  # nothing is frozen: no line to record
             return
+        if self.freeze_line is None:  # a set-up without freezing given a freeze depth: the default line
+            object.__setattr__(self, "freeze_line", HeapSetup.freeze_line)
+        if self.freeze_line not in bed.FREEZE_LINES:
+            raise ConfigError(f"freeze_line = {self.freeze_line!r} must be one of {bed.FREEZE_LINES}")
         if self.freeze_interval < self.thermo_interval:
             raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s is shorter than thermo_interval = "
                               f"{self.thermo_interval:g} s: each renewal rebuilds the neighbour lists")
