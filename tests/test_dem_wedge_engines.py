@@ -160,7 +160,8 @@ def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path)
         assert kept
         assert all(was[i] == (x, z) for i, x, z in kept)
     # The first set is frozen on the bed as initial.dump has it: every grain more than freeze_depth below
-    # its bin's surface (the base plus the bin's grains at PACKED_FRACTION) and slower than FREEZE_SPEED.
+    # the surface line (each bin's height the base plus its grains at PACKED_FRACTION; the line straight
+    # between the bins' centres, the default) and slower than FREEZE_SPEED.
     c = parse_dump(tmp_path / "initial.dump")[0]["columns"]
     d = setup.diameter
     x, z = c["x"] / d, c["z"] / d
@@ -170,7 +171,12 @@ def test_tiny_reduced_heap_freezes_its_deep_bed_on_each_engine(engine, tmp_path)
     column = np.bincount(k, minlength=len(edges) - 1) * (math.pi / 6.0) / (
         bed.PACKED_FRACTION * setup.width * np.diff(edges))
     slow = c["vx"] ** 2 + c["vy"] ** 2 + c["vz"] ** 2 < bed.FREEZE_SPEED ** 2
-    expected = int(np.sum((z < base[k] + column[k] - setup.freeze_depth) & slow))
+    heights = base + column
+    assert setup.freeze_line == "linear" and len(heights) >= 2
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    j = np.clip(np.searchsorted(centres, x) - 1, 0, len(centres) - 2)
+    line = heights[j] + (heights[j + 1] - heights[j]) * (x - centres[j]) / (centres[j + 1] - centres[j])
+    expected = int(np.sum((z < line - setup.freeze_depth) & slow))
     assert expected > 0 and abs(frozen[0] - expected) <= 2  # dump rounding at the freeze line
     # and the run reads as one flow: the refill of both intervals, the renewals at 0 and 0.05 s
     result = analyse_heap(setup, tmp_path, engine_log=run.log)
