@@ -30,7 +30,6 @@ import math
 import multiprocessing
 import os
 import pathlib
-import re
 import shutil
 import signal
 import sys
@@ -60,10 +59,8 @@ def absent_setup_value(name, recorded):
     """What a set-up field added after folders were shipped means where a folder's recorded set-up
     lacks it: freezing off (freeze_depth 0, its interval the default) and, with freezing, the freeze
     line flat per bin ("bins", the only one then). Raises KeyError for any other field."""
-    if name == "freeze_depth":
-        return 0.0
-    if name == "freeze_interval":
-        return 0.25
+    if name in HEAP_FREEZE_DEFAULTS:
+        return HEAP_FREEZE_DEFAULTS[name]
     if name == "freeze_line":
         return "bins" if recorded.get("freeze_depth") else None
     raise KeyError(name)
@@ -548,7 +545,6 @@ def _planned_keys(recorded):
 
 #: The shortest engine run whose loop time :func:`_last_loop_rate` takes as the pace of what follows. [steps]
 PACE_MIN_STEPS = 1000
-_LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on \d+ procs? for (\d+) steps")
 
 
 def _tail(path, size=65536):
@@ -608,13 +604,13 @@ def _last_loop_rate(path):
     output reports ("Loop time of T on P procs for N steps", both engines), or None. The output is read
     back from its end in growing pieces, up to PACE_MAX_READ (a long run's thermo lines push the last
     loop line far back)."""
+    from granflow.dem.parsers import parse_timing
+
     size = 65536
     while True:
-        lines = _tail(path, size)
-        for line in reversed(lines):
-            match = _LOOP.search(line)
-            if match and int(match.group(2)) >= PACE_MIN_STEPS and float(match.group(1)) > 0.0:
-                return int(match.group(2)) / float(match.group(1))
+        for run in reversed(parse_timing("\n".join(_tail(path, size)) + "\n")):
+            if run["steps"] >= PACE_MIN_STEPS and run["loop"] > 0.0:
+                return run["steps"] / run["loop"]
         try:
             whole = size >= path.stat().st_size
         except OSError:
