@@ -49,11 +49,21 @@ def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_
                       freeze_interval=interval if intervals else HeapSetup.freeze_interval)
     name = name or geometry
     run = run_heap(setup, root / f"{name}-L{length:g}", EngineProfile())
-    n = setup.flow_runs
-    loops = parse_timing(run.log)[-n:]
-    blocks = parse_thermo(run.log)[-n:]
-    frozen = [count for _, count in frozen_renewals(run.log)] or [0] * n
-    first = min(n - 1, math.ceil(skip / interval - 1e-9)) if intervals else 0
+    first = min(setup.flow_runs - 1, math.ceil(skip / interval - 1e-9)) if intervals else 0
+    return {"geometry": name, "L": length} | flow_cost(run.log, setup.flow_runs, first, setup.dt) | {
+        "skipped_s": first * interval if intervals else 0.0}
+
+
+def flow_cost(log, flow_runs, first, dt):
+    """The cost of a heap's flow from its engine log: of its last `flow_runs` engine runs (the flow, in
+    intervals), those from index `first` on. Returns the grains in the box (mean of the thermo's nflow
+    over those runs), the free ones (less the frozen set's mean size), the wall seconds per simulated
+    second and grain-steps per wall second, the simulated seconds counted, each timing section's share
+    of the loop time (parsers.TIMING_SECTIONS) and the ghost grains per owned one (NaN where the log
+    gives none). [-, s/s, 1/s, s, -, -]"""
+    loops = parse_timing(log)[-flow_runs:]
+    blocks = parse_thermo(log)[-flow_runs:]
+    frozen = [count for _, count in frozen_renewals(log)] or [0] * flow_runs
     counted = loops[first:]
     seconds = sum(r["loop"] for r in counted)
     steps = sum(r["steps"] for r in counted)
@@ -63,10 +73,10 @@ def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_
     # where the loop time went (LIGGGHTS counts its fixes in Other), and ghosts per owned grain
     shares = {k: sum(r.get(k, 0.0) for r in counted) / seconds for k in TIMING_SECTIONS}
     ghosts = [r["nghost"] / r["nlocal"] for r in counted if r.get("nlocal")]
-    return {"geometry": name, "L": length, "grains": grains, "free": free,
-            "wall_per_simulated_s": seconds / (steps * setup.dt), "grain_steps_per_s": grains * steps / seconds,
-            "measured_s": steps * setup.dt, "skipped_s": first * interval if intervals else 0.0,
-            "shares": shares, "ghosts_per_grain": float(np.mean(ghosts)) if ghosts else math.nan}
+    return {"grains": grains, "free": free,
+            "wall_per_simulated_s": seconds / (steps * dt), "grain_steps_per_s": grains * steps / seconds,
+            "measured_s": steps * dt, "shares": shares,
+            "ghosts_per_grain": float(np.mean(ghosts)) if ghosts else math.nan}
 
 
 def exponent(lengths, values):
@@ -103,38 +113,46 @@ def main():
     rows = [measure(known[v][0], L, root, args.flow_time, args.initial_angle, args.dt, args.bed_depth, known[v][1],
                     args.interval, args.skip, name=v)
             for L in args.lengths for v in args.variants]
+    print("\n".join(tables(rows, args.variants, args.lengths, args.flow_time, args.interval)))
+
+
+def tables(rows, variants, lengths, flow_time, interval):
+    """The benchmark's printout, as lines: the cost table, the breakdown table, per variant the fitted
+    exponents (cost, grains, free grains, each timing section), and per L each variant's cost against
+    the first one's."""
+    out = []
     skipped = max((r["skipped_s"] for r in rows), default=0.0)
-    print(f"flow {args.flow_time:g} s; the reduced heap's cost counted after {skipped:g} s, in runs of "
-          f"{args.interval:g} s; the filled box's over its whole flow")
-    print(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'free':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
+    out.append(f"flow {flow_time:g} s; the reduced heap's cost counted after {skipped:g} s, in runs of "
+               f"{interval:g} s; the filled box's over its whole flow")
+    out.append(f"{'geometry':>8} {'L [d]':>6} {'grains':>8} {'free':>8} {'wall s / sim s':>15} {'grain-steps/s':>14}")
     for r in rows:
-        print(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['free']:8.0f} {r['wall_per_simulated_s']:15.1f} "
-              f"{r['grain_steps_per_s']:14.3g}")
-    print("where the counted loop time went [% of it] (LIGGGHTS 3.8 counts its fixes in Other), and ghost "
-          "grains per owned one:")
-    print(f"{'geometry':>8} {'L [d]':>6} " + " ".join(f"{k:>7}" for k in TIMING_SECTIONS) + f" {'ghosts':>7}")
+        out.append(f"{r['geometry']:>8} {r['L']:6.0f} {r['grains']:8.0f} {r['free']:8.0f} "
+                   f"{r['wall_per_simulated_s']:15.1f} {r['grain_steps_per_s']:14.3g}")
+    out.append("where the counted loop time went [% of it] (LIGGGHTS 3.8 counts its fixes in Other), and ghost "
+               "grains per owned one:")
+    out.append(f"{'geometry':>8} {'L [d]':>6} " + " ".join(f"{k:>7}" for k in TIMING_SECTIONS) + f" {'ghosts':>7}")
     for r in rows:
-        print(f"{r['geometry']:>8} {r['L']:6.0f} " + " ".join(f"{100 * r['shares'][k]:7.1f}" for k in TIMING_SECTIONS)
-              + f" {r['ghosts_per_grain']:7.2f}")
-    names = list(args.variants)
+        out.append(f"{r['geometry']:>8} {r['L']:6.0f} " + " ".join(f"{100 * r['shares'][k]:7.1f}" for k in TIMING_SECTIONS)
+                   + f" {r['ghosts_per_grain']:7.2f}")
+    names = list(variants)
     for g in names:
         sel = [r for r in rows if r["geometry"] == g]
         if len(sel) >= 2:
             ls = [r["L"] for r in sel]
-            print(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
-                  f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}, "
-                  f"free grains ~ L^{exponent(ls, [r['free'] for r in sel]):.2f}")
+            out.append(f"{g}: cost ~ L^{exponent(ls, [r['wall_per_simulated_s'] for r in sel]):.2f}, "
+                       f"grains ~ L^{exponent(ls, [r['grains'] for r in sel]):.2f}, "
+                       f"free grains ~ L^{exponent(ls, [r['free'] for r in sel]):.2f}")
             parts = [(k, [r["shares"][k] * r["wall_per_simulated_s"] for r in sel]) for k in TIMING_SECTIONS]
-            print(f"{g}: per section, cost ~ " + ", ".join(f"{k} L^{exponent(ls, v):.2f}" for k, v in parts
-                                                           if all(x > 0.0 for x in v)))
+            out.append(f"{g}: per section, cost ~ " + ", ".join(f"{k} L^{exponent(ls, v):.2f}" for k, v in parts
+                                                               if all(x > 0.0 for x in v)))
     reference = names[0]  # the first variant given
-    for L in args.lengths:
+    for L in lengths:
         ref = next(r for r in rows if r["geometry"] == reference and r["L"] == L)
         for g in names[1:]:
             other = next(r for r in rows if r["geometry"] == g and r["L"] == L)
-            print(f"L = {L:g} d: {g} costs {other['wall_per_simulated_s'] / ref['wall_per_simulated_s']:.2f} of "
-                  f"{reference} per simulated second")
-
+            out.append(f"L = {L:g} d: {g} costs {other['wall_per_simulated_s'] / ref['wall_per_simulated_s']:.2f} of "
+                       f"{reference} per simulated second")
+    return out
 
 if __name__ == "__main__":
     main()

@@ -227,7 +227,17 @@ def test_box_length_saturation_takes_the_two_longest_usable_reduced_heaps():
     text = confront(model_made(p), p, bootstrap=0, box_length=points).markdown()
     assert "## Box length (Fig. S2)" in text and "| wedge | 240 | 2 | 22.75 ± 0.40 | 22.40 ± 0.06 | yes |" in text
     assert ("Saturation, reduced heap, L = 120 → 240 d: θ_heap changes by -0.15 ± 0.57°, the surface by "
-            "-0.08 ± 0.08°: saturated (both changes under 0.3° in size).") in text
+            "-0.08 ± 0.08°: saturated (both changes under 0.3° in size); not resolved, the θ_heap change's "
+            "error 0.57° is not under 0.3°.") in text
+    assert sat["resolved"] is False and sat["provisional"] is False
+    # one seed at the longest box and errors small enough to tell 0.3 deg: resolved, but provisional
+    sharp = points[:3] + [point(240, 22.75, 22.40) | {"n_seeds": 1, "theta_err": 0.1}]
+    sharp[2] = sharp[2] | {"theta_err": 0.15}
+    tight = box_length_saturation(sharp)
+    assert tight["resolved"] is True and tight["provisional"] is True and tight["saturated"] is True
+    sharp_text = confront(model_made(p), p, bootstrap=0, box_length=sharp).markdown()
+    assert ("-0.08 ± 0.08°: saturated (both changes under 0.3° in size); provisional, seeds: 1 at L = 240 d "
+            "(the test asks 2 at each).") in sharp_text
     falls = confront(model_made(p), p, bootstrap=0, box_length=falling).markdown()
-    assert "the surface by -0.50 ± 0.08°: not saturated (a change of 0.3° or more)." in falls
+    assert "the surface by -0.50 ± 0.08°: not saturated (a change of 0.3° or more); not resolved" in falls
     assert "## Box length" not in confront(model_made(p), p, bootstrap=0).markdown()

@@ -526,13 +526,20 @@ def _hysteresis_section(result):
 
 #: Issue 10's saturation criterion: theta_heap changes by less than this between the two longest boxes. [deg]
 SATURATION_TOLERANCE = 0.3
+#: Seeds issue 10 asks for at each box length before its saturation verdict stands. [-]
+SATURATION_MIN_SEEDS = 2
 
 
 def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERANCE):
     """Whether the heap angle has stopped changing with box length: the two longest usable boxes of one
     geometry, the change of theta_heap (the interface) and of the surface angle between them with their
     combined standard errors, and saturated = both changes under `tolerance` in size. None where the
-    geometry has fewer than two usable lengths. [deg, d]"""
+    geometry has fewer than two usable lengths. [deg, d]
+
+    Two flags qualify the verdict: provisional, where either length has fewer than
+    SATURATION_MIN_SEEDS seeds; resolved, where the theta_heap change's error is under `tolerance`
+    (otherwise the data cannot tell a change of `tolerance` from none, whichever way the verdict goes).
+    """
     usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
     if len(usable) < 2:
         return None
@@ -543,7 +550,22 @@ def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERAN
         out[f"{key}_change"] = b[key] - a[key]
         out[f"{key}_change_err"] = math.hypot(a[f"{key}_err"], b[f"{key}_err"])
     out["saturated"] = bool(abs(out["theta_change"]) < tolerance and abs(out["surface_change"]) < tolerance)
+    out["provisional"] = bool(min(out["n_seeds"]) < SATURATION_MIN_SEEDS)
+    out["resolved"] = bool(out["theta_change_err"] < tolerance)
     return out
+
+
+def _saturation_caveats(sat):
+    """The qualifiers of a saturation verdict, as a clause (empty where it stands as is)."""
+    notes = []
+    if sat["provisional"]:
+        few = ", ".join(f"{n} at L = {length:g} d" for length, n in zip(sat["lengths"], sat["n_seeds"])
+                        if n < SATURATION_MIN_SEEDS)
+        notes.append(f"provisional, seeds: {few} (the test asks {SATURATION_MIN_SEEDS} at each)")
+    if not sat["resolved"]:
+        notes.append(f"not resolved, the θ_heap change's error {sat['theta_change_err']:.2f}° is not under "
+                     f"{sat['tolerance']:g}°")
+    return "".join(f"; {n}" for n in notes)
 
 
 def _box_length_section(result):
@@ -565,7 +587,7 @@ def _box_length_section(result):
                    f"not saturated (a change of {tol:g}° or more)")
         lines += [f"Saturation, reduced heap, L = {l1:g} → {l2:g} d: θ_heap changes by "
                   f"{sat['theta_change']:+.2f} ± {sat['theta_change_err']:.2f}°, the surface by "
-                  f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}.", ""]
+                  f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}{_saturation_caveats(sat)}.", ""]
     return lines
 
 
