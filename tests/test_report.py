@@ -130,8 +130,17 @@ def test_report_on_model_made_data_supports_the_claims():
     text = confront(model_made(p), p, bootstrap=0).markdown()
     assert "**θ_stop decreases with R (θ_sed does)**: 5 of 5" in text
     assert "**θ_stop ≃ θ_sed with the paper's ξ = 4.7, D = 0.94**: RMS residual 0.00° on the DEM plane. Supported." in text
-    assert "yes, two angles are clearly preferred" in text
+    assert "yes, two angles are decisively preferred (ΔAIC above 10)." in text
     assert "## The paper's parameters on this data" in text
+
+
+def test_the_aic_verdict_is_graded():
+    from granflow.report import _aic_verdict
+
+    assert _aic_verdict(63.8 - 59.2).startswith("two angles are preferred, not decisively (ΔAIC between 4 and 10")
+    assert _aic_verdict(12.0).startswith("yes, two angles are decisively preferred")
+    assert _aic_verdict(1.5) == _aic_verdict(-3.9) == "the difference is not decisive on this data."
+    assert _aic_verdict(-4.5) == "no: one neutral angle is preferred."
 
 
 def test_report_states_the_parameters_it_used_and_calls_them_the_paper_s_only_when_they_are():

@@ -338,6 +338,24 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
     return dataclasses.replace(partial, claims=claims(partial))
 
 
+#: AIC differences that grade a preference between two models (Burnham & Anderson, Model Selection and
+#: Multimodel Inference, 2nd ed. 2002, sec. 2.6: within 2 both have substantial support, 4 to 7 the
+#: worse one considerably less, above 10 essentially none).
+AIC_PREFERRED, AIC_DECISIVE = 4.0, 10.0
+
+
+def _aic_verdict(delta):
+    """The verdict on two angles (one per process) against one (BCRE) from delta = AIC(one) - AIC(two)."""
+    if delta > AIC_DECISIVE:
+        return f"yes, two angles are decisively preferred (ΔAIC above {AIC_DECISIVE:g})."
+    if delta > AIC_PREFERRED:
+        return (f"two angles are preferred, not decisively (ΔAIC between {AIC_PREFERRED:g} and "
+                f"{AIC_DECISIVE:g}: one angle keeps some support).")
+    if delta < -AIC_PREFERRED:
+        return "no: one neutral angle is preferred."
+    return "the difference is not decisive on this data."
+
+
 def _claim(statement, evidence, supported, yes="Supported.", no="Not supported as such."):
     return Claim(statement, evidence, bool(supported), yes if supported else no)
 
@@ -381,10 +399,11 @@ def claims(result):
                           f"{', '.join(f'{a:+.2f}°' for a in above)}.", all(a > 0 for a in above),
                           no="Not supported on every point."))
         one, two = result.bcre, result.two_constants
+        delta = one.aic - two.aic
         out.append(_claim("Does the data need two angles?",
-                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f}:",
-                          two.aic + 4 < one.aic, yes="yes, two angles are clearly preferred.",
-                          no="the difference is not decisive on this data."))
+                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f} "
+                          f"(ΔAIC {delta:+.1f}):", delta > AIC_PREFERRED,
+                          yes=_aic_verdict(delta), no=_aic_verdict(delta)))
     if result.hysteresis:
         out.append(_hysteresis_claim(result.hysteresis))
     return out
