@@ -407,6 +407,27 @@ def test_plan_matches_the_shipped_paper_grain_campaign():
     assert wall == pytest.approx(sum(r["wall_time"] for r in rows) / 2, rel=0.10)
 
 
+def test_plan_against_the_shipped_reduced_heaps():
+    """The plan of heap-wedge-lengths' runs (L = 60 d on 1 rank, 240 d on 2), from a study file of their
+    set-up, against their wall times: each within 35 % (the 23 shipped reduced heaps run at 0.5 to 1.05
+    of THROUGHPUT_PER_CORE per rank, WEDGE_HEAP_SPEED their median)."""
+    from granflow.study import WEDGE_HEAP_SPEED
+
+    rows = [r for r in read_table(DATA / "heap-wedge-lengths" / "heap.csv") if r["length"] in (60.0, 240.0)]
+    assert len(rows) == 4 and WEDGE_HEAP_SPEED == 0.75
+    for r in rows:
+        text = (f"[material]\ndt = {r['dt']!r}\n[heap]\ngeometry = \"wedge\"\nrates = [{r['rate']!r}]\n"
+                f"lengths = [{r['length']!r}]\nseeds = [{r['seed']}]\nbed_depth = {r['bed_depth']!r}\n"
+                f"freeze_depth = {r['freeze_depth']!r}\ninitial_angle = {r['initial_angle']!r}\n"
+                f"flow_time = {r['flow_time']!r}\nfreeze_line = \"bins\"\n[engine]\nranks = {r['ranks']}\n")
+        (run,) = [p for p in plan(loads("[plane]\nR = [2]\n" + text, "/nonexistent/s.toml")) if p.campaign == "heap"]
+        assert run.speed == WEDGE_HEAP_SPEED
+        wall = wall_estimate([run], workers=1, ranks=r["ranks"], n_cores=2)
+        assert wall == pytest.approx(r["wall_time"], rel=0.35), (r["length"], r["seed"], wall, r["wall_time"])
+        # without the heap's own speed the estimate falls short of every one of these runs
+        assert wall * WEDGE_HEAP_SPEED < r["wall_time"]
+
+
 def test_check_counts_an_rsa_base_without_drawing_it(monkeypatch):
     # random sequential adsorption stops at its target count, so the plan counts the base from the
     # coverage; drawing it (about 9 s per run at the paper's 100 d x 20 d) made --check take minutes

@@ -49,6 +49,12 @@ from granflow.dem.errors import ConfigError
 #: (the shipped plane-20x10 campaign: 4.0e6 to 5.3e6 grain-steps/s for R >= 4, two runs at once).
 #: Used for wall-time estimates unless --calibrate measures it. [grain-steps/s]
 THROUGHPUT_PER_CORE = 4.0e6
+#: The reduced (wedge) heap's throughput relative to THROUGHPUT_PER_CORE, counted as :func:`plan` counts
+#: its grains (the initial fill and the glued base): over the 23 shipped reduced-heap runs (L = 45-360 d,
+#: 1 and 2 ranks, 2026-12) 2.0e6 to 4.3e6 grain-steps/s per rank, median 3.0e6. Its freezing intervals,
+#: mesh wall and the grains that leave the box make it slower per counted grain than the plane. The
+#: filled box runs at 3.9e6 to 6.6e6 and keeps 1. [-]
+WEDGE_HEAP_SPEED = 0.75
 #: Modes of the [fit] mu_eff key besides a fixed number.
 MU_EFF_MODES = ("stop-limit", "joint")
 #: Largest fixed mu_eff a study file may give. [-]
@@ -447,6 +453,7 @@ class PlannedRun:
     steps: int  # time steps (plane: preparation plus the bisection's probes at one dwell each)
     max_steps: int  # with every probe at max_dwell (plane); = steps for a heap
     done: bool = False  # a readable result is in the study folder already
+    speed: float = 1.0  # grain-steps per second relative to THROUGHPUT_PER_CORE's (WEDGE_HEAP_SPEED for one)
 
     @property
     def grain_steps(self):
@@ -520,7 +527,8 @@ def plan(study):
         for key, s in c.setups.items():
             steps = s.steps(s.settle_time + s.flow_time + (s.relax_time if s.geometry == "wedge" else 0.0))
             out.append(PlannedRun("heap", key, s.n_grains + _base_grains(s.length, s.width, s.base_coverage),
-                                  steps, steps, _is_done(c, specs["heap"][key])))
+                                  steps, steps, _is_done(c, specs["heap"][key]),
+                                  speed=WEDGE_HEAP_SPEED if s.geometry == "wedge" else 1.0))
     return out
 
 
@@ -535,7 +543,8 @@ def cores():
 def wall_estimate(runs, workers, ranks, throughput=THROUGHPUT_PER_CORE, n_cores=None, *, upper=False):
     """Wall time of `runs` on this machine: the runs taken in order by `workers` slots. [s]
 
-    Each run takes its grain-steps over `throughput` times its `ranks` cores, slowed in proportion when
+    Each run takes its grain-steps over `throughput` times its `ranks` cores times its own `speed`
+    (:data:`WEDGE_HEAP_SPEED` for a reduced heap), slowed in proportion when
     the runs at once ask for more cores than `n_cores` (default: this machine's). `upper` uses every
     run's max_steps. Runs are assumed to scale perfectly with ranks; the result is an estimate.
     """
@@ -550,7 +559,7 @@ def wall_estimate(runs, workers, ranks, throughput=THROUGHPUT_PER_CORE, n_cores=
     free = [0.0] * slots
     for r in runs:
         start = heapq.heappop(free)
-        heapq.heappush(free, start + r.grains * (r.max_steps if upper else r.steps) / rate)
+        heapq.heappush(free, start + r.grains * (r.max_steps if upper else r.steps) / (rate * r.speed))
     return max(free)
 
 
@@ -662,6 +671,8 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
     wall = wall_estimate(runs, workers, study.profile.ranks, throughput)
     wall_max = wall_estimate(runs, workers, study.profile.ranks, throughput, upper=True)
     source = "measured now (--calibrate)" if measured else "THROUGHPUT_PER_CORE, LIGGGHTS at the paper's grains"
+    if any(r.speed != 1.0 for r in runs):
+        source += f"; reduced heaps at {WEDGE_HEAP_SPEED:g} of it, as the shipped ones ran"
     lines.append(f"  cost: {total:.3g} grain-steps (up to {upper:.3g}); at {throughput:.3g} grain-steps/s per core "
                  f"({source}) on {used} of {cores()} core(s): about {wall / 3600:.2g} h wall ({wall:.0f} s), "
                  f"up to {wall_max / 3600:.2g} h")
@@ -670,7 +681,8 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
         lines.append(f"  left to run: {len(todo)} runs, {sum(r.grain_steps for r in todo):.3g} grain-steps, "
                      f"about {left / 3600:.2g} h wall ({left:.0f} s)")
     if study.executor != "local":
-        lines.append(f"  (on a cluster: {total / throughput / 3600:.2g} core-hours in all, spread over its jobs)")
+        core_seconds = sum(r.grain_steps / r.speed for r in runs) / throughput
+        lines.append(f"  (on a cluster: {core_seconds / 3600:.2g} core-hours in all, spread over its jobs)")
     for conflict in folder_conflicts(study):
         lines.append(f"  REFUSED: {conflict}")
     return lines
