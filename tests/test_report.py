@@ -250,3 +250,35 @@ def test_box_length_saturation_takes_the_two_longest_usable_reduced_heaps():
     falls = confront(model_made(p), p, bootstrap=0, box_length=falling).markdown()
     assert "the surface by -0.50 ± 0.08°: not saturated (a change of 0.3° or more); not resolved" in falls
     assert "## Box length" not in confront(model_made(p), p, bootstrap=0).markdown()
+
+
+def test_box_length_extrapolation_fits_theta_inf_plus_a_over_l():
+    from granflow.report import box_length_extrapolation
+
+    def point(length, theta, err=0.2, usable=True, geometry="wedge"):
+        return {"geometry": geometry, "length": length, "n_seeds": 2, "usable": usable, "theta": theta,
+                "theta_err": err, "surface": theta + 0.5, "surface_err": 0.1}
+
+    form = [point(L, 20.5 + 300.0 / L) for L in (60.0, 120.0, 240.0)]
+    others = [point(45.0, 30.0, geometry="box"), point(480.0, 25.0, usable=False)]  # neither is fitted
+    fit = box_length_extrapolation(form + others)
+    assert fit["lengths"] == (60.0, 120.0, 240.0)
+    assert fit["theta_inf"] == pytest.approx(20.5, abs=1e-9) and fit["A"] == pytest.approx(300.0, rel=1e-9)
+    assert fit["chi2_dof"] == pytest.approx(0.0, abs=1e-12)
+    assert fit["step_change"] == pytest.approx(300.0 / 240.0 - 300.0 / 120.0)
+    # the errors: the weighted least squares' (chi^2 < 1 does not shrink them); the surface on its own key
+    inv = np.array([1 / 60.0, 1 / 120.0, 1 / 240.0])
+    cov = np.linalg.inv(np.column_stack([np.ones(3), inv]).T @ np.column_stack([np.ones(3), inv]) / 0.2 ** 2)
+    assert fit["theta_inf_err"] == pytest.approx(math.sqrt(cov[0, 0])) and fit["A_err"] == pytest.approx(math.sqrt(cov[1, 1]))
+    assert box_length_extrapolation(form, key="surface")["theta_inf"] == pytest.approx(21.0, abs=1e-9)
+    # points off the form by 1 deg at 0.2 deg errors: chi^2/dof far above 1, errors scaled up by its root
+    off = form[:2] + [point(240.0, 20.5 + 300.0 / 240.0 + 1.0)] + [point(360.0, 20.5 + 300.0 / 360.0)]
+    bad = box_length_extrapolation(off)
+    inv4 = np.array([1 / 60.0, 1 / 120.0, 1 / 240.0, 1 / 360.0])
+    design = np.column_stack([np.ones(4), inv4]) / 0.2
+    assert bad["chi2_dof"] > 4.0
+    assert bad["theta_inf_err"] == pytest.approx(math.sqrt(np.linalg.inv(design.T @ design)[0, 0] * bad["chi2_dof"]))
+    assert box_length_extrapolation(form[:2] + others) is None  # two usable lengths: nothing to test the form
+    p = ModelParameters()
+    text = confront(model_made(p), p, bootstrap=0, box_length=form).markdown()
+    assert "| θ_heap (interface) | 20.50 ± " in text and "| 300 ± " in text

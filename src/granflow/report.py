@@ -574,6 +574,40 @@ def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERAN
     return out
 
 
+#: Fewest usable box lengths :func:`box_length_extrapolation` fits (two parameters and one degree of freedom).
+EXTRAPOLATION_MIN_LENGTHS = 3
+
+
+def box_length_extrapolation(points, geometry="wedge", key="theta"):
+    """theta_heap(L) = theta_inf + A / L (`key` "theta"; "surface" for the surface angle) fitted to the
+    usable box lengths of one geometry, weighted by
+    their errors: a finite-size form (an end effect of fixed size diluted over the box), an assumption
+    of this project and not the paper's, whose chi^2 per degree of freedom says whether the points
+    follow it. None with fewer than EXTRAPOLATION_MIN_LENGTHS usable lengths. [deg, deg d]
+
+    Returns theta_inf and A with their standard errors (scaled by sqrt(chi^2/dof) where that exceeds
+    1), chi2_dof, the lengths fitted, and step_change: A (1/L_last - 1/L_before), the change the form
+    gives between the two longest boxes (compare with the 0.3 deg saturation tolerance).
+    """
+    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
+    if len(usable) < EXTRAPOLATION_MIN_LENGTHS:
+        return None
+    inv = np.array([1.0 / p["length"] for p in usable])
+    theta = np.array([p[key] for p in usable])
+    err = np.array([max(p[f"{key}_err"], 1e-6) for p in usable])
+    design = np.column_stack([np.ones_like(inv), inv]) / err[:, None]
+    coef, *_ = np.linalg.lstsq(design, theta / err, rcond=None)
+    cov = np.linalg.inv(design.T @ design)
+    dof = len(usable) - 2
+    chi2 = float(np.sum(((theta - coef[0] - coef[1] * inv) / err) ** 2))
+    scale = max(1.0, chi2 / dof)
+    lengths = tuple(p["length"] for p in usable)
+    return {"geometry": geometry, "key": key, "lengths": lengths, "theta_inf": float(coef[0]),
+            "theta_inf_err": float(math.sqrt(cov[0, 0] * scale)), "A": float(coef[1]),
+            "A_err": float(math.sqrt(cov[1, 1] * scale)), "chi2_dof": chi2 / dof,
+            "step_change": float(coef[1] * (1.0 / lengths[-1] - 1.0 / lengths[-2]))}
+
+
 def _saturation_caveats(sat):
     """The qualifiers of a saturation verdict, as a clause (empty where it stands as is)."""
     notes = []
@@ -607,6 +641,16 @@ def _box_length_section(result):
         lines += [f"Saturation, reduced heap, L = {l1:g} → {l2:g} d: θ_heap changes by "
                   f"{sat['theta_change']:+.2f} ± {sat['theta_change_err']:.2f}°, the surface by "
                   f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}{_saturation_caveats(sat)}.", ""]
+    fits = [box_length_extrapolation(result.box_length, key=k) for k in ("theta", "surface")]
+    if fits[0] is not None:
+        lines += [f"Finite-size form θ = θ_∞ + A / L (this project's assumption, not the paper's), fitted to the "
+                  f"usable reduced heaps, L = {', '.join(f'{x:g}' for x in fits[0]['lengths'])} d "
+                  f"(change: what the form gives from L = {fits[0]['lengths'][-2]:g} to {fits[0]['lengths'][-1]:g} d):", "",
+                  "| angle | θ_∞ [deg] | A [deg d] | χ²/dof | change [deg] |", "| --- | --- | --- | --- | --- |"]
+        for name, fit in zip(("θ_heap (interface)", "surface"), fits):
+            lines.append(f"| {name} | {fit['theta_inf']:.2f} ± {fit['theta_inf_err']:.2f} | {fit['A']:.0f} ± "
+                         f"{fit['A_err']:.0f} | {fit['chi2_dof']:.2f} | {fit['step_change']:+.2f} |")
+        lines.append("")
     return lines
 
 
