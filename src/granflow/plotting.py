@@ -477,7 +477,7 @@ def _clip_to_usable(ax, points):
                         (p["length"], edge), ha="left", va=va, fontsize="xx-small", color="0.3")
 
 
-def plot_box_length_study(points, *, ax=None):
+def plot_box_length_study(points, *, fits=(), ax=None):
     """Heap angle against box length (Fig. S2): per geometry, the interface angle (theta_heap, filled)
     and the surface angle (its check, hollow), each a mean over seeds with its standard error. Points
     with no usable run (interface not parallel to the surface, or flow reaching the glued base) are
@@ -488,9 +488,19 @@ def plot_box_length_study(points, *, ax=None):
     points : list of dict
         One per (geometry, length): geometry, length [d], theta, theta_err, surface, surface_err [deg],
         n_seeds, usable (:func:`granflow.reproduce.box_length_points`).
+    fits : sequence of dict
+        Finite-size fits theta_inf + A / L (:func:`granflow.report.box_length_extrapolation`), each
+        drawn dashed in its angle's colour from its shortest fitted box to the longest point.
     """
     ax = _axes(ax)
     names = {"box": "filled box", "wedge": "reduced heap"}
+    longest = max((p["length"] for p in points), default=0.0)
+    for fit in fits:
+        lengths = np.linspace(min(fit["lengths"]), max(longest, max(fit["lengths"])), 200)
+        colour = ERO_COLOUR if fit.get("key", "theta") == "theta" else "0.4"
+        ax.plot(lengths, fit["theta_inf"] + fit["A"] / lengths, "--", color=colour, lw=0.8, alpha=0.8,
+                label=f"{'interface' if fit.get('key', 'theta') == 'theta' else 'surface'} fit θ_∞ + A/L: "
+                      f"θ_∞ = {fit['theta_inf']:.1f} ± {fit['theta_inf_err']:.1f}°")
     for geometry in sorted({p["geometry"] for p in points}):
         group = sorted((p for p in points if p["geometry"] == geometry), key=lambda p: p["length"])
         marker = GEOMETRY_MARKERS.get(geometry, "^")

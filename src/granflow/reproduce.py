@@ -427,8 +427,11 @@ def build_box_length_study(results):
     points = box_length_points(results.heap_lengths)
     if len(points) < 2:
         return {}
+    from granflow.report import box_length_extrapolation
+
+    fits = [f for f in (box_length_extrapolation(points, key=k) for k in ("theta", "surface")) if f is not None]
     fig = Figure(figsize=(5.6, 4.0), layout="constrained")
-    ax = plotting.plot_box_length_study(points, ax=fig.add_subplot())
+    ax = plotting.plot_box_length_study(points, fits=fits, ax=fig.add_subplot())
     ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2); crosses: runs not usable", fontsize="small")
     return {"figS2_heap_box_length.png": fig}
 
