@@ -15,8 +15,9 @@ runs: with every grain free (its freeze depth beyond the box: the renewals and n
 exclusions happen, of an empty set), and with the bed deeper than --freeze-depth frozen (dem/bed.py,
 flow_commands; the default freezes below the bed's own depth). Its wedge lies at the set-up's
 default 20 deg, below the surface, so the bed thickens uphill as (tan theta - tan 20 deg) L and the
-grains grow faster than L; the variant "parallel" lays the wedge parallel to the initial surface, a bed
-of one depth, to tell that geometry from the engine's own cost per grain. The filled box runs its flow as one run,
+grains grow faster than L; the variant "parallel" lays the wedge parallel to the initial surface (22 deg
+by default, near the long heaps' steady angle), a bed of one depth at the start, to tell that geometry
+from the engine's own cost per grain. The filled box runs its flow as one run,
 so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
 (target for the reduced heap: <= 1.2; the filled box is near 2). A second table says where the counted
 loop time went (the engine's own breakdown: pair, neighbour lists, communication, output, fixes) and
@@ -62,13 +63,19 @@ def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_
 def flow_cost(log, flow_runs, first, dt):
     """The cost of a heap's flow from its engine log: of its last `flow_runs` engine runs (the flow, in
     intervals), those from index `first` on. Returns the grains in the box (mean of the thermo's nflow
-    over those runs), the free ones (less the frozen set's mean size), the wall seconds per simulated
-    second and grain-steps per wall second, the simulated seconds counted, each timing section's share
-    of the loop time (parsers.TIMING_SECTIONS) and the ghost grains per owned one (NaN where the log
-    gives none). [-, s/s, 1/s, s, -, -]"""
+    over those runs), the free ones (less the frozen set's mean size, one renewal per flow run), the
+    wall seconds per simulated second and grain-steps per wall second, the simulated seconds counted,
+    each timing section's share of the loop time (parsers.TIMING_SECTIONS) and the ghost grains per
+    owned one (NaN where the log gives none). [-, -, s/s, 1/s, s, -, -]
+
+    Raises ValueError where the log holds fewer flow runs (or renewals) than `flow_runs`: a cut log.
+    """
     loops = parse_timing(log)[-flow_runs:]
     blocks = parse_thermo(log)[-flow_runs:]
-    frozen = [count for _, count in frozen_renewals(log)] or [0] * flow_runs
+    frozen = [count for _, count in frozen_renewals(log)][-flow_runs:] or [0] * flow_runs
+    if not len(loops) == len(blocks) == len(frozen) == flow_runs:
+        raise ValueError(f"the log holds {len(loops)} loop lines, {len(blocks)} thermo blocks and {len(frozen)} "
+                         f"frozen renewals, not {flow_runs} of each: a cut or foreign log")
     counted = loops[first:]
     seconds = sum(r["loop"] for r in counted)
     steps = sum(r["steps"] for r in counted)
@@ -162,6 +169,7 @@ def tables(rows, variants, lengths, flow_time, interval):
             out.append(f"L = {L:g} d: {g} costs {other['wall_per_simulated_s'] / ref['wall_per_simulated_s']:.2f} of "
                        f"{reference} per simulated second")
     return out
+
 
 if __name__ == "__main__":
     main()

@@ -44,6 +44,11 @@ def test_flow_cost_counts_the_flow_runs_after_the_skipped_ones(bench_heap):
     assert sum(cost["shares"].values()) == pytest.approx(1.0, abs=1e-4)
     assert cost["shares"]["pair"] > cost["shares"]["neigh"] > cost["shares"]["comm"] > 0.0
     assert cost["ghosts_per_grain"] == pytest.approx(0.52, abs=0.03)
+    # more flow runs than the log holds renewals for (32), or a log cut before its flow: refused
+    with pytest.raises(ValueError, match="not 33 of each"):
+        bench_heap.flow_cost(log, flow_runs=33, first=1, dt=2e-5)
+    with pytest.raises(ValueError, match="a cut or foreign log"):
+        bench_heap.flow_cost(log[:log.index("GRANFLOW_FROZEN step=")], flow_runs=32, first=1, dt=2e-5)
 
 
 def test_tables_fit_the_exponents_and_the_ratios(bench_heap):

@@ -109,16 +109,22 @@ def test_box_length_study_scales_to_usable_points_and_names_the_one_it_clips():
     assert "↑ L = 30 d: theta 38.6°" in notes and not any("surface 24.5" in n for n in notes)  # 24.5 lies inside
 
 
-def test_box_length_study_draws_the_finite_size_fits_to_the_longest_point():
+def test_box_length_study_draws_the_finite_size_fits_and_dots_their_extrapolation():
     points = [{"geometry": "wedge", "length": L, "theta": 20.5 + 300.0 / L, "theta_err": 0.3, "surface": 21.5 + 120.0 / L,
                "surface_err": 0.1, "n_seeds": 2, "usable": True} for L in (60.0, 120.0, 240.0)]
     points.append(points[-1] | {"length": 360.0, "usable": False})
-    fits = [{"key": "theta", "lengths": (60.0, 120.0, 240.0), "theta_inf": 20.5, "theta_inf_err": 0.4, "A": 300.0},
-            {"key": "surface", "lengths": (60.0, 120.0, 240.0), "theta_inf": 21.5, "theta_inf_err": 0.1, "A": 120.0}]
+    points.append(points[0] | {"geometry": "box", "length": 480.0})  # another geometry's box: not the fit's
+    fits = [{"key": "theta", "geometry": "wedge", "lengths": (60.0, 120.0, 240.0), "theta_inf": 20.5,
+             "theta_inf_err": 0.4, "A": 300.0},
+            {"key": "surface", "geometry": "wedge", "lengths": (60.0, 120.0, 240.0), "theta_inf": 21.5,
+             "theta_inf_err": 0.1, "A": 120.0}]
     ax = plotting.plot_box_length_study(points, fits=fits)
     dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
-    assert len(dashed) == 2
-    x, y = dashed[0].get_xdata(), dashed[0].get_ydata()
-    assert (x[0], x[-1]) == (60.0, 360.0) and y[-1] == pytest.approx(20.5 + 300.0 / 360.0)
+    dotted = [line for line in ax.get_lines() if line.get_linestyle() == ":"]
+    assert len(dashed) == len(dotted) == 2
+    assert (dashed[0].get_xdata()[0], dashed[0].get_xdata()[-1]) == (60.0, 240.0)
+    x, y = dotted[0].get_xdata(), dotted[0].get_ydata()
+    assert (x[0], x[-1]) == (240.0, 360.0) and y[-1] == pytest.approx(20.5 + 300.0 / 360.0)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "interface fit θ_∞ + A/L: θ_∞ = 20.5 ± 0.4°" in labels and "surface fit θ_∞ + A/L: θ_∞ = 21.5 ± 0.1°" in labels
+    assert "reduced heap, interface fit θ_∞ + A/L: θ_∞ = 20.5 ± 0.4°" in labels
+    assert "reduced heap, surface fit θ_∞ + A/L: θ_∞ = 21.5 ± 0.1°" in labels

@@ -130,17 +130,28 @@ def test_report_on_model_made_data_supports_the_claims():
     text = confront(model_made(p), p, bootstrap=0).markdown()
     assert "**θ_stop decreases with R (θ_sed does)**: 5 of 5" in text
     assert "**θ_stop ≃ θ_sed with the paper's ξ = 4.7, D = 0.94**: RMS residual 0.00° on the DEM plane. Supported." in text
-    assert "yes, two angles are decisively preferred (ΔAIC above 10)." in text
+    assert "yes, two angles are decisively preferred (ΔAICc above 10)." in text
     assert "## The paper's parameters on this data" in text
 
 
-def test_the_aic_verdict_is_graded():
-    from granflow.report import _aic_verdict
+def test_the_aic_verdict_is_graded_and_corrected_for_few_points():
+    from types import SimpleNamespace
 
-    assert _aic_verdict(63.8 - 59.2).startswith("two angles are preferred, not decisively (ΔAIC between 4 and 10")
+    from granflow.report import _aic_verdict, aicc
+
+    assert _aic_verdict(7.0).startswith("two angles are preferred, not decisively (ΔAICc between 4 and 10")
     assert _aic_verdict(12.0).startswith("yes, two angles are decisively preferred")
     assert _aic_verdict(1.5) == _aic_verdict(-3.9) == "the difference is not decisive on this data."
-    assert _aic_verdict(-4.5) == "no: one neutral angle is preferred."
+    assert _aic_verdict(-4.5) == "no: one neutral angle is preferred, not decisively."
+    assert _aic_verdict(-10.5).startswith("no: one neutral angle is decisively preferred")
+    assert _aic_verdict(math.inf) == "too few points to compare the two."
+    # AICc = AIC + 2k(k+1)/(n-k-1): on the shipped 8 points (6 stop angles, 2 heap angles) the plain
+    # AIC difference 4.6 (63.8 - 59.2) shrinks by 12/5 - 4/6 to 2.87, no longer a preference
+    one = SimpleNamespace(aic=63.8, k=1, residuals=np.zeros(8))
+    two = SimpleNamespace(aic=59.2, k=2, residuals=np.zeros(8))
+    assert aicc(one) == pytest.approx(63.8 + 4 / 6) and aicc(two) == pytest.approx(59.2 + 12 / 5)
+    assert aicc(one) - aicc(two) == pytest.approx(2.8667, abs=1e-4)
+    assert aicc(SimpleNamespace(aic=1.0, k=2, residuals=np.zeros(3))) == math.inf
 
 
 def test_report_states_the_parameters_it_used_and_calls_them_the_paper_s_only_when_they_are():
@@ -236,12 +247,15 @@ def test_box_length_saturation_takes_the_two_longest_usable_reduced_heaps():
     text = confront(model_made(p), p, bootstrap=0, box_length=points).markdown()
     assert "## Box length (Fig. S2)" in text and "| wedge | 240 | 2 | 22.75 ± 0.40 | 22.40 ± 0.06 | yes |" in text
     assert ("Saturation, reduced heap, L = 120 → 240 d: θ_heap changes by -0.15 ± 0.57°, the surface by "
-            "-0.08 ± 0.08°: saturated (both changes under 0.3° in size); not resolved, the θ_heap change's "
-            "error 0.57° is not under 0.3°.") in text
+            "-0.08 ± 0.08°: saturated (both changes under 0.3° in size); not resolved, twice the θ_heap "
+            "change's error (1.13°) is not under 0.3°.") in text
     assert sat["resolved"] is False and sat["provisional"] is False
-    # one seed at the longest box and errors small enough to tell 0.3 deg: resolved, but provisional
-    sharp = points[:3] + [point(240, 22.75, 22.40) | {"n_seeds": 1, "theta_err": 0.1}]
-    sharp[2] = sharp[2] | {"theta_err": 0.15}
+    # one seed at the longest box and errors small enough to tell 0.3 deg from none at 2 sigma
+    # (hypot(0.1, 0.08) = 0.128): resolved, but provisional; 0.15 and 0.1 (0.18) would not be
+    sharp = points[:3] + [point(240, 22.75, 22.40) | {"n_seeds": 1, "theta_err": 0.08}]
+    sharp[2] = sharp[2] | {"theta_err": 0.1}
+    assert box_length_saturation(sharp[:2] + [sharp[2] | {"theta_err": 0.15}, sharp[3] | {"theta_err": 0.1}])[
+        "resolved"] is False
     tight = box_length_saturation(sharp)
     assert tight["resolved"] is True and tight["provisional"] is True and tight["saturated"] is True
     sharp_text = confront(model_made(p), p, bootstrap=0, box_length=sharp).markdown()
@@ -276,8 +290,17 @@ def test_box_length_extrapolation_fits_theta_inf_plus_a_over_l():
     bad = box_length_extrapolation(off)
     inv4 = np.array([1 / 60.0, 1 / 120.0, 1 / 240.0, 1 / 360.0])
     design = np.column_stack([np.ones(4), inv4]) / 0.2
-    assert bad["chi2_dof"] > 4.0
-    assert bad["theta_inf_err"] == pytest.approx(math.sqrt(np.linalg.inv(design.T @ design)[0, 0] * bad["chi2_dof"]))
+    theta4 = np.array([q["theta"] for q in off])
+    coef = np.linalg.solve(design.T @ design, design.T @ (theta4 / 0.2))
+    chi2_dof = float(np.sum(((theta4 - design @ coef * 0.2) / 0.2) ** 2)) / (4 - 2)  # two parameters
+    assert bad["dof"] == 2 and bad["chi2_dof"] == pytest.approx(chi2_dof) and chi2_dof > 4.0 and bad["scaled"]
+    assert bad["theta_inf_err"] == pytest.approx(math.sqrt(np.linalg.inv(design.T @ design)[0, 0] * chi2_dof))
+    assert bad["step_change_err"] == pytest.approx(bad["A_err"] * (1 / 240.0 - 1 / 360.0))
+    # an error of 0 or NaN (one seed, no spread) is floored, not given all the weight; a NaN angle is left out
+    floored = box_length_extrapolation([form[0] | {"theta_err": 0.0}, form[1] | {"theta_err": math.nan}, form[2],
+                                        point(360.0, math.nan)])
+    assert floored["lengths"] == (60.0, 120.0, 240.0) and floored["theta_inf"] == pytest.approx(20.5, abs=1e-9)
+    assert floored["A_err"] > fit["A_err"]  # two of the three errors now HEAP_THETA_FLOOR, 0.5 deg
     assert box_length_extrapolation(form[:2] + others) is None  # two usable lengths: nothing to test the form
     p = ModelParameters()
     text = confront(model_made(p), p, bootstrap=0, box_length=form).markdown()

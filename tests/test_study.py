@@ -409,8 +409,8 @@ def test_plan_matches_the_shipped_paper_grain_campaign():
 
 def test_plan_against_the_shipped_reduced_heaps():
     """The plan of heap-wedge-lengths' runs (L = 60 d on 1 rank, 240 d on 2), from a study file of their
-    set-up, against their wall times: each within 35 % (the 23 shipped reduced heaps run at 0.5 to 1.05
-    of THROUGHPUT_PER_CORE per rank, WEDGE_HEAP_SPEED their median)."""
+    set-up, against their wall times: each within 35 % (the 23 shipped reduced heaps run at 0.50 to 1.08
+    of THROUGHPUT_PER_CORE per rank, WEDGE_HEAP_SPEED their median; these four are among them)."""
     from granflow.study import WEDGE_HEAP_SPEED
 
     rows = [r for r in read_table(DATA / "heap-wedge-lengths" / "heap.csv") if r["length"] in (60.0, 240.0)]

@@ -490,17 +490,25 @@ def plot_box_length_study(points, *, fits=(), ax=None):
         n_seeds, usable (:func:`granflow.reproduce.box_length_points`).
     fits : sequence of dict
         Finite-size fits theta_inf + A / L (:func:`granflow.report.box_length_extrapolation`), each
-        drawn dashed in its angle's colour from its shortest fitted box to the longest point.
+        drawn in its angle's colour, dashed over the boxes it was fitted to and dotted beyond them, up to
+        the longest box of its geometry.
     """
     ax = _axes(ax)
     names = {"box": "filled box", "wedge": "reduced heap"}
-    longest = max((p["length"] for p in points), default=0.0)
     for fit in fits:
-        lengths = np.linspace(min(fit["lengths"]), max(longest, max(fit["lengths"])), 200)
+        geometry = fit.get("geometry", "wedge")
+        shortest, fitted = min(fit["lengths"]), max(fit["lengths"])
+        longest = max([p["length"] for p in points if p["geometry"] == geometry] + [fitted])
         colour = ERO_COLOUR if fit.get("key", "theta") == "theta" else "0.4"
-        ax.plot(lengths, fit["theta_inf"] + fit["A"] / lengths, "--", color=colour, lw=0.8, alpha=0.8,
-                label=f"{'interface' if fit.get('key', 'theta') == 'theta' else 'surface'} fit θ_∞ + A/L: "
-                      f"θ_∞ = {fit['theta_inf']:.1f} ± {fit['theta_inf_err']:.1f}°")
+        angle = "interface" if fit.get("key", "theta") == "theta" else "surface"
+        for start, end, style, label in (
+                (shortest, fitted, "--", f"{names.get(geometry, geometry)}, {angle} fit θ_∞ + A/L: "
+                                         f"θ_∞ = {fit['theta_inf']:.1f} ± {fit['theta_inf_err']:.1f}°"),
+                (fitted, longest, ":", None)):
+            if end > start:
+                lengths = np.linspace(start, end, 100)
+                ax.plot(lengths, fit["theta_inf"] + fit["A"] / lengths, style, color=colour, lw=0.8, alpha=0.8,
+                        label=label)
     for geometry in sorted({p["geometry"] for p in points}):
         group = sorted((p for p in points if p["geometry"] == geometry), key=lambda p: p["length"])
         marker = GEOMETRY_MARKERS.get(geometry, "^")

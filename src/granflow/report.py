@@ -344,15 +344,27 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
 AIC_PREFERRED, AIC_DECISIVE = 4.0, 10.0
 
 
+def aicc(model):
+    """AIC with the small-sample correction, AIC + 2 k (k + 1) / (n - k - 1) (Burnham & Anderson 2002,
+    sec. 2.4, for n / k under about 40), of a fit with `aic`, `k` parameters and `residuals` (n points);
+    inf where n <= k + 1."""
+    n, k = len(model.residuals), model.k
+    return model.aic + 2.0 * k * (k + 1) / (n - k - 1) if n > k + 1 else math.inf
+
+
 def _aic_verdict(delta):
-    """The verdict on two angles (one per process) against one (BCRE) from delta = AIC(one) - AIC(two)."""
+    """The verdict on two angles (one per process) against one (BCRE) from delta = AICc(one) - AICc(two)."""
+    if not math.isfinite(delta):
+        return "too few points to compare the two."
     if delta > AIC_DECISIVE:
-        return f"yes, two angles are decisively preferred (ΔAIC above {AIC_DECISIVE:g})."
+        return f"yes, two angles are decisively preferred (ΔAICc above {AIC_DECISIVE:g})."
     if delta > AIC_PREFERRED:
-        return (f"two angles are preferred, not decisively (ΔAIC between {AIC_PREFERRED:g} and "
+        return (f"two angles are preferred, not decisively (ΔAICc between {AIC_PREFERRED:g} and "
                 f"{AIC_DECISIVE:g}: one angle keeps some support).")
+    if delta < -AIC_DECISIVE:
+        return f"no: one neutral angle is decisively preferred (ΔAICc below -{AIC_DECISIVE:g})."
     if delta < -AIC_PREFERRED:
-        return "no: one neutral angle is preferred."
+        return "no: one neutral angle is preferred, not decisively."
     return "the difference is not decisive on this data."
 
 
@@ -399,11 +411,11 @@ def claims(result):
                           f"{', '.join(f'{a:+.2f}°' for a in above)}.", all(a > 0 for a in above),
                           no="Not supported on every point."))
         one, two = result.bcre, result.two_constants
-        delta = one.aic - two.aic
+        delta = aicc(one) - aicc(two)
         out.append(_claim("Does the data need two angles?",
-                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f} "
-                          f"(ΔAIC {delta:+.1f}):", delta > AIC_PREFERRED,
-                          yes=_aic_verdict(delta), no=_aic_verdict(delta)))
+                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f} on "
+                          f"{len(one.residuals)} points; with the small-sample correction (AICc) ΔAICc {delta:+.1f}:",
+                          delta > AIC_PREFERRED, yes=_aic_verdict(delta), no=_aic_verdict(delta)))
     if result.hysteresis:
         out.append(_hysteresis_claim(result.hysteresis))
     return out
@@ -556,8 +568,10 @@ def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERAN
     geometry has fewer than two usable lengths. [deg, d]
 
     Two flags qualify the verdict: provisional, where either length has fewer than
-    SATURATION_MIN_SEEDS seeds; resolved, where the theta_heap change's error is under `tolerance`
-    (otherwise the data cannot tell a change of `tolerance` from none, whichever way the verdict goes).
+    SATURATION_MIN_SEEDS seeds; resolved, where twice the theta_heap change's error is under `tolerance`,
+    so that a change of `tolerance` would lie 2 standard errors from none (otherwise the data cannot
+    tell the two apart, whichever way the verdict goes). The surface angle, known to a tenth of a degree,
+    is not flagged.
     """
     usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
     if len(usable) < 2:
@@ -570,7 +584,7 @@ def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERAN
         out[f"{key}_change_err"] = math.hypot(a[f"{key}_err"], b[f"{key}_err"])
     out["saturated"] = bool(abs(out["theta_change"]) < tolerance and abs(out["surface_change"]) < tolerance)
     out["provisional"] = bool(min(out["n_seeds"]) < SATURATION_MIN_SEEDS)
-    out["resolved"] = bool(out["theta_change_err"] < tolerance)
+    out["resolved"] = bool(2.0 * out["theta_change_err"] < tolerance)
     return out
 
 
@@ -579,22 +593,25 @@ EXTRAPOLATION_MIN_LENGTHS = 3
 
 
 def box_length_extrapolation(points, geometry="wedge", key="theta"):
-    """theta_heap(L) = theta_inf + A / L (`key` "theta"; "surface" for the surface angle) fitted to the
-    usable box lengths of one geometry, weighted by
-    their errors: a finite-size form (an end effect of fixed size diluted over the box), an assumption
-    of this project and not the paper's, whose chi^2 per degree of freedom says whether the points
-    follow it. None with fewer than EXTRAPOLATION_MIN_LENGTHS usable lengths. [deg, deg d]
+    """theta(L) = theta_inf + A / L fitted to the usable box lengths of one geometry (`key` "theta",
+    theta_heap, the interface; "surface", the surface angle), weighted by their errors: a finite-size
+    form (an end effect of fixed size diluted over the box), an assumption of this project and not the
+    paper's, whose chi^2 per degree of freedom (dof = lengths - 2) says whether the points follow it.
+    An error that is not finite or not positive is taken as :data:`HEAP_THETA_FLOOR`. None with fewer
+    than EXTRAPOLATION_MIN_LENGTHS usable lengths with a finite angle. [deg, deg d]
 
     Returns theta_inf and A with their standard errors (scaled by sqrt(chi^2/dof) where that exceeds
-    1), chi2_dof, the lengths fitted, and step_change: A (1/L_last - 1/L_before), the change the form
-    gives between the two longest boxes (compare with the 0.3 deg saturation tolerance).
+    1, and then scaled True), chi2_dof and dof, the lengths fitted, and step_change with its error:
+    A (1/L_last - 1/L_before), the change the form gives between the two longest boxes (compare with
+    the 0.3 deg saturation tolerance).
     """
-    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
-    if len(usable) < EXTRAPOLATION_MIN_LENGTHS:
+    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"] and math.isfinite(p[key])),
+                    key=lambda p: p["length"])
+    if len({p["length"] for p in usable}) < EXTRAPOLATION_MIN_LENGTHS:
         return None
     inv = np.array([1.0 / p["length"] for p in usable])
     theta = np.array([p[key] for p in usable])
-    err = np.array([max(p[f"{key}_err"], 1e-6) for p in usable])
+    err = np.array([e if math.isfinite(e) and e > 0.0 else HEAP_THETA_FLOOR for e in (p[f"{key}_err"] for p in usable)])
     design = np.column_stack([np.ones_like(inv), inv]) / err[:, None]
     coef, *_ = np.linalg.lstsq(design, theta / err, rcond=None)
     cov = np.linalg.inv(design.T @ design)
@@ -602,10 +619,12 @@ def box_length_extrapolation(points, geometry="wedge", key="theta"):
     chi2 = float(np.sum(((theta - coef[0] - coef[1] * inv) / err) ** 2))
     scale = max(1.0, chi2 / dof)
     lengths = tuple(p["length"] for p in usable)
+    step = 1.0 / lengths[-1] - 1.0 / lengths[-2]
+    a_err = float(math.sqrt(cov[1, 1] * scale))
     return {"geometry": geometry, "key": key, "lengths": lengths, "theta_inf": float(coef[0]),
-            "theta_inf_err": float(math.sqrt(cov[0, 0] * scale)), "A": float(coef[1]),
-            "A_err": float(math.sqrt(cov[1, 1] * scale)), "chi2_dof": chi2 / dof,
-            "step_change": float(coef[1] * (1.0 / lengths[-1] - 1.0 / lengths[-2]))}
+            "theta_inf_err": float(math.sqrt(cov[0, 0] * scale)), "A": float(coef[1]), "A_err": a_err,
+            "chi2_dof": chi2 / dof, "dof": dof, "scaled": chi2 / dof > 1.0,
+            "step_change": float(coef[1] * step), "step_change_err": a_err * abs(step)}
 
 
 def _saturation_caveats(sat):
@@ -616,8 +635,8 @@ def _saturation_caveats(sat):
                         if n < SATURATION_MIN_SEEDS)
         notes.append(f"provisional, seeds: {few} (the test asks {SATURATION_MIN_SEEDS} at each)")
     if not sat["resolved"]:
-        notes.append(f"not resolved, the θ_heap change's error {sat['theta_change_err']:.2f}° is not under "
-                     f"{sat['tolerance']:g}°")
+        notes.append(f"not resolved, twice the θ_heap change's error ({2 * sat['theta_change_err']:.2f}°) is not "
+                     f"under {sat['tolerance']:g}°")
     return "".join(f"; {n}" for n in notes)
 
 
@@ -643,14 +662,27 @@ def _box_length_section(result):
                   f"{sat['surface_change']:+.2f} ± {sat['surface_change_err']:.2f}°: {verdict}{_saturation_caveats(sat)}.", ""]
     fits = [box_length_extrapolation(result.box_length, key=k) for k in ("theta", "surface")]
     if fits[0] is not None:
+        first = fits[0]
         lines += [f"Finite-size form θ = θ_∞ + A / L (this project's assumption, not the paper's), fitted to the "
-                  f"usable reduced heaps, L = {', '.join(f'{x:g}' for x in fits[0]['lengths'])} d "
-                  f"(change: what the form gives from L = {fits[0]['lengths'][-2]:g} to {fits[0]['lengths'][-1]:g} d):", "",
-                  "| angle | θ_∞ [deg] | A [deg d] | χ²/dof | change [deg] |", "| --- | --- | --- | --- | --- |"]
+                  f"usable reduced heaps, L = {', '.join(f'{x:g}' for x in first['lengths'])} d; change: what the "
+                  f"form gives from L = {first['lengths'][-2]:g} to {first['lengths'][-1]:g} d; errors scaled by "
+                  "sqrt(χ²/dof) where it exceeds 1 (*):", "",
+                  "| angle | θ_∞ [deg] | A [deg d] | χ²/dof (dof) | change [deg] |", "| --- | --- | --- | --- | --- |"]
         for name, fit in zip(("θ_heap (interface)", "surface"), fits):
-            lines.append(f"| {name} | {fit['theta_inf']:.2f} ± {fit['theta_inf_err']:.2f} | {fit['A']:.0f} ± "
-                         f"{fit['A_err']:.0f} | {fit['chi2_dof']:.2f} | {fit['step_change']:+.2f} |")
+            if fit is None:
+                continue
+            mark = " *" if fit["scaled"] else ""
+            lines.append(f"| {name} | {fit['theta_inf']:.2f} ± {fit['theta_inf_err']:.2f}{mark} | {fit['A']:.0f} ± "
+                         f"{fit['A_err']:.0f}{mark} | {fit['chi2_dof']:.2f} ({fit['dof']}) | "
+                         f"{fit['step_change']:+.2f} ± {fit['step_change_err']:.2f} |")
         lines.append("")
+        if fits[1] is not None:
+            gap = fits[0]["theta_inf"] - fits[1]["theta_inf"]
+            sigma = math.hypot(fits[0]["theta_inf_err"], fits[1]["theta_inf_err"])
+            if abs(gap) > 2.0 * sigma:
+                lines += [f"The two limits differ by {gap:+.2f} ± {sigma:.2f}° (more than 2σ), where a steady heap's "
+                          "interface and surface are parallel: the form does not describe both angles, or the "
+                          "longest boxes are not steady.", ""]
     return lines
 
 
