@@ -305,3 +305,4 @@ def test_box_length_extrapolation_fits_theta_inf_plus_a_over_l():
     p = ModelParameters()
     text = confront(model_made(p), p, bootstrap=0, box_length=form).markdown()
     assert "| θ_heap (interface) | 20.50 ± " in text and "| 300 ± " in text
+    assert "at each length: 60 d +5.0 ± " in text and ", 240 d +1.2 ± " in text

@@ -676,6 +676,9 @@ def _box_length_section(result):
                          f"{fit['A_err']:.0f}{mark} | {fit['chi2_dof']:.2f} ({fit['dof']}) | "
                          f"{fit['step_change']:+.2f} ± {fit['step_change_err']:.2f} |")
         lines.append("")
+        excess = ", ".join(f"{x:g} d {first['A'] / x:+.1f} ± {first['A_err'] / x:.1f}°" for x in first["lengths"])
+        lines += [f"θ_heap above its limit θ_∞, as the form gives it (A / L), at each length: {excess}. A heap "
+                  "point taken at one of these lengths (Fig. 3) carries that much finite-size excess.", ""]
         if fits[1] is not None:
             gap = fits[0]["theta_inf"] - fits[1]["theta_inf"]
             sigma = math.hypot(fits[0]["theta_inf_err"], fits[1]["theta_inf_err"])
