@@ -305,4 +305,4 @@ def test_box_length_extrapolation_fits_theta_inf_plus_a_over_l():
     p = ModelParameters()
     text = confront(model_made(p), p, bootstrap=0, box_length=form).markdown()
     assert "| θ_heap (interface) | 20.50 ± " in text and "| 300 ± " in text
-    assert "at each length: 60 d +5.0 ± " in text and ", 240 d +1.2 ± " in text
+    assert "at each length: 60 d +5.0 ± 0.4°, 120 d +2.5 ± 0.2°, 240 d +1.3 ± 0.1°." in text
