@@ -62,7 +62,8 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 # L = 360 d again with the freeze line straight between the bins' centres (the default since), seeds 1
 # and 2, one per session (about 100 min each on 2 ranks); the same set-up otherwise, so Fig. S2 and the
-# saturation test take it beside the folder above:
+# saturation test take it beside the folder above (seed 1, 2026-12-16: 90 min, usable, steady only from
+# 6.55 s of the 8 s of flow; seed 2 to run):
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
 # Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
