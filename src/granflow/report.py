@@ -561,6 +561,11 @@ SATURATION_TOLERANCE = 0.3
 SATURATION_MIN_SEEDS = 2
 
 
+def _usable_by_length(points, geometry):
+    """Fig. S2's usable points of one geometry, shortest box first."""
+    return sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
+
+
 def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERANCE):
     """Whether the heap angle has stopped changing with box length: the two longest usable boxes of one
     geometry, the change of theta_heap (the interface) and of the surface angle between them with their
@@ -573,7 +578,7 @@ def box_length_saturation(points, geometry="wedge", tolerance=SATURATION_TOLERAN
     tell the two apart, whichever way the verdict goes). The surface angle, known to a tenth of a degree,
     is not flagged.
     """
-    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"]), key=lambda p: p["length"])
+    usable = _usable_by_length(points, geometry)
     if len(usable) < 2:
         return None
     a, b = usable[-2:]
@@ -605,8 +610,7 @@ def box_length_extrapolation(points, geometry="wedge", key="theta"):
     A (1/L_last - 1/L_before), the change the form gives between the two longest boxes (compare with
     the 0.3 deg saturation tolerance).
     """
-    usable = sorted((p for p in points if p["geometry"] == geometry and p["usable"] and math.isfinite(p[key])),
-                    key=lambda p: p["length"])
+    usable = [p for p in _usable_by_length(points, geometry) if math.isfinite(p[key])]
     if len({p["length"] for p in usable}) < EXTRAPOLATION_MIN_LENGTHS:
         return None
     inv = np.array([1.0 / p["length"] for p in usable])
