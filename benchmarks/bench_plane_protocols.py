@@ -76,10 +76,12 @@ def main():
     parser.add_argument("--longest-dwell", type=float, default=4.0, help="s")
     parser.add_argument("--rates", type=float, nargs="+", default=[4.0, 2.0, 1.0, 0.5, 0.25, 0.125],
                         help="descent rates tried in order, deg/s")
+    parser.add_argument("--dt", type=float, default=2e-5,
+                        help="time step, s (issue 11's campaigns ran 2e-5) [%(default)s]")
     parser.add_argument("--engine", default="liggghts")
     parser.add_argument("--out", help="keep run directories here")
     args = parser.parse_args()
-    setup = PlaneSetup(thickness=args.R)
+    setup = PlaneSetup(thickness=args.R, dt=args.dt)
     options = {"precision": args.precision, "longest_dwell": args.longest_dwell, "rates": args.rates, "low": 15.0}
     if args.quick:
         setup = dataclasses.replace(setup, thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03,

@@ -157,6 +157,31 @@ def test_a_column_that_does_not_apply_still_tells_campaigns_apart():
                                                       "protocol descent, rate 0.25"]
 
 
+def test_descents_against_their_rate_give_the_zero_rate_limit_by_hand():
+    # Descents at 1, 0.5 and 0.25 deg/s stopping 1, 0.5 and 0.25 deg under the recorded angles (a lag of
+    # tau = 1 s), their precision rate x 0.02 s varying with the rate: theta_0 is the recorded angle and
+    # tau = 1 s exactly. With equal errors sigma the intercept's error is sigma sqrt(sum r^2 / (n sum r^2 -
+    # (sum r)^2)) = sigma sqrt(1.3125 / (3 x 1.3125 - 1.75^2)) = sigma sqrt(1.3125 / 0.875).
+    def descent(rate):
+        return variant(-rate, protocol="descent", rate=rate, precision=0.02 * rate)
+
+    got = sweep.sweep_rows([descent(1.0), descent(0.25), descent(0.5)], ["d1", "d025", "d05"], against="rate")
+    assert [c["rate"] for c in got["campaigns"]] == [0.25, 0.5, 1.0]
+    recorded = plane_points(read_table(RECORDED))
+    for row in got["rows"]:
+        point = recorded[row["R_nominal"]]
+        assert row["limit"] == pytest.approx(point["theta"])
+        assert row["lag_time"] == pytest.approx(1.0)
+        assert row["limit_sigma"] == pytest.approx(point["sigma"] * math.sqrt(1.3125 / 0.875))
+    md = sweep.to_markdown(got)
+    assert "at rate → 0 [deg] | lag time [s] |" in md and "1.00 ±" in md
+    assert "limit" in sweep.to_csv(got).splitlines()[0]
+    # a dwell sweep has no such column; descents with another knob varying beside the rate are refused
+    assert "limit" not in sweep.sweep_rows([variant(0.0), variant(0.5, dwell=2.0)], "ab", against="dwell")["rows"][0]
+    with pytest.raises(ValueError, match="dt vary too"):
+        sweep.sweep_rows([descent(1.0), [r | {"dt": 2e-5} for r in descent(0.25)]], "ab", against="rate")
+
+
 def write_plane(path, rows):
     TABLES["plane"].write(path, [{c: r[c] for c in CSV_COLUMNS} for r in rows])
     return path

@@ -16,7 +16,11 @@ least-squares slope of θ_stop against log2 of the knob, in degrees per doubling
     \\sigma_b^2 = \\frac{\\sum w_i}{\\sum w_i \\sum w_i u_i^2 - (\\sum w_i u_i)^2}, \\quad u_i = \\log_2 x_i,
 
 with σ_b from the campaigns' own errors (not rescaled by the scatter), and the last step: the change of
-θ_stop between the two largest values of the knob and its combined error. A creep-like drift shows as a
+θ_stop between the two largest values of the knob and its combined error. Against a descent's ``rate``
+(its precision, rate times the check interval, varies with it) the sweep also gives the stop angle at
+rate → 0: a layer that stops a time τ after the angle has passed θ_0 stops r τ low in a descent at r,
+so the weighted line θ_i = θ_0 − τ r_i through the descents gives θ_0 (its error σ_a from the same
+sums, with u_i = r_i), to set beside a converged bisection. A creep-like drift shows as a
 slope of one sign at every R; a saturating one as a last step smaller than the precision. Beside the
 angles, what each campaign cost: the mean simulated time of its runs per thickness (the table's
 ``simulated_time``, the preparation included). Angles in degrees, thicknesses in grain diameters,
@@ -33,6 +37,8 @@ from granflow.dem.compare import (_PLANE_SETUP, _csv_text, _fmt, _table_path, _w
 
 #: The columns whose values name a campaign of the sweep (its set-up, its measurement, its engine).
 SWEEP_COLUMNS = _PLANE_SETUP + ("precision", "engine")
+#: With ``against="rate"`` (descents): the stop angle at rate -> 0 and the lag time (:func:`_rate_limit`).
+RATE_LIMIT_COLUMNS = ("limit", "limit_sigma", "lag_time", "lag_time_sigma")
 
 
 def _one_value(rows, column, name):
@@ -56,11 +62,12 @@ def _mean_simulated(rows, R):
     return sum(times) / len(times)
 
 
-def _slope(points):
-    """Weighted slope of theta against log2(x) over (x, theta, sigma) points, and its error. [deg per doubling]"""
-    usable = [(math.log2(x), t, s) for x, t, s in points if s > 0.0]
+def _line(points):
+    """Weighted straight line theta = a + b u over (u, theta, sigma) points with sigma > 0:
+    (a, sigma_a, b, sigma_b) from the points' own errors, or None with fewer than two distinct u."""
+    usable = [(u, t, s) for u, t, s in points if s > 0.0]
     if len(usable) < 2 or len({u for u, _, _ in usable}) < 2:
-        return None, None
+        return None
     w = [1.0 / s ** 2 for _, _, s in usable]
     sw = sum(w)
     su = sum(wi * u for wi, (u, _, _) in zip(w, usable))
@@ -68,7 +75,24 @@ def _slope(points):
     st = sum(wi * t for wi, (_, t, _) in zip(w, usable))
     sut = sum(wi * u * t for wi, (u, t, _) in zip(w, usable))
     det = sw * suu - su ** 2
-    return (sw * sut - su * st) / det, math.sqrt(sw / det)
+    return (suu * st - su * sut) / det, math.sqrt(suu / det), (sw * sut - su * st) / det, math.sqrt(sw / det)
+
+
+def _slope(points):
+    """Weighted slope of theta against log2(x) over (x, theta, sigma) points, and its error. [deg per doubling]"""
+    line = _line([(math.log2(x), t, s) for x, t, s in points])
+    return (None, None) if line is None else line[2:]
+
+
+def _rate_limit(points):
+    """A descent's stop angle at rate -> 0 from (rate, theta, sigma) points: the weighted line
+    theta = theta_0 - tau r (the layer stops tau after the angle passes theta_0, so a descent at r stops
+    r tau low). Returns (theta_0, sigma, tau, sigma_tau) or Nones with fewer than two rates. [deg], [s]"""
+    line = _line(points)
+    if line is None:
+        return None, None, None, None
+    a, sa, b, sb = line
+    return a, sa, -b, sb
 
 
 def sweep_rows(tables, names, *, against=None):
@@ -129,7 +153,9 @@ def sweep_rows(tables, names, *, against=None):
         if against not in varying:
             raise ValueError(f"--against {against}: not a set-up column that varies here (these do: "
                              f"{', '.join(varying)})")
-        others = [c for c in varying if c != against]
+        # A descent's precision is its rate times the check interval: it varies with the rate, not apart.
+        derived = {"precision"} if against == "rate" and all(st["protocol"] == "descent" for st in setups) else set()
+        others = [c for c in varying if c != against and c not in derived]
         if others:
             raise ValueError(f"--against {against}: {', '.join(others)} vary too, so the trend would not be "
                              f"{against}'s alone; sweep campaigns that differ in {against} only, or leave out "
@@ -159,10 +185,15 @@ def sweep_rows(tables, names, *, against=None):
         thetas = [t for _, t, _ in have]
         row["spread"] = max(thetas) - min(thetas) if len(have) > 1 else None
         row.update(slope=None, slope_sigma=None, last_change=None, last_change_sigma=None)
+        if against == "rate":
+            row.update(limit=None, limit_sigma=None, lag_time=None, lag_time_sigma=None)
         if against is not None and len(have) > 1:
             row["slope"], row["slope_sigma"] = _slope([(campaigns[k][against], t, s) for k, t, s in have])
             (_, t0, s0), (_, t1, s1) = have[-2:]
             row["last_change"], row["last_change_sigma"] = t1 - t0, math.hypot(s0, s1)
+            if against == "rate":
+                limit = _rate_limit([(campaigns[k]["rate"], t, s) for k, t, s in have])
+                row.update(zip(("limit", "limit_sigma", "lag_time", "lag_time_sigma"), limit))
         out.append(row)
     return {"varying": varying, "against": against, "campaigns": campaigns, "rows": out}
 
@@ -185,7 +216,8 @@ def to_csv(sweep):
                          "R_measured": row[f"R_measured_{k}"], "simulated_time": row[f"simulated_{k}"],
                          "spread": row["spread"], "slope": row["slope"],
                          "slope_sigma": row["slope_sigma"], "last_change": row["last_change"],
-                         "last_change_sigma": row["last_change_sigma"]})
+                         "last_change_sigma": row["last_change_sigma"],
+                         **{c: row[c] for c in RATE_LIMIT_COLUMNS if c in row}})
     return _csv_text(rows, list(rows[0]))
 
 
@@ -195,8 +227,12 @@ def to_markdown(sweep):
     labels = [c["label"] for c in sweep["campaigns"]]
     head = "| R [d] | " + " | ".join(f"{label} [deg]" for label in labels) + " | spread [deg] |"
     rule = "|---|" + "---|" * len(labels) + "---|"
+    rate = sweep["against"] == "rate"
     if sweep["against"]:
         head += f" slope per doubling of {sweep['against']} [deg] | last step [deg] |"
+        rule += "---|---|"
+    if rate:
+        head += " at rate → 0 [deg] | lag time [s] |"
         rule += "---|---|"
     lines = [head, rule]
     for row in sweep["rows"]:
@@ -212,11 +248,16 @@ def to_markdown(sweep):
             last = ("-" if row["last_change"] is None
                     else f"{row['last_change']:+.2f} ± {row['last_change_sigma']:.2f}")
             line += f" {slope} | {last} |"
+        if rate:
+            line += (" - | - |" if row["limit"] is None else
+                     f" {row['limit']:.2f} ± {row['limit_sigma']:.2f} | {row['lag_time']:.2f} ± {row['lag_time_sigma']:.2f} |")
         lines.append(line)
     lines += ["", "θ_stop: mean over seeds ± its standard error (seed spread and brackets; in brackets each seed's "
               "bracket centre); spread: largest minus smallest mean" +
               (f"; slope: weighted fit against log2({sweep['against']}); last step: between the two largest "
-               f"{sweep['against']}" if sweep["against"] else "") + " (granflow.dem.sweep).", ""]
+               f"{sweep['against']}" if sweep["against"] else "") +
+              ("; at rate → 0: the weighted line θ = θ_0 − τ r through the descents, τ the lag time" if rate else "") +
+              " (granflow.dem.sweep).", ""]
     lines += ["| R [d] | " + " | ".join(f"{label} [s]" for label in labels) + " |",
               "|---|" + "---|" * len(labels)]
     for row in sweep["rows"]:
