@@ -5,6 +5,7 @@
     python benchmarks/bench_heap.py --lengths 90 180 360          # past the short heaps' end effects
     python benchmarks/bench_heap.py --initial-angle 25 --bed-depth 18 --dt 2e-5   # the L = 240 d campaign's set-up
     python benchmarks/bench_heap.py --variants frozen parallel    # the wedge at 20 deg against one parallel to the surface
+    python benchmarks/bench_heap.py --variants frozen sealed      # the wedge's mesh against a sealed base without it
 
 For each (variant, L) the real heap deck runs with a short settle, then --flow-time of flow after the
 front wall is opened. The cost is the engine's own loop time per simulated second over the flow after
@@ -17,7 +18,9 @@ flow_commands; the default freezes below the bed's own depth). Its wedge lies at
 default 20 deg, below the surface, so the bed thickens uphill as (tan theta - tan 20 deg) L and the
 grains grow faster than L; the variant "parallel" lays the wedge parallel to the initial surface (22 deg
 by default, near the long heaps' steady angle), a bed of one depth at the start, to tell that geometry
-from the engine's own cost per grain. The filled box runs its flow as one run,
+from the engine's own cost per grain; the variant "sealed" lays the wedge's glued grains so densely that they
+hold the bed without the wedge's mesh wall (dem/bed.py), which is most of the fixes' time. The filled box
+runs its flow as one run,
 so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
 (target for the reduced heap: <= 1.2; the filled box is near 2). A second table says where the counted
 loop time went (the engine's own breakdown: pair, neighbour lists, communication, output, fixes) and
@@ -44,11 +47,11 @@ UNREACHED_DEPTH = 1.0e4
 
 
 def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_depth=18.0, freeze_depth=0.0,
-            interval=0.125, skip=0.25, name=None, wedge_angle=HeapSetup.wedge_angle):
+            interval=0.125, skip=0.25, name=None, wedge_angle=HeapSetup.wedge_angle, base=HeapSetup.base):
     """Run one heap and return its cost per simulated second over the flow runs that start after `skip`."""
     intervals = geometry == "wedge"
     setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
-                      wedge_angle=wedge_angle,
+                      wedge_angle=wedge_angle, base=base,
                       settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time,
                       initial_angle=initial_angle, dt=dt, bed_depth=bed_depth,
                       freeze_depth=(freeze_depth or UNREACHED_DEPTH) if intervals else 0.0,
@@ -109,11 +112,12 @@ def main():
     parser.add_argument("--dt", type=float, default=2e-5, help="time step, s [%(default)s]")
     parser.add_argument("--bed-depth", type=float, default=18.0, help="reduced heap's bed depth, d [%(default)s]")
     parser.add_argument("--freeze-depth", type=float, help="frozen run's freeze depth, d [the bed depth]")
-    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen", "parallel"),
+    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen", "parallel", "sealed"),
                         default=["wedge", "frozen"],
                         help="the filled box, the reduced heap with every grain free, the reduced heap frozen "
                         "(its wedge at the set-up's default angle), the reduced heap frozen with its wedge "
-                        "parallel to the initial surface (a bed of one depth everywhere) [%(default)s]")
+                        "parallel to the initial surface (a bed of one depth everywhere), the reduced heap "
+                        "frozen over a sealed base with no wall under the wedge [%(default)s]")
     parser.add_argument("--out", help="keep the run directories here")
     args = parser.parse_args()
     if not 0.0 <= args.skip < args.flow_time:
@@ -123,11 +127,13 @@ def main():
                      f"frozen variant instead of freezing nothing)")
     root = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-heap-"))
     freeze = args.bed_depth if args.freeze_depth is None else args.freeze_depth
-    wedge = HeapSetup.wedge_angle
-    known = {"box": ("box", 0.0, wedge), "wedge": ("wedge", 0.0, wedge), "frozen": ("wedge", freeze, wedge),
-             "parallel": ("wedge", freeze, args.initial_angle)}
-    rows = [measure(known[v][0], L, root, args.flow_time, args.initial_angle, args.dt, args.bed_depth, known[v][1],
-                    args.interval, args.skip, name=v, wedge_angle=known[v][2])
+    # Each variant: its geometry, and what it changes from the set-up's defaults.
+    known = {"box": {"geometry": "box"}, "wedge": {"geometry": "wedge"},
+             "frozen": {"geometry": "wedge", "freeze_depth": freeze},
+             "parallel": {"geometry": "wedge", "freeze_depth": freeze, "wedge_angle": args.initial_angle},
+             "sealed": {"geometry": "wedge", "freeze_depth": freeze, "base": "sealed"}}
+    rows = [measure(length=L, root=root, flow_time=args.flow_time, initial_angle=args.initial_angle, dt=args.dt,
+                    bed_depth=args.bed_depth, interval=args.interval, skip=args.skip, name=v, **known[v])
             for L in args.lengths for v in args.variants]
     print("\n".join(tables(rows, args.variants, args.lengths, args.flow_time, args.interval)))
 

@@ -102,8 +102,96 @@ def test_wedge_deck_has_every_variable_it_needs():
     setup = HeapSetup(length=60.0, geometry="wedge")
     WEDGE_HEAP.check(setup)
     files = WEDGE_HEAP.files(setup)
-    assert set(files) == {"base.in", "fill.in", "flow.in", "wedge.stl"}
+    assert set(files) == {"base.in", "fill.in", "flow.in", "wedge.in", "wedge.stl"}
     assert files["flow.in"] == f"run {setup.steps(setup.flow_time)}\n"  # no freezing by default
+    assert "mesh/surface file wedge.stl" in files["wedge.in"]
+    # a sealed base has no wall under the wedge, on either engine
+    sealed = HeapSetup(length=60.0, geometry="wedge", base="sealed")
+    WEDGE_HEAP.check(sealed)
+    assert set(WEDGE_HEAP.files(sealed)) == {"base.in", "fill.in", "flow.in", "wedge.in"}
+    for engine in ("liggghts", "lammps"):
+        text = WEDGE_HEAP.files(sealed, engine=engine)["wedge.in"]
+        assert "fix" not in text and "region" not in text
+    assert "wall/gran/region" in WEDGE_HEAP.files(setup, engine="lammps")["wedge.in"]
+
+
+def _largest_gap(centres, points, width):
+    """Per point (in a plane's coordinates, y periodic over `width`): the distance to the nearest centre."""
+    nearest = []
+    for chunk in np.array_split(points, max(1, len(points) // 4000)):
+        delta = chunk[:, None, :] - centres[None, :, :]
+        delta[..., 1] -= width * np.round(delta[..., 1] / width)
+        nearest.append(np.sqrt((delta ** 2).sum(-1)).min(axis=1))
+    return np.concatenate(nearest)
+
+
+@pytest.mark.parametrize("length, seed, exclusion", [(12.0, 1, 1.0), (30.0, 2, 1.0), (12.0, 3, 0.8)])
+def test_a_closed_saturated_strip_is_jammed_up_to_both_ends(length, seed, exclusion):
+    """Closed along its length, the saturated monolayer keeps its centres in [0, length] and leaves no
+    room for one more disc there, ends included: every point of the closed strip lies within
+    `exclusion` of a centre, up to the candidate grid's half-diagonal (as the periodic one,
+    test_dem_plane_protocols). Periodic across; no two centres closer than `exclusion`."""
+    from granflow.dem.deck import SATURATION_SPACING, saturated_monolayer
+
+    width = 5.0
+    centres = saturated_monolayer(length, width, seed, periodic_length=False, exclusion=exclusion)
+    assert centres[:, 0].min() >= 0.0 and centres[:, 0].max() <= length + 1e-9
+    delta = centres[:, None, :] - centres[None, :, :]
+    delta[..., 1] -= width * np.round(delta[..., 1] / width)
+    pairs = np.sqrt((delta ** 2).sum(-1))[np.triu_indices(len(centres), 1)]
+    assert exclusion - 1e-12 <= pairs.min() < exclusion + 0.05
+    rng = np.random.default_rng(0)
+    points = rng.uniform((0.0, 0.0), (length, width), size=(4000, 2))
+    ends = np.column_stack([np.repeat([0.0, length], 200), rng.uniform(0.0, width, 400)])
+    gap = _largest_gap(centres, np.vstack([points, ends]), width)
+    assert gap.max() < exclusion + SATURATION_SPACING * math.sqrt(0.5)
+
+
+def test_a_sealed_wedge_base_leaves_no_gap_a_grain_passes_and_an_rsa_one_does():
+    """Along the wedge (from the back wall to the foot), every point of the glued layer's plane lies
+    within bed.SEAL_EXCLUSION (0.8 d) of a glued centre under a sealed base (up to the candidate grid's
+    half-diagonal): a free grain would have to overlap the rim of any gap by 0.2 d to pass, where an
+    impact from the pour overlaps by about 0.075 d. Under an rsa base at 0.5 there are gaps a grain's
+    centre passes without any overlap (hence its mesh). The floor's layer is the rsa one under both."""
+    from granflow.dem.deck import SATURATION_SPACING
+
+    g = geometry(length=60.0)
+    beta = math.radians(g.wedge_angle)
+    # points of the plane of the wedge's glued centres, in the strip's coordinates (s along it, y across)
+    s0, s1 = 0.5 * (1 - math.sin(beta)) / math.cos(beta), (g.wedge_foot - 0.5 * math.sin(beta)) / math.cos(beta)
+    # a 0.05 d grid over the strip, short of the foot (where the floor meets it) by a diameter
+    ss, yy = np.meshgrid(np.arange(s0, s1 - 1.0, 0.05), np.arange(0.0, g.width, 0.05))
+    points = np.column_stack([ss.ravel(), yy.ravel()])
+    gaps, floors = {}, {}
+    for base in ("sealed", "rsa"):
+        centres = bed.glued_base(g, 0.5, seed=3, base=base)
+        x, z = centres[:, 0], centres[:, 2]
+        on_wedge = x < g.wedge_foot
+        wedge = centres[on_wedge]
+        s = (wedge[:, 0] - 0.5 * math.sin(beta)) / math.cos(beta)
+        gaps[base] = _largest_gap(np.column_stack([s, wedge[:, 1]]), points, g.width).max()
+        floors[base] = centres[~on_wedge]
+        # the glued grains sit on the wedge and floor, half a diameter above them along the normal
+        assert np.allclose((z[on_wedge] - g.base_height(x[on_wedge])) * math.cos(beta), 0.5, atol=1e-9)
+        assert np.allclose(z[~on_wedge], 0.5) and x.min() >= 0.5 - 1e-9 and x.max() < g.length - 0.5
+        delta = wedge[:, None, :] - wedge[None, :, :]
+        delta[..., 1] -= g.width * np.round(delta[..., 1] / g.width)
+        closest = (np.sqrt(np.einsum("ijk,ijk->ij", delta, delta)) + np.eye(len(wedge)) * 9).min()
+        assert closest >= (bed.SEAL_EXCLUSION if base == "sealed" else 1.0) - 1e-9
+    assert gaps["sealed"] < bed.SEAL_EXCLUSION + SATURATION_SPACING * math.sqrt(0.5)
+    assert gaps["rsa"] > 1.1  # 1.21 at this seed: a gap a grain's centre passes, down to the mesh
+    # the floor under the toe is the same rsa layer (less the grains by the sealed wedge's foot)
+    far = lambda f: f[f[:, 0] > g.wedge_foot + 2.0]
+    assert np.array_equal(far(floors["sealed"]), far(floors["rsa"]))
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(base="mesh"), "base = 'mesh' must be one of ('rsa', 'sealed')"),
+    (dict(base="sealed", geometry="box"), "base = 'sealed' applies to the reduced heap only"),
+])
+def test_heap_base_refuses_what_it_cannot_build(kw, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        HeapSetup(**({"geometry": "wedge", "length": 60.0} | kw))
 
 
 @pytest.mark.liggghts
@@ -258,3 +346,22 @@ def test_heap_tables_from_before_the_freeze_line_read_as_flat_bins_where_frozen(
     # the shipped tables are read the same way: the L = 240 and 360 d heaps ran flat bins
     shipped = read_table(pathlib.Path(__file__).parents[1] / "data" / "dem" / "heap-wedge-lengths" / "heap.csv")
     assert shipped and all(r["freeze_line"] == "bins" for r in shipped)
+
+
+def test_heap_tables_from_before_the_base_option_read_as_rsa(tmp_path):
+    import csv
+
+    from granflow.dem.campaign import HEAP_COLUMNS, read_table
+
+    old = [c for c in HEAP_COLUMNS if c != "base"]
+    row = {c: "" for c in old} | {"length": "60.0", "width": "5.0", "rate": "2000.0", "seed": "1", "steady": "True",
+                                  "theta_heap": "23.0", "geometry": "wedge", "freeze_depth": "0.0",
+                                  "freeze_interval": "0.25"}
+    with open(tmp_path / "heap.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=old)
+        writer.writeheader()
+        writer.writerow(row)
+    (got,) = read_table(tmp_path / "heap.csv")
+    assert got["base"] == "rsa" == HeapSetup.base
+    shipped = read_table(pathlib.Path(__file__).parents[1] / "data" / "dem" / "heap-wedge-lengths" / "heap.csv")
+    assert shipped and all(r["base"] == "rsa" for r in shipped)

@@ -401,6 +401,25 @@ def test_a_frozen_folder_from_before_the_freeze_line_resumes_only_with_its_own_l
     assert json.loads((out / "campaign.json").read_text())["setup"]["freeze_line"] == "bins"
 
 
+def test_a_folder_from_before_the_base_option_resumes_only_with_an_rsa_base(tmp_path, capsys):
+    # Every heap folder shipped before the heap's base option ran an rsa base over the wedge's wall:
+    # resuming one with --base sealed is refused; --base rsa (the default) gets past the set-up check
+    # (the engine, here `true`, then fails the run: exit 1, nothing recorded).
+    from granflow.dem.heap import HeapSetup
+
+    out = tmp_path / "c"
+    out.mkdir()
+    setup = HeapSetup(geometry="wedge").to_dict()
+    del setup["base"]
+    (out / "campaign.json").write_text(json.dumps({"kind": "heap", "profile": {"engine": "liggghts"}, "setup": setup}))
+    argv = ["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--geometry", "wedge"]
+    assert main([*argv, "--base", "sealed"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "was run before base existed (as 'rsa'), not 'sealed'" in err
+    assert main(argv) == 1
+    assert not (out / "results").exists() or not list((out / "results").glob("*.json"))
+
+
 def test_freezing_a_filled_box_is_refused_in_one_line(tmp_path, capsys):
     out = tmp_path / "c"
     assert main(["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--freeze-depth", "18"]) == 2

@@ -29,8 +29,8 @@ TINY = HeapSetup(length=24.0, width=4.0, geometry="wedge", bed_depth=8.0, exit_h
 
 def test_each_engine_gets_its_pour_and_only_liggghts_a_mesh():
     files = {engine: WEDGE_HEAP.files(TINY, engine=engine) for engine in ("liggghts", "lammps")}
-    assert set(files["liggghts"]) == {"base.in", "fill.in", "flow.in", "wedge.stl"}
-    assert set(files["lammps"]) == {"base.in", "fill.in", "flow.in"}
+    assert set(files["liggghts"]) == {"base.in", "fill.in", "flow.in", "wedge.in", "wedge.stl"}
+    assert set(files["lammps"]) == {"base.in", "fill.in", "flow.in", "wedge.in"}
     assert files["liggghts"]["base.in"] == files["lammps"]["base.in"]  # create_atoms single: same syntax
     blocks = bed.pour_blocks(bed.geometry_of(TINY))
     lammps = files["lammps"]["fill.in"]
@@ -88,9 +88,12 @@ def test_the_hidden_parts_are_where_a_grain_on_the_base_cannot_reach():
                                     np.array([0.2, -0.5]), g).all()
 
 
+@pytest.mark.parametrize("base", ["rsa", "sealed"])
 @pytest.mark.parametrize("engine", [pytest.param("liggghts", marks=pytest.mark.liggghts),
                                     pytest.param("lammps", marks=pytest.mark.lammps)])
-def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_through(engine, tmp_path):
+def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_through(engine, base, tmp_path):
+    """Under an rsa base the wedge's wall holds the bed; under a sealed one (no wall) the glued grains alone,
+    though a tiny LIGGGHTS heap lost a grain through the plain saturated layer (bed.SEAL_EXCLUSION)."""
     from granflow.dem import analysis
     from granflow.dem.heap import run_heap
     from granflow.dem.parsers import parse_dump
@@ -99,10 +102,11 @@ def test_tiny_reduced_heap_on_each_engine_builds_its_bed_and_nothing_falls_throu
         if os.environ.get("CI"):
             pytest.fail(f"CI is set but {engine} is not installed")
         pytest.skip(f"{engine} is not installed")
-    g = bed.geometry_of(TINY)
-    run = run_heap(TINY, tmp_path, EngineProfile(engine=engine, timeout=120))
+    setup = dataclasses.replace(TINY, base=base)
+    g = bed.geometry_of(setup)
+    run = run_heap(setup, tmp_path, EngineProfile(engine=engine, timeout=120))
     assert len(run.thermo) == 4  # start, settle, relax, flow
-    assert (tmp_path / "wedge.stl").exists() == (engine == "liggghts")
+    assert (tmp_path / "wedge.stl").exists() == (engine == "liggghts" and base == "rsa")
     frame = parse_dump(tmp_path / "initial.dump")[0]
     c = frame["columns"]
     x, y, z = c["x"] / 1e-3, c["y"] / 1e-3, c["z"] / 1e-3

@@ -85,6 +85,7 @@ exit_height = 4.0
 freeze_depth = 9.0
 freeze_interval = 0.5
 freeze_line = "bins"
+base = "sealed"
 
 [engine]
 engine = "liggghts"
@@ -173,7 +174,7 @@ def test_every_key_of_a_full_file_reaches_its_set_up(tmp_path):
     assert heap.lengths == (30.0,) and heap.rates == (1000, 2000) and heap.seeds == (3,)
     h = heap.setup
     assert (h.friction, h.rolling_model, h.width, h.settle_time, h.flow_time, h.feed_length) == (0.3, "cdt", 4.0, 0.3, 2.0, 8.0)
-    assert (h.geometry, h.freeze_depth, h.freeze_interval) == ("wedge", 9.0, 0.5)
+    assert (h.geometry, h.freeze_depth, h.freeze_interval, h.freeze_line, h.base) == ("wedge", 9.0, 0.5, "bins", "sealed")
     assert heap.out_dir == study.out_dir / "heap"
     assert study.profile.launcher == ("mpirun", "-np", "{ranks}") and study.profile.timeout == 3600.0
     assert (study.executor, study.workers, study.mu_eff, study.bootstrap) == ("local", 2, "stop-limit", 50)

@@ -66,6 +66,11 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
 # 6.55 s of the 8 s of flow; seed 2 to run):
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
+# The sealed glued base (--base sealed: the wedge's glued grains, overlapping, hold the bed by
+# themselves, so the wedge has no mesh wall, which is most of the fixes' cost): L = 60 d, seeds 1 and 2, the set-up of
+# heap-wedge-lengths's L = 60 d runs otherwise (so `dem compare ... --any-setup` sets them side by side):
+$gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-sealed --workers 2
 # Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
 # A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
 # take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs

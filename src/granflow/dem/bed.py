@@ -6,7 +6,10 @@ steady state, so the reduced heap keeps a bed of finite depth and replaces every
 glued rough base: a wedge inclined at `wedge_angle` from the back wall down to the floor, then the
 flat floor under the toe to the exit. Both are covered by a glued random monolayer, as the inclined
 plane's base (a triangle mesh under the wedge's grains, the flat wall under the floor's), so free
-grains meet the same roughness everywhere.
+grains meet the same roughness everywhere. With the base "sealed" the wedge's glued grains are laid
+so densely (overlapping one another, which glued grains may) that no free grain can pass between them
+even with the overlaps of an impact, so the wedge needs no wall of its own (the mesh is most of the
+fixes' cost at L >= 90 d; benchmarks/bench_heap.py); the floor keeps its rsa layer over its wall.
 
 All lengths here are in grain diameters, with x along the box (0 at the back wall, L at the exit)
 and z vertical (0 on the floor). The wedge angle must stay below the stop angle of thick layers
@@ -21,7 +24,7 @@ import math
 
 import numpy as np
 
-from granflow.dem.deck import random_monolayer
+from granflow.dem.deck import random_monolayer, saturated_monolayer
 from granflow.dem.errors import ConfigError
 
 #: Volume fraction assumed for a settled bed, and the one the pour blocks are filled at. [-]
@@ -125,25 +128,48 @@ def full_box_grains(length, width, pile_height):
     return round(length * width * pile_height * PACKED_FRACTION / (math.pi / 6.0))
 
 
-def glued_base(geometry, coverage, seed):
+#: Glued bases of the reduced heap: "rsa", a random monolayer at `base_coverage` over a wall; "sealed",
+#: on the wedge a monolayer that holds the bed by itself (no wall), on the floor the rsa one.
+BASES = ("rsa", "sealed")
+#: The sealed wedge: adsorption to saturation with centres at least this far apart, so that no gap
+#: wider than about this is left. A free grain through a gap g overlaps its rims by 1 - g = 0.2 d; a
+#: grain that falls the pile's 20 d at these grains' softness (E = 1 MPa) overlaps by about 0.075 d at
+#: impact (Hertz), and one in a 1 d gap of the plain saturated layer (exclusion 1) did get through in a
+#: tiny LIGGGHTS heap. [grain diameters]
+SEAL_EXCLUSION = 0.8
+
+
+def glued_base(geometry, coverage, seed, base="rsa"):
     """Centres of the glued grains: a random monolayer on the wedge and on the floor beyond its foot.
 
     On the wedge the monolayer is laid on the inclined strip and its centres lifted by half a
     diameter along the wedge's normal; floor grains closer than one diameter to a wedge grain are
-    dropped. Returns an (n, 3) array of (x, y, z). [d]
+    dropped. `base` "rsa" stops the adsorption at `coverage` (periodic strips, cut at the walls);
+    "sealed" runs it on the wedge to saturation at a centre distance of :data:`SEAL_EXCLUSION`, on a
+    strip closed at the back wall and the foot, so that no gap along the wedge is wider than about that
+    (its glued grains overlap; the floor's layer is the rsa one). Returns an (n, 3) array of
+    (x, y, z). [d]
     """
+    if base not in BASES:
+        raise ConfigError(f"base = {base!r} must be one of {BASES}")
     beta = math.radians(geometry.wedge_angle)
     width = geometry.width
-    strip = geometry.wedge_foot / math.cos(beta)
     rng_seed = int(seed)
-    on_strip = random_monolayer(strip, width, coverage, rng_seed)
+    floor_length = geometry.length - geometry.wedge_foot
+    if base == "sealed":
+        # Centres touch the back wall at x = 0.5 and stop at the foot; along s the strip is closed.
+        s0 = 0.5 * (1.0 - math.sin(beta)) / math.cos(beta)
+        s1 = (geometry.wedge_foot - 0.5 * math.sin(beta)) / math.cos(beta)
+        on_strip = saturated_monolayer(s1 - s0, width, rng_seed, periodic_length=False,
+                                       exclusion=SEAL_EXCLUSION) + np.array([s0, 0.0])
+    else:
+        on_strip = random_monolayer(geometry.wedge_foot / math.cos(beta), width, coverage, rng_seed)
+    on_floor = random_monolayer(floor_length, width, coverage, rng_seed + 7919)
     s, y = on_strip[:, 0], on_strip[:, 1]
     x = s * math.cos(beta) + 0.5 * math.sin(beta)
     z = geometry.wedge_top - s * math.sin(beta) + 0.5 * math.cos(beta)
-    keep = (x > 0.5) & (x < geometry.wedge_foot)
+    keep = (x >= 0.5 - 1e-9) & (x < geometry.wedge_foot)
     wedge = np.column_stack([x[keep], y[keep], z[keep]])
-    floor_length = geometry.length - geometry.wedge_foot
-    on_floor = random_monolayer(floor_length, width, coverage, rng_seed + 7919)
     floor = np.column_stack([on_floor[:, 0] + geometry.wedge_foot, on_floor[:, 1], np.full(len(on_floor), 0.5)])
     floor = floor[floor[:, 0] < geometry.length - 0.5]
     if len(wedge) and len(floor):
@@ -153,6 +179,23 @@ def glued_base(geometry, coverage, seed):
         clear = np.min(np.einsum("ijk,ijk->ij", delta, delta), axis=1, initial=np.inf) >= 1.0
         floor = floor[clear]
     return np.vstack([wedge, floor])
+
+
+def wedge_wall_commands(base, engine="liggghts"):
+    """The engine commands of the wedge's wall (the deck's wedge.in): under an "rsa" base, LIGGGHTS's
+    mesh (wedge.stl, :func:`wedge_stl`) or LAMMPS's wall on the wedge's plane region; under a "sealed"
+    one, none: no free grain gets through its glued grains to reach a wall, which would only cost (in
+    LIGGGHTS the mesh is about half of the fixes' time)."""
+    if base not in BASES:
+        raise ConfigError(f"base = {base!r} must be one of {BASES}")
+    if base == "sealed":
+        return "# base sealed: the wedge's glued grains hold the bed; the wedge has no wall\n"
+    if engine == "lammps":
+        return ("region          wedge plane ${wedge_x0} 0.0 0.0 ${wedge_nx} 0.0 ${wedge_nz} side in units box\n"
+                "fix wedgewall all wall/gran/region granular ${contact} region wedge\n")
+    return ("fix wedge all mesh/surface file wedge.stl type 2\n"
+            "fix wedgewall all wall/gran model hertz tangential history rolling_friction ${rolling_model} "
+            "mesh n_meshes 1 meshes wedge\n")
 
 
 def wedge_stl(geometry, diameter, cell=1.0):

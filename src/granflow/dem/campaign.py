@@ -58,16 +58,19 @@ PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "p
 def absent_setup_value(name, recorded):
     """What a set-up field added after folders were shipped means where a folder's recorded set-up
     lacks it: freezing off (freeze_depth 0, its interval the default) and, with freezing, the freeze
-    line flat per bin ("bins", the only one then). Raises KeyError for any other field."""
+    line flat per bin ("bins", the only one then); the glued base "rsa" (the only one then). Raises
+    KeyError for any other field."""
     if name in HEAP_FREEZE_DEFAULTS:
         return HEAP_FREEZE_DEFAULTS[name]
+    if name == "base":
+        return "rsa"
     if name == "freeze_line":
         return "bins" if recorded.get("freeze_depth") else None
     raise KeyError(name)
 
 
 #: The fields :func:`absent_setup_value` knows.
-ABSENT_MEANS_DEFAULT = ("freeze_depth", "freeze_interval", "freeze_line")
+ABSENT_MEANS_DEFAULT = ("freeze_depth", "freeze_interval", "freeze_line", "base")
 
 
 def setup_differs(a, b):
@@ -328,7 +331,8 @@ HEAP_CSV_NAME = "heap.csv"
 HEAP_FREEZE_DEFAULTS = {"freeze_depth": 0.0, "freeze_interval": 0.25}
 HEAP_SETUP_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "freeze_depth",
                       "freeze_interval", "freeze_line",
-                      "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base_coverage",
+                      "pile_height", "feed_length", "feed_velocity", "settle_time", "flow_time", "base",
+                      "base_coverage",
                       "friction", "rolling", "rolling_model", "restitution", "youngs", "poisson", "density",
                       "diameter", "dt")
 HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "steady_start", "intermittent",
@@ -345,7 +349,7 @@ def _heap_row(result):
     row["engine"] = result.get("engine", "liggghts")  # results from before the column: LIGGGHTS, the only engine then
     # Results from before the reduced heap carry no geometry: they are filled boxes.
     defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None,
-                **HEAP_FREEZE_DEFAULTS}
+                "base": absent_setup_value("base", result["setup"]), **HEAP_FREEZE_DEFAULTS}
     row.update({name: result["setup"].get(name, defaults.get(name)) for name in HEAP_SETUP_COLUMNS})
     if "freeze_line" not in result["setup"]:
         row["freeze_line"] = absent_setup_value("freeze_line", result["setup"])
@@ -397,7 +401,7 @@ def read_table(path):
     column float; an empty cell is None. A plane table from before the protocol columns gets them from
     :func:`plane_defaults` (protocol "bisection", systematic_error None: unknown); a heap table from
     before freezing gets :data:`HEAP_FREEZE_DEFAULTS` (no freezing), and one from before the freeze line
-    was recorded the line it ran (:func:`absent_setup_value`). Raises ValueError
+    or the base was recorded the line and the base it ran (:func:`absent_setup_value`). Raises ValueError
     naming the file and row for a cell of the wrong type.
     """
     path = pathlib.Path(path)
@@ -417,6 +421,8 @@ def read_table(path):
         rows = [r | missing for r in rows]
         if "freeze_line" not in header:
             rows = [r | {"freeze_line": absent_setup_value("freeze_line", r)} for r in rows]
+        if "base" not in header:
+            rows = [r | {"base": absent_setup_value("base", r)} for r in rows]
     return rows
 
 

@@ -192,7 +192,7 @@ def cmd_heap(args):
                       initial_angle=args.initial_angle, exit_height=args.exit_height,
                       freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval,
                       freeze_line=args.freeze_line if args.freeze_line is not None else HeapSetup.freeze_line,
-                      **material(args))
+                      base=args.base, **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     campaign.command = getattr(args, "command_line", None)
@@ -300,6 +300,10 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--freeze-line", choices=("linear", "bins"), default=None,
                    help="wedge, with --freeze-depth: the freeze line straight between the x bins' centres, or "
                    "flat per bin (as folders from before this option ran) [linear]")
+    p.add_argument("--base", choices=("rsa", "sealed"), default="rsa",
+                   help="wedge: glued base; rsa, random grains (coverage 0.5) over a wall under the wedge; sealed, "
+                   "the wedge's glued grains laid (overlapping) until no gap a grain passes is left, so the wedge "
+                   "needs no wall (cheaper); the floor's stay rsa [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
 

@@ -51,7 +51,7 @@ ACROSS_GEOMETRY_POINT = ("length", "width", "rate")
 ACROSS_WIDTH_POINT = ("geometry", "length", "rate_per_width")
 #: Set-up columns that only one geometry has, or that the geometry sets: not compared across geometries.
 GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "exit_height", "pile_height",
-                    "freeze_depth", "freeze_interval", "freeze_line")
+                    "freeze_depth", "freeze_interval", "freeze_line", "base")
 #: A plane table's set-up, and what makes its measurement what it is (a converged theta_stop, a descent at
 #: its rate and one bisection at one dwell are different numbers; rows from before these columns are
 #: bisections, :func:`granflow.dem.campaign.plane_defaults`).

@@ -149,7 +149,7 @@ def base_commands(centres, diameter):
 SATURATION_SPACING = 0.025
 
 
-def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
+def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING, periodic_length=True, exclusion=1.0):
     """Centres of a random sequential adsorption monolayer run to saturation (jamming): unit discs
     in a periodic rectangle, added at random until no gap is left that can hold one more.
 
@@ -167,6 +167,13 @@ def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
     seed : int
     spacing : float
         Candidate grid spacing, in (0, 0.25]. [grain diameters]
+    periodic_length : bool
+        False: the rectangle is closed along its length, centres lie in [0, length] with both ends
+        filled to saturation (a strip between two walls, as the reduced heap's wedge); the width stays
+        periodic.
+    exclusion : float
+        Closest two centres may come, in (0, 1]: below 1 the discs overlap (glued grains may: their
+        contacts are excluded) and no gap wider than about `exclusion` is left. [grain diameters]
 
     Returns
     -------
@@ -177,18 +184,25 @@ def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING):
         raise ConfigError(f"footprint {length:g} x {width:g} d is too small for a saturated base (each side >= 2 d)")
     if not 0.0 < spacing <= 0.25:
         raise ConfigError(f"spacing = {spacing!r} is outside its allowed range (0, 0.25] d")
+    if not 0.0 < exclusion <= 1.0:
+        raise ConfigError(f"exclusion = {exclusion!r} is outside its allowed range (0, 1] d")
     nx, ny = math.ceil(length / spacing), math.ceil(width / spacing)
     hx, hy = length / nx, width / ny
-    kx, ky = math.ceil(1.0 / hx), math.ceil(1.0 / hy)
+    kx, ky = math.ceil(exclusion / hx), math.ceil(exclusion / hy)
     ox, oy = np.meshgrid(np.arange(-kx, kx + 1), np.arange(-ky, ky + 1), indexing="ij")
-    inside = (ox * hx) ** 2 + (oy * hy) ** 2 < 1.0
+    inside = (ox * hx) ** 2 + (oy * hy) ** 2 < exclusion ** 2
     ox, oy = ox[inside], oy[inside]
-    free = np.ones((nx, ny), dtype=bool)
+    # A closed length has nx + 1 candidate columns (both ends) and a margin of kx columns either side
+    # that the exclusion may mark but no disc is drawn from; a periodic one wraps instead.
+    pad = 0 if periodic_length else kx
+    columns = nx if periodic_length else nx + 1
+    free = np.ones((columns + 2 * pad, ny), dtype=bool)
     kept = []
-    for flat in np.random.default_rng(seed).permutation(nx * ny):
+    for flat in np.random.default_rng(seed).permutation(columns * ny):
         i, j = divmod(int(flat), ny)
-        if free[i, j]:
+        if free[i + pad, j]:
             kept.append((i, j))
-            free[(i + ox) % nx, (j + oy) % ny] = False
+            rows = (i + ox) % nx if periodic_length else i + pad + ox
+            free[rows, (j + oy) % ny] = False
     cells = np.array(kept, dtype=float)
     return cells * np.array([hx, hy])

@@ -41,7 +41,10 @@ class HeapSetup(GrainMaterial):
     feed_velocity: float = 0.3  # downward speed of refilled grains [m/s]
     feed_every: float = 0.005  # refill interval [s]
     seed: int = 1
-    base_coverage: float = 0.5
+    base_coverage: float = 0.5  # glued area fraction of an "rsa" base
+    #: The glued base (dem/bed.py, BASES): "rsa", random grains up to base_coverage over a wall; "sealed"
+    #: (reduced heap only), the wedge's glued grains dense enough to hold the bed without its wall (cheaper).
+    base: str = "rsa"
     settle_time: float = 0.4
     flow_time: float = 4.0
     dump_interval: float = 0.05
@@ -74,6 +77,11 @@ class HeapSetup(GrainMaterial):
             bed.geometry_of(self)  # validates the wedge, the bed and the box together
         self._check_freeze()
         check_coverage(self.base_coverage)
+        if self.base not in bed.BASES:
+            raise ConfigError(f"base = {self.base!r} must be one of {bed.BASES}")
+        if self.base != "rsa" and self.geometry != "wedge":
+            raise ConfigError(f"base = {self.base!r} applies to the reduced heap only (geometry wedge); the "
+                              "filled box's floor is an rsa monolayer over the flat wall")
         check_seed(self.seed)
         if self.feed_length >= self.length / 2:
             raise ConfigError(f"feed_length = {self.feed_length:g} must be under half the box length {self.length:g}")
@@ -190,18 +198,20 @@ class WedgeHeapRun(HeapRun):
 
     def files(self, setup, engine="liggghts", **context):
         """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
-        freezing) in the engine's commands; wedge.stl, the
-        wedge's mesh, for LIGGGHTS only (the LAMMPS deck's wedge is a wall on an inclined plane region)."""
+        freezing) and wedge.in (the wedge's wall, :func:`granflow.dem.bed.wedge_wall_commands`) in the
+        engine's commands; wedge.stl, the wedge's mesh, for LIGGGHTS under an rsa base only (the LAMMPS
+        deck's wedge is a wall on an inclined plane region; a sealed base needs no wall)."""
         geometry = bed.geometry_of(setup)
         blocks = bed.pour_blocks(geometry)
         seeds = [prime_seed(7919 * setup.seed + 1009 * (k + 1)) for k in range(len(blocks))]
-        glued = bed.glued_base(geometry, setup.base_coverage, setup.seed)
+        glued = bed.glued_base(geometry, setup.base_coverage, setup.seed, setup.base)
         files = {
             "base.in": bed.glued_commands(glued, setup.diameter),
             "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds, engine=engine),
             "flow.in": bed.flow_commands(setup, geometry, engine=engine),
+            "wedge.in": bed.wedge_wall_commands(setup.base, engine),
         }
-        if engine == "liggghts":
+        if engine == "liggghts" and setup.base == "rsa":
             files["wedge.stl"] = bed.wedge_stl(geometry, setup.diameter)
         return files
 
