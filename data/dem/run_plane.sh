@@ -39,6 +39,11 @@ if [[ "${1:-}" == "--issue11" ]]; then
         $gf dem plane "${dt[@]}" --protocol descent --rate "$rate" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 \
             --out "data/dem/issue11/descent-$rate"
     done
+    # Their tables: beside the bisections, and against the rate (the limit at rate -> 0).
+    $gf dem sweep data/dem/issue11/descent-1 data/dem/issue11/descent-0.25 data/dem/issue11/dwell-2 \
+        data/dem/issue11/dwell-4 data/dem/issue11/converged-20x10 --out data/dem/issue11/descent
+    $gf dem sweep data/dem/issue11/descent-1 data/dem/issue11/descent-0.25 --against rate \
+        --out data/dem/issue11/descent-rate
 
     # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2;
     # about 20 CPU-hours (10 h here): run it in the background and commit each result as it lands.
