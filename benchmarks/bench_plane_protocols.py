@@ -1,16 +1,20 @@
 """Cost of the converged stop angle against the paper's descent at the same precision, side by side.
 
-    python benchmarks/bench_plane_protocols.py            # R = 4 on 20 d x 10 d (hours of CPU: run alone)
+    python benchmarks/bench_plane_protocols.py            # R = 4 on 20 d x 10 d (about 30 min of one core: run alone)
     python benchmarks/bench_plane_protocols.py --quick    # R = 2 on 6 d x 6 d, coarse: checks that it works
 
 Both start from the same prepared flowing state (same set-up and seed). The converged bisection
 (:func:`granflow.dem.plane.converged_stop_angle`) doubles the dwell until theta_stop moves by less than
 the precision. The descent (:func:`granflow.dem.plane.descend_at_rate`) is run down a ladder of rates,
-each half the one before, until theta_stop moves by less than the precision from one rate to the next:
-the descent that "reaches the precision" is the faster of that last pair (its lag is then below the
-precision), and its simulated time is the descent's cost, which leaves out the ladder above it (in the
-descent's favour). Simulated times are the probes' and the descents' own (the preparation, the same for
-both, is printed apart). Target (issue 11): converged bisection <= 1/3 of the descent's simulated time.
+each half the one before, until it stops within the precision of the converged bisection's angle: that
+descent measures the same angle to the same precision (issue 11's descents at 1 and 0.25 deg/s rise
+towards the converged angle as the rate falls, data/dem/issue11/descent-rate.md), and its simulated time
+is the descent's cost, which leaves out the ladder above it (in the descent's favour). Two successive
+rates agreeing within the precision is not enough: at R = 4 the descents at 2 and 1 deg/s differed by
+0.25 deg and both stopped 1.6-1.9 deg under the converged angle (2026-12-20). A ladder that ends
+before it gets there gives a lower bound on the descent's cost, so an upper bound on the ratio.
+Simulated times are the probes' and the descents' own (the preparation, the same for both, is printed
+apart). Target (issue 11): converged bisection <= 1/3 of the descent's simulated time, and no more than it.
 """
 
 import argparse
@@ -25,6 +29,15 @@ from granflow.dem.plane import PlaneSetup, converged_stop_angle, descend_at_rate
 TARGET = 1.0 / 3.0
 
 
+def reaching(theta, descents, precision):
+    """Index of the first descent, in the ladder's order, whose stop angle lies within `precision` of
+    `theta` (the converged bisection's), or None. `descents` holds (rate, result) pairs. [deg]"""
+    for k, (_, d) in enumerate(descents):
+        if abs(d["theta_stop"] - theta) <= precision:
+            return k
+    return None
+
+
 def run(root, setup, profile, *, precision, longest_dwell, rates, low):
     start = time.perf_counter()
     conv = converged_stop_angle(setup, root / "converged", profile, low=low, precision=precision,
@@ -35,14 +48,14 @@ def run(root, setup, profile, *, precision, longest_dwell, rates, low):
         start = time.perf_counter()
         d = descend_at_rate(setup, root / f"descent-{rate:g}", profile, rate=rate, low=low)
         descents.append((rate, d, time.perf_counter() - start))
-        if len(descents) > 1 and abs(descents[-1][1]["theta_stop"] - descents[-2][1]["theta_stop"]) < precision:
+        if reaching(conv["theta_stop"], [(r, x) for r, x, _ in descents], precision) is not None:
             break
     return conv, conv_wall, descents
 
 
 def report(setup, precision, conv, conv_wall, descents):
     print(f"plane protocols: R = {setup.thickness:g} on {setup.length:g} d x {setup.width:g} d, seed {setup.seed}, "
-          f"precision {precision:g} deg, engine {conv['engine_version']}")
+          f"precision {precision:g} deg, dt {setup.dt:g} s, engine {conv['engine_version']}")
     print(f"  preparation (each protocol, not counted): {conv['simulated_time_prepare']:.2f} s simulated")
     print(f"  {'protocol':<28} {'theta_stop':>10} {'bracket':>17} {'simulated s':>12} {'wall s':>8}")
     passes = ", ".join(f"{p['dwell']:g} s: {p['theta_stop']:.2f}" for p in conv["passes"])
@@ -52,20 +65,21 @@ def report(setup, precision, conv, conv_wall, descents):
           f"systematic {conv['systematic_error'] if conv['systematic_error'] is None else round(conv['systematic_error'], 3)})")
     for rate, d, wall in descents:
         print(f"  {f'descent at {rate:g} deg/s':<28} {d['theta_stop']:10.3f} "
-              f"[{d['bracket_low']:6.2f}, {d['bracket_high']:6.2f}] {d['simulated_time_probes']:12.2f} {wall:8.0f}")
-    reached = len(descents) > 1 and abs(descents[-1][1]["theta_stop"] - descents[-2][1]["theta_stop"]) < precision
-    if not reached:
-        print("  the descents did not reach the precision on this ladder: no ratio (add slower rates)")
+              f"[{d['bracket_low']:6.2f}, {d['bracket_high']:6.2f}] {d['simulated_time_probes']:12.2f} {wall:8.0f}"
+              f"   ({d['theta_stop'] - conv['theta_stop']:+.2f} deg from the converged bisection)")
+    k = reaching(conv["theta_stop"], [(r, d) for r, d, _ in descents], precision)
+    cost = conv["simulated_time_probes"]
+    if k is None:
+        rate, d, _ = descents[-1]
+        print(f"  no descent down to {rate:g} deg/s stopped within {precision:g} deg of the converged bisection: "
+              f"simulated time, converged bisection / descent < {cost / d['simulated_time_probes']:.2f} "
+              "(add slower rates)")
         return
-    rate, d, _ = descents[-2]
-    ratio = conv["simulated_time_probes"] / d["simulated_time_probes"]
-    ladder = sum(x["simulated_time_probes"] for _, x, _ in descents)
-    print(f"  descent reaching {precision:g} deg: {rate:g} deg/s (next rate moves theta_stop by "
-          f"{abs(descents[-1][1]['theta_stop'] - d['theta_stop']):.3f} deg); converged vs that descent: "
-          f"{conv['theta_stop'] - d['theta_stop']:+.3f} deg")
+    rate, d, _ = descents[k]
+    ratio = cost / d["simulated_time_probes"]
+    print(f"  descent reaching {precision:g} deg of the converged angle: {rate:g} deg/s")
     print(f"  simulated time, converged bisection / descent: {ratio:.2f} (target <= {TARGET:.2f}: "
-          f"{'met' if ratio <= TARGET else 'NOT met'}); / the whole ladder of descents: "
-          f"{conv['simulated_time_probes'] / ladder:.2f}")
+          f"{'met' if ratio <= TARGET else 'NOT met'}; no more than the descent: {'yes' if ratio <= 1.0 else 'NO'})")
 
 
 def main():
@@ -74,7 +88,7 @@ def main():
     parser.add_argument("--R", type=float, default=4.0)
     parser.add_argument("--precision", type=float, default=0.5, help="deg")
     parser.add_argument("--longest-dwell", type=float, default=4.0, help="s")
-    parser.add_argument("--rates", type=float, nargs="+", default=[4.0, 2.0, 1.0, 0.5, 0.25, 0.125],
+    parser.add_argument("--rates", type=float, nargs="+", default=[2.0, 1.0, 0.5, 0.25, 0.125],
                         help="descent rates tried in order, deg/s")
     parser.add_argument("--dt", type=float, default=2e-5,
                         help="time step, s (issue 11's campaigns ran 2e-5) [%(default)s]")

@@ -72,3 +72,23 @@ def test_tables_fit_the_exponents_and_the_ratios(bench_heap):
     assert f"L = 90 d: frozen costs {ratio:.2f} of wedge per simulated second" in text
     assert "counted after 0.25 s, in runs of 0.125 s" in text
     assert bench_heap.exponent(lengths, [3.0 * L ** 1.2 for L in lengths]) == pytest.approx(1.2, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def bench_plane():
+    spec = importlib.util.spec_from_file_location("bench_plane_protocols", ROOT / "benchmarks" / "bench_plane_protocols.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_descent_that_reaches_the_precision_is_the_first_within_it_of_the_converged_angle(bench_plane):
+    # The R = 4 ladder of 2026-12-20: 2 and 1 deg/s agreed within 0.25 deg, yet both stopped 1.6-1.9 deg
+    # under the converged 24.79 deg; only a descent within 0.5 deg of it counts, the first such one.
+    descents = [(2.0, {"theta_stop": 22.94}), (1.0, {"theta_stop": 23.19}), (0.5, {"theta_stop": 24.0}),
+                (0.25, {"theta_stop": 24.4}), (0.125, {"theta_stop": 24.6})]
+    assert bench_plane.reaching(24.793, descents[:2], 0.5) is None
+    assert bench_plane.reaching(24.793, descents, 0.5) == 3
+    assert bench_plane.reaching(24.793, descents, 0.8) == 2
+    # above the converged angle counts as well (a descent cannot be told to come from below)
+    assert bench_plane.reaching(24.0, [(1.0, {"theta_stop": 24.4})], 0.5) == 0
