@@ -148,7 +148,7 @@ def test_a_closed_saturated_strip_is_jammed_up_to_both_ends(length, seed, exclus
 
 
 def test_a_sealed_wedge_base_leaves_no_gap_a_grain_passes_and_an_rsa_one_does():
-    """Along the wedge (from the back wall to the foot), every point of the glued layer's plane lies
+    """Along the wedge (from the back wall to the foot, both included), every point of the glued layer's plane lies
     within bed.SEAL_EXCLUSION (0.8 d) of a glued centre under a sealed base (up to the candidate grid's
     half-diagonal): a free grain would have to overlap the rim of any gap by 0.2 d to pass, where an
     impact from the pour overlaps by about 0.075 d. Under an rsa base at 0.5 there are gaps a grain's
@@ -159,14 +159,14 @@ def test_a_sealed_wedge_base_leaves_no_gap_a_grain_passes_and_an_rsa_one_does():
     beta = math.radians(g.wedge_angle)
     # points of the plane of the wedge's glued centres, in the strip's coordinates (s along it, y across)
     s0, s1 = 0.5 * (1 - math.sin(beta)) / math.cos(beta), (g.wedge_foot - 0.5 * math.sin(beta)) / math.cos(beta)
-    # a 0.05 d grid over the strip, short of the foot (where the floor meets it) by a diameter
-    ss, yy = np.meshgrid(np.arange(s0, s1 - 1.0, 0.05), np.arange(0.0, g.width, 0.05))
+    # a 0.05 d grid over the strip, from the back wall to the foot, both ends included
+    ss, yy = np.meshgrid(np.append(np.arange(s0, s1, 0.05), s1), np.arange(0.0, g.width, 0.05))
     points = np.column_stack([ss.ravel(), yy.ravel()])
     gaps, floors = {}, {}
     for base in ("sealed", "rsa"):
         centres = bed.glued_base(g, 0.5, seed=3, base=base)
         x, z = centres[:, 0], centres[:, 2]
-        on_wedge = x < g.wedge_foot
+        on_wedge = x < g.wedge_foot + 1e-9  # the sealed strip's last column lies on the foot's line
         wedge = centres[on_wedge]
         s = (wedge[:, 0] - 0.5 * math.sin(beta)) / math.cos(beta)
         gaps[base] = _largest_gap(np.column_stack([s, wedge[:, 1]]), points, g.width).max()
@@ -185,8 +185,20 @@ def test_a_sealed_wedge_base_leaves_no_gap_a_grain_passes_and_an_rsa_one_does():
     assert np.array_equal(far(floors["sealed"]), far(floors["rsa"]))
 
 
+def test_the_rsa_base_lays_the_grains_the_shipped_campaigns_ran_on():
+    # Sums of the centres of glued_base as it was before the sealed base (commit 6661ad9), at two
+    # lengths: a shipped rsa folder resumes on the same glued grains.
+    for length, n, total, squares in ((60.0, 196, 7557.991791329356, 244818.93980112538),
+                                      (240.0, 805, 129106.39048013175, 16975556.72108948)):
+        centres = bed.glued_base(geometry(length=length), 0.5, seed=3)
+        assert centres.shape == (n, 3)
+        assert centres.sum() == pytest.approx(total, rel=1e-13) and (centres ** 2).sum() == pytest.approx(squares, rel=1e-13)
+
+
 @pytest.mark.parametrize("kw, message", [
     (dict(base="mesh"), "base = 'mesh' must be one of ('rsa', 'sealed')"),
+    (dict(base="sealed", length=16.0, feed_length=4.0, bed_depth=10.0, exit_height=3.0, initial_angle=24.0),
+     "too short for a sealed base"),
     (dict(base="sealed", geometry="box"), "base = 'sealed' applies to the reduced heap only"),
 ])
 def test_heap_base_refuses_what_it_cannot_build(kw, message):

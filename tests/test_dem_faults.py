@@ -420,6 +420,22 @@ def test_a_folder_from_before_the_base_option_resumes_only_with_an_rsa_base(tmp_
     assert not (out / "results").exists() or not list((out / "results").glob("*.json"))
 
 
+def test_a_plane_folder_from_before_the_base_option_resumes_only_with_an_rsa_base(tmp_path, capsys):
+    # The plane folders shipped before --base (plane-20x10 and its checks) ran the rsa base too.
+    from granflow.dem.plane import PlaneSetup
+
+    out = tmp_path / "c"
+    out.mkdir()
+    setup = PlaneSetup().to_dict()
+    del setup["base"]
+    (out / "campaign.json").write_text(json.dumps({"kind": "plane", "profile": {"engine": "liggghts"}, "setup": setup,
+                                                   "protocol": "converged", "longest_dwell": 4.0}))
+    assert main(["dem", "plane", "--out", str(out), "--binary", "true", "--R", "2", "--base", "jammed"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "was run before base existed (as 'rsa'), not 'jammed'" in err
+    assert not (out / "results").exists()
+
+
 def test_freezing_a_filled_box_is_refused_in_one_line(tmp_path, capsys):
     out = tmp_path / "c"
     assert main(["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--freeze-depth", "18"]) == 2

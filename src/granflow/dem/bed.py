@@ -8,8 +8,9 @@ flat floor under the toe to the exit. Both are covered by a glued random monolay
 plane's base (a triangle mesh under the wedge's grains, the flat wall under the floor's), so free
 grains meet the same roughness everywhere. With the base "sealed" the wedge's glued grains are laid
 so densely (overlapping one another, which glued grains may) that no free grain can pass between them
-even with the overlaps of an impact, so the wedge needs no wall of its own (the mesh is most of the
-fixes' cost at L >= 90 d; benchmarks/bench_heap.py); the floor keeps its rsa layer over its wall.
+even with the overlaps of an impact, so the wedge needs no wall of its own (the mesh is the part of
+the fixes' cost that grows fastest with L; benchmarks/bench_heap.py); the floor keeps its rsa layer
+over its wall.
 
 All lengths here are in grain diameters, with x along the box (0 at the back wall, L at the exit)
 and z vertical (0 on the floor). The wedge angle must stay below the stop angle of thick layers
@@ -139,6 +140,18 @@ BASES = ("rsa", "sealed")
 SEAL_EXCLUSION = 0.8
 
 
+def check_base(base, geometry=None):
+    """Raise ConfigError unless `base` is one of :data:`BASES` (and, given the `geometry`, a sealed
+    wedge is long enough to lay: its strip at least 2 d). """
+    if base not in BASES:
+        raise ConfigError(f"base = {base!r} must be one of {BASES}")
+    if base == "sealed" and geometry is not None:
+        strip = (geometry.wedge_foot - 0.5) / math.cos(math.radians(geometry.wedge_angle))
+        if strip < 2.0:
+            raise ConfigError(f"the wedge is {strip:.2f} d long along its slope: too short for a sealed base "
+                              "(at least 2 d); lengthen the box or use base rsa")
+
+
 def glued_base(geometry, coverage, seed, base="rsa"):
     """Centres of the glued grains: a random monolayer on the wedge and on the floor beyond its foot.
 
@@ -150,8 +163,7 @@ def glued_base(geometry, coverage, seed, base="rsa"):
     (its glued grains overlap; the floor's layer is the rsa one). Returns an (n, 3) array of
     (x, y, z). [d]
     """
-    if base not in BASES:
-        raise ConfigError(f"base = {base!r} must be one of {BASES}")
+    check_base(base, geometry)
     beta = math.radians(geometry.wedge_angle)
     width = geometry.width
     rng_seed = int(seed)
@@ -168,7 +180,10 @@ def glued_base(geometry, coverage, seed, base="rsa"):
     s, y = on_strip[:, 0], on_strip[:, 1]
     x = s * math.cos(beta) + 0.5 * math.sin(beta)
     z = geometry.wedge_top - s * math.sin(beta) + 0.5 * math.cos(beta)
-    keep = (x >= 0.5 - 1e-9) & (x < geometry.wedge_foot)
+    if base == "sealed":  # the closed strip's end columns lie on the back wall's and the foot's lines
+        keep = (x >= 0.5 - 1e-9) & (x < geometry.wedge_foot + 1e-9)
+    else:  # as the shipped rsa campaigns ran
+        keep = (x > 0.5) & (x < geometry.wedge_foot)
     wedge = np.column_stack([x[keep], y[keep], z[keep]])
     floor = np.column_stack([on_floor[:, 0] + geometry.wedge_foot, on_floor[:, 1], np.full(len(on_floor), 0.5)])
     floor = floor[floor[:, 0] < geometry.length - 0.5]
@@ -185,9 +200,8 @@ def wedge_wall_commands(base, engine="liggghts"):
     """The engine commands of the wedge's wall (the deck's wedge.in): under an "rsa" base, LIGGGHTS's
     mesh (wedge.stl, :func:`wedge_stl`) or LAMMPS's wall on the wedge's plane region; under a "sealed"
     one, none: no free grain gets through its glued grains to reach a wall, which would only cost (in
-    LIGGGHTS the mesh is about half of the fixes' time)."""
-    if base not in BASES:
-        raise ConfigError(f"base = {base!r} must be one of {BASES}")
+    LIGGGHTS the mesh is the fastest-growing part of the fixes' time)."""
+    check_base(base)
     if base == "sealed":
         return "# base sealed: the wedge's glued grains hold the bed; the wedge has no wall\n"
     if engine == "lammps":

@@ -301,7 +301,7 @@ def add_dem_parser(subparsers, parents=()):
                    help="wedge, with --freeze-depth: the freeze line straight between the x bins' centres, or "
                    "flat per bin (as folders from before this option ran) [linear]")
     p.add_argument("--base", choices=("rsa", "sealed"), default="rsa",
-                   help="wedge: glued base; rsa, random grains (coverage 0.5) over a wall under the wedge; sealed, "
+                   help="wedge: glued base; rsa, random grains (area fraction 0.5) over a wall under the wedge; sealed, "
                    "the wedge's glued grains laid (overlapping) until no gap a grain passes is left, so the wedge "
                    "needs no wall (cheaper); the floor's stay rsa [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")

@@ -151,19 +151,21 @@ SATURATION_SPACING = 0.025
 
 def saturated_monolayer(length, width, seed, *, spacing=SATURATION_SPACING, periodic_length=True, exclusion=1.0):
     """Centres of a random sequential adsorption monolayer run to saturation (jamming): unit discs
-    in a periodic rectangle, added at random until no gap is left that can hold one more.
+    in a rectangle, periodic (or closed along its length, `periodic_length`), added at random until no
+    gap is left that can hold one more.
 
-    Candidate centres are the points of a grid of about `spacing` (fitted to the periodic box), taken
-    once each in a random order and kept when no kept disc is closer than one diameter: RSA on a fine
-    lattice, whose saturation coverage tends to the continuum's jamming limit, 0.5472 (Hinrichsen,
-    Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), from below as the spacing falls (a gap smaller
-    than the grid stays empty). At 0.025 d the mean over 12 seeds is 0.542 on 40 d x 20 d (0.538 at 0.05 d);
-    one footprint of 20 d x 10 d scatters by about 0.01 (a disc or two) from seed to seed.
+    Candidate centres are the points of a grid of about `spacing` (fitted to the box), taken once each
+    in a random order and kept when no kept centre is closer than `exclusion`. At one diameter this is
+    RSA on a fine lattice, whose saturation coverage tends to the continuum's jamming limit, 0.5472
+    (Hinrichsen, Feder and Jossang, J. Stat. Phys. 44, 793 (1986)), from below as the spacing falls (a
+    gap smaller than the grid stays empty); a smaller exclusion gives overlapping discs. At 0.025 d
+    the mean over 12 seeds is 0.542 on 40 d x 20 d (0.538 at 0.05 d); one footprint of 20 d x 10 d
+    scatters by about 0.01 (a disc or two) from seed to seed.
 
     Parameters
     ----------
     length, width : float
-        Periodic rectangle, each side >= 2. [grain diameters]
+        The rectangle, each side >= 2; the width is periodic. [grain diameters]
     seed : int
     spacing : float
         Candidate grid spacing, in (0, 0.25]. [grain diameters]

@@ -41,7 +41,7 @@ class HeapSetup(GrainMaterial):
     feed_velocity: float = 0.3  # downward speed of refilled grains [m/s]
     feed_every: float = 0.005  # refill interval [s]
     seed: int = 1
-    base_coverage: float = 0.5  # glued area fraction of an "rsa" base
+    base_coverage: float = 0.5  # glued area fraction of the rsa layers (the floor's under either base)
     #: The glued base (dem/bed.py, BASES): "rsa", random grains up to base_coverage over a wall; "sealed"
     #: (reduced heap only), the wedge's glued grains dense enough to hold the bed without its wall (cheaper).
     base: str = "rsa"
@@ -77,8 +77,7 @@ class HeapSetup(GrainMaterial):
             bed.geometry_of(self)  # validates the wedge, the bed and the box together
         self._check_freeze()
         check_coverage(self.base_coverage)
-        if self.base not in bed.BASES:
-            raise ConfigError(f"base = {self.base!r} must be one of {bed.BASES}")
+        bed.check_base(self.base, bed.geometry_of(self) if self.geometry == "wedge" else None)
         if self.base != "rsa" and self.geometry != "wedge":
             raise ConfigError(f"base = {self.base!r} applies to the reduced heap only (geometry wedge); the "
                               "filled box's floor is an rsa monolayer over the flat wall")

@@ -106,7 +106,8 @@ def sweep_rows(tables, names, *, against=None):
         The tables' names, for messages and the ``campaign`` column.
     against : str, optional
         A set-up column that varies between the tables and holds positive numbers: the trend is taken
-        against log2 of it, and the campaigns are ordered by it.
+        against log2 of it, and the campaigns are ordered by it. Against ``rate``, descents' precisions
+        that are their rate times their check interval vary with it and are not a second knob.
 
     Returns
     -------
@@ -117,7 +118,8 @@ def sweep_rows(tables, names, *, against=None):
         ``simulated_i`` (the runs' mean simulated time, what the protocol costs; i from 0, in the
         campaigns' order), and ``spread`` (largest minus smallest mean, None with
         fewer than two), ``slope``, ``slope_sigma``, ``last_change`` and ``last_change_sigma`` (with
-        ``against``; None where fewer than two campaigns have the thickness).
+        ``against``; None where fewer than two campaigns have the thickness); against ``rate``, also
+        :data:`RATE_LIMIT_COLUMNS` (the stop angle at rate -> 0, the lag time, their errors).
 
     Raises
     ------
@@ -154,7 +156,9 @@ def sweep_rows(tables, names, *, against=None):
             raise ValueError(f"--against {against}: not a set-up column that varies here (these do: "
                              f"{', '.join(varying)})")
         # A descent's precision is its rate times the check interval: it varies with the rate, not apart.
-        derived = {"precision"} if against == "rate" and all(st["protocol"] == "descent" for st in setups) else set()
+        derived = {"precision"} if against == "rate" and all(
+            st["protocol"] == "descent" and not setup_differs(st["precision"], st["rate"] * st["check_interval"])
+            for st in setups) else set()
         others = [c for c in varying if c != against and c not in derived]
         if others:
             raise ValueError(f"--against {against}: {', '.join(others)} vary too, so the trend would not be "
@@ -186,14 +190,14 @@ def sweep_rows(tables, names, *, against=None):
         row["spread"] = max(thetas) - min(thetas) if len(have) > 1 else None
         row.update(slope=None, slope_sigma=None, last_change=None, last_change_sigma=None)
         if against == "rate":
-            row.update(limit=None, limit_sigma=None, lag_time=None, lag_time_sigma=None)
+            row.update(dict.fromkeys(RATE_LIMIT_COLUMNS))
         if against is not None and len(have) > 1:
             row["slope"], row["slope_sigma"] = _slope([(campaigns[k][against], t, s) for k, t, s in have])
             (_, t0, s0), (_, t1, s1) = have[-2:]
             row["last_change"], row["last_change_sigma"] = t1 - t0, math.hypot(s0, s1)
             if against == "rate":
                 limit = _rate_limit([(campaigns[k]["rate"], t, s) for k, t, s in have])
-                row.update(zip(("limit", "limit_sigma", "lag_time", "lag_time_sigma"), limit))
+                row.update(zip(RATE_LIMIT_COLUMNS, limit))
         out.append(row)
     return {"varying": varying, "against": against, "campaigns": campaigns, "rows": out}
 
