@@ -113,6 +113,14 @@ def test_wedge_deck_has_every_variable_it_needs():
         text = WEDGE_HEAP.files(sealed, engine=engine)["wedge.in"]
         assert "fix" not in text and "region" not in text
     assert "wall/gran/region" in WEDGE_HEAP.files(setup, engine="lammps")["wedge.in"]
+    # wedge.in is written by the set-up, so the deck check does not see its variables: every one has a
+    # value, from the set-up or (LAMMPS's contact string) defined by the shared material.in
+    from granflow.dem.deck import template_text
+
+    for engine in ("liggghts", "lammps"):
+        used = set(re.findall(r"\$\{(\w+)\}", bed.wedge_wall_commands("rsa", engine)))
+        defined = set(re.findall(r"^variable\s+(\w+)", template_text("material.in", engine), re.M))
+        assert used and used <= set(WEDGE_HEAP.variables(setup, engine=engine)) | defined
 
 
 def _largest_gap(centres, points, width):
