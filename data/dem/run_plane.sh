@@ -45,10 +45,14 @@ if [[ "${1:-}" == "--issue11" ]]; then
     $gf dem sweep data/dem/issue11/descent-1 data/dem/issue11/descent-0.25 --against rate \
         --out data/dem/issue11/descent-rate
 
-    # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2;
-    # about 20 CPU-hours (10 h here): run it in the background and commit each result as it lands.
-    $gf dem plane "${dt[@]}" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --length 100 --width 20 \
-        --out data/dem/issue11/converged-100x20
+    # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2.
+    # From converged-20x10 (15-31 s simulated a run, 44 wall s per simulated s at R = 14 on one core),
+    # 10 x the grains: about 0.5, 1 and 2-3 h a run on one core at R = 2, 6, 14, 8 core-hours in all.
+    # A run cannot resume half-way (its probes' restarts are not kept), so each must fit in a session:
+    # on 2 ranks an R = 14 run takes about 1.5 h. Run it in the background and commit each result as it
+    # lands; R = 14 first, the session's CPU to it alone.
+    $gf dem plane "${dt[@]}" --R 14 2 6 --seeds 1 2 --workers 1 --ranks 2 --flow-angle 30 --precision 0.5 \
+        --length 100 --width 20 --out data/dem/issue11/converged-100x20
 
     # (4) Base: RSA coverage 0.3 and a jammed (saturated) monolayer at R = 6, 14, converged; coverage 0.5 is
     # (1b)'s R6 and R14 rows. About 2 h.
