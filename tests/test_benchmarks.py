@@ -15,12 +15,17 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 HEAP_LOG = ROOT / "tests" / "data" / "heap_wedge_L60.log.gz"
 
 
-@pytest.fixture(scope="module")
-def bench_heap():
-    spec = importlib.util.spec_from_file_location("bench_heap", ROOT / "benchmarks" / "bench_heap.py")
+def _benchmark(name):
+    """A benchmark script of benchmarks/ as a module (they are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="module")
+def bench_heap():
+    return _benchmark("bench_heap")
 
 
 def test_flow_cost_counts_the_flow_runs_after_the_skipped_ones(bench_heap):
@@ -76,10 +81,7 @@ def test_tables_fit_the_exponents_and_the_ratios(bench_heap):
 
 @pytest.fixture(scope="module")
 def bench_plane():
-    spec = importlib.util.spec_from_file_location("bench_plane_protocols", ROOT / "benchmarks" / "bench_plane_protocols.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _benchmark("bench_plane_protocols")
 
 
 def test_the_descent_that_reaches_the_precision_is_the_first_within_it_of_the_converged_angle(bench_plane):
