@@ -82,7 +82,10 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there. The rates
 # come from R ~ Q^0.64, measured at L = 120 d (R = 6.6 d at 2000 grains/s, 10.3 d at 4000): 600, 1200,
 # 2500 and 5000 grains/s for R of about 3, 4.6, 7.6 and 12 d.
-#   $gf dem heap --geometry wedge --initial-angle 25 --lengths L_SAT --rates 600 1200 2500 5000 --seeds 1 2 \
-#       --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --out data/dem/heap-saturated-rates --workers 1
-# (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.)
+#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths L_SAT --rates 600 1200 2500 5000 \
+#       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 \
+#       --out data/dem/heap-saturated-rates --workers 1
+# (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.
+# The sealed base, a new folder's: the same heap as rsa at L = 60 d (heap-base-sealed.md), 0.79 of the
+# cost at 180 d. Estimated on 2 ranks: about 40 min a run at L = 240 d, 65 min at 360 d.)
 
