@@ -499,8 +499,8 @@ def plot_box_length_study(points, *, fits=(), ax=None):
         geometry = fit.get("geometry", "wedge")
         shortest, fitted = min(fit["lengths"]), max(fit["lengths"])
         longest = max([p["length"] for p in points if p["geometry"] == geometry] + [fitted])
-        colour = ERO_COLOUR if fit.get("key", "theta") == "theta" else "0.4"
-        angle = "interface" if fit.get("key", "theta") == "theta" else "surface"
+        interface = fit.get("key", "theta") == "theta"
+        colour, angle = (ERO_COLOUR, "interface") if interface else ("0.4", "surface")
         for start, end, style, label in (
                 (shortest, fitted, "--", f"{names.get(geometry, geometry)}, {angle} fit θ_∞ + A/L: "
                                          f"θ_∞ = {fit['theta_inf']:.1f} ± {fit['theta_inf_err']:.1f}°"),
