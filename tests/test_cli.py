@@ -196,6 +196,7 @@ def test_reproduce_states_the_parameters_it_used_over_numbers_computed_with_them
     # Issue 9: at --xi 1e6 the report said "with the paper's xi = 4.7, D = 0.94" over numbers computed at 1e6.
     from granflow.dem.campaign import read_table, summarize
     from granflow.report import plane_measurements
+    from granflow.reproduce import plane_campaign
 
     code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path), "--xi", "1e6")
     assert code == 0
@@ -204,10 +205,10 @@ def test_reproduce_states_the_parameters_it_used_over_numbers_computed_with_them
     report = (tmp_path / "report.md").read_text()
     assert "the paper's ξ" not in report and "These are the paper's" not in report
     assert "xi = 1e+06, D = 0.94, ansatz `exponential`. Not the paper's parameters: the paper has xi = 4.7" in report
-    # the claim's number is the model at xi = 1e6 on the committed stop angles, computed here
+    # the claim's number is the model at xi = 1e6 on the committed stop angles the report takes, computed here
     p = ModelParameters(xi=1e6)
     data_dir = pathlib.Path(__file__).resolve().parents[1] / "data"
-    plane = plane_measurements(summarize(read_table(data_dir / "dem" / "plane-20x10" / "stop_angles.csv")))
+    plane = plane_measurements(summarize(read_table(data_dir / plane_campaign(data_dir) / "stop_angles.csv")))
     rms = float(np.sqrt(np.mean((theta_sed(plane.R, p) - plane.theta) ** 2)))
     assert (f"**θ_stop ≃ θ_sed with ξ = 1e+06, D = 0.94 (not the paper's parameters)**: RMS residual {rms:.2f}° "
             "on the DEM plane.") in report
