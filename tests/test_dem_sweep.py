@@ -157,6 +157,16 @@ def test_a_column_that_does_not_apply_still_tells_campaigns_apart():
                                                       "protocol descent, rate 0.25"]
 
 
+def test_a_jammed_base_is_not_labelled_with_the_coverage_it_does_not_use():
+    # The jammed base's rows keep base_coverage's default (0.5), unused; its label says "base jammed"
+    # alone, while the rsa campaigns keep their coverage. The coverage still tells 0.3 from 0.5 apart.
+    got = sweep.sweep_rows([variant(-1.0, base="rsa", base_coverage=0.3), variant(0.0, base="rsa"),
+                            variant(-0.2, base="jammed")], ["0.3", "0.5", "jammed"])
+    assert got["varying"] == ["base", "base_coverage"]
+    assert [c["label"] for c in got["campaigns"]] == ["base rsa, base_coverage 0.3", "base rsa, base_coverage 0.5",
+                                                      "base jammed"]
+
+
 def test_descents_against_their_rate_give_the_zero_rate_limit_by_hand():
     # Descents at 1, 0.5 and 0.25 deg/s stopping 1, 0.5 and 0.25 deg under the recorded angles (a lag of
     # tau = 1 s), their precision rate x 0.02 s varying with the rate: theta_0 is the recorded angle and

@@ -53,6 +53,7 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # lands; R = 14 first, the session's CPU to it alone.
     $gf dem plane "${dt[@]}" --R 14 2 6 --seeds 1 2 --workers 1 --ranks 2 --flow-angle 30 --precision 0.5 \
         --length 100 --width 20 --out data/dem/issue11/converged-100x20
+    $gf dem sweep data/dem/issue11/converged-20x10 data/dem/issue11/converged-100x20 --out data/dem/issue11/footprint
 
     # (4) Base: RSA coverage 0.3 and a jammed (saturated) monolayer at R = 6, 14, converged; coverage 0.5 is
     # (1b)'s R6 and R14 rows. About 2 h.
@@ -60,6 +61,8 @@ if [[ "${1:-}" == "--issue11" ]]; then
         --out data/dem/issue11/base-0.3
     $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base jammed \
         --out data/dem/issue11/base-jammed
+    $gf dem sweep data/dem/issue11/base-0.3 data/dem/issue11/converged-20x10 data/dem/issue11/base-jammed \
+        --out data/dem/issue11/base
 
     # (5) The stopping criterion: ke_stop a decade below and above its 1e-4 m g d, R = 6, 14, converged;
     # 1e-4 is (1b). About 2 h.
@@ -67,6 +70,8 @@ if [[ "${1:-}" == "--issue11" ]]; then
         $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop "$ke" \
             --out "data/dem/issue11/ke-stop-$ke"
     done
+    $gf dem sweep data/dem/issue11/ke-stop-1e-5 data/dem/issue11/converged-20x10 data/dem/issue11/ke-stop-1e-3 \
+        --against ke_stop --out data/dem/issue11/ke-stop
 
     # (6) Cost: converged bisection vs the descent reaching the same precision, R = 4, side by side.
     .venv/bin/python benchmarks/bench_plane_protocols.py --R 4 --precision 0.5

@@ -48,9 +48,15 @@ def _one_value(rows, column, name):
     return values[0] if values else None
 
 
+def _applies(setup, column):
+    """Whether a set-up column means anything for this campaign: a jammed base has no coverage to set
+    (its rows keep the unused default, so that the labels would read "base jammed, base_coverage 0.5")."""
+    return not (column == "base_coverage" and setup.get("base") == "jammed")
+
+
 def _label(setup, varying):
     return ", ".join(f"{c} {setup[c]:g}" if isinstance(setup[c], float) else f"{c} {setup[c]}" for c in varying
-                     if setup[c] is not None)
+                     if setup[c] is not None and _applies(setup, c))
 
 
 def _mean_simulated(rows, R):
