@@ -7,6 +7,7 @@ import os
 import pathlib
 import shlex
 import stat
+import time
 
 import pytest
 
@@ -338,6 +339,35 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
     assert main(["dem", "status", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a campaign folder (no campaign.json)" in err[0]
+
+
+def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_last_line(tmp_path):
+    # A plane run logs each step of its measurement to progress.log (run_job); the status reads it back.
+    from granflow.dem.campaign import CampaignLock, campaign_status, status_text
+
+    folder = tmp_path / "plane"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "plane", "thicknesses": [14.0], "seeds": [1]}))
+    run_dir = folder / "runs" / "R14-s1"
+    (run_dir / "prepare").mkdir(parents=True)
+    (run_dir / "prepare" / "params.json").write_text("{}")
+    started = time.time() - 600.0
+    os.utime(run_dir / "prepare" / "params.json", (started, started))
+    with CampaignLock(folder):
+        (run,) = campaign_status(folder)["runs"]
+        assert run["state"] == "running" and run["probes"] == 0 and run["elapsed"] == pytest.approx(600.0, abs=30.0)
+        assert "R14-s1: running for 10 min; last: preparing the layer" in status_text(campaign_status(folder))
+        (run_dir / "progress.log").write_text(
+            "prepared R=13.49 d (32289 grains), KE/grain at 30 deg = 0.0123 m g d\n"
+            "probe 15.000 deg (dwell 1 s): stopped (KE/grain 1e-06 m g d, 1.20 s simulated)\n"
+            "probe 22.500 deg (dwell 1 s): flowing (KE/grain 0.004 m g d, 3.00 s simulated)\n\n")
+        (run,) = campaign_status(folder)["runs"]
+        assert run["probes"] == 2 and run["last"].startswith("probe 22.500 deg (dwell 1 s): flowing")
+        assert ("R14-s1: running for 10 min, 2 probes so far; last: probe 22.500 deg (dwell 1 s): flowing"
+                in status_text(campaign_status(folder)))
+    # With no runner the run is "stopped" and nothing is read from its log.
+    (run,) = campaign_status(folder)["runs"]
+    assert run["state"] == "stopped" and "last" not in run
 
 
 @pytest.mark.parametrize("kind, argv, recorded", [

@@ -654,6 +654,24 @@ def _engine_progress(run_dir):
     return step, total, _last_loop_rate(run_dir / name), balance
 
 
+def _logged_progress(run_dir):
+    """What a running run's progress.log says (:func:`run_job` writes it): its last line (`last`), the
+    probes it has run (`probes`, a plane run's), and, for a run whose engine progress is not read (a
+    plane run's), `elapsed` since its preparation began [s]; a plane run still preparing says so.
+    Empty for a run with neither."""
+    out = {}
+    try:
+        out["elapsed"] = max(0.0, time.time() - (run_dir / "prepare" / "params.json").stat().st_mtime)
+    except OSError:
+        pass
+    lines = [line for line in _tail(run_dir / "progress.log") if line.strip()]
+    if lines:
+        out |= {"last": lines[-1].strip(), "probes": sum(line.startswith("probe ") for line in lines)}
+    elif out:
+        out |= {"last": "preparing the layer (settle, kick, flow)", "probes": 0}
+    return out
+
+
 def campaign_status(folder):
     """Where a campaign folder stands, read from its files alone (nothing is written, nothing waits).
 
@@ -666,7 +684,9 @@ def campaign_status(folder):
         started but no runner holds the folder now: it is redone on resume, "to run"), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
         finished engine run's, or None] where its engine log says, and during the flow grains (in the
-        box) and grains_rate (their change per simulated second, :func:`_grains_balance`).
+        box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
+        running run that has logged progress, last (its progress log's last line), probes (a plane
+        run's so far) and a plane run's elapsed [s].
 
     Raises
     ------
@@ -705,6 +725,7 @@ def campaign_status(folder):
                     if balance is not None:
                         run["grains"], run["grains_rate"] = balance
                     run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
+                run.update(_logged_progress(run_dir))
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
         else:
@@ -737,6 +758,12 @@ def status_text(status):
             if "grains" in run:
                 text += (f"; {run['grains']:.0f} grains in the box, {run['grains_rate']:+.0f} per simulated s "
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
+        elif "last" in run:
+            if "elapsed" in run:
+                text += f" for {run['elapsed'] / 60.0:.0f} min"
+            if run["probes"]:
+                text += f", {run['probes']} probe{'s' if run['probes'] > 1 else ''} so far"
+            text += f"; last: {run['last']}"
         lines.append(text)
     return "\n".join(lines)
 

@@ -350,7 +350,8 @@ def add_dem_parser(subparsers, parents=()):
                            "nothing, never waits on a runner): per folder a summary line and one line per run "
                            "not done; a running heap run with its engine step, the time it has left at the pace "
                            "of its last finished engine run, and during the flow the grains in its box and their "
-                           "change per simulated second (near zero once steady). A stopped run (started, no "
+                           "change per simulated second (near zero once steady); a running plane run with how long "
+                           "it has run, its probes so far and its last logged step. A stopped run (started, no "
                            "runner now) is redone on resume.")
     p.add_argument("folders", nargs="+", help="campaign folders (--out of dem plane / dem heap)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="[%(default)s]")
