@@ -71,6 +71,8 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
 # heap-wedge-lengths's L = 60 d runs otherwise (so `dem compare ... --any-setup` sets them side by side):
 $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-sealed --workers 2
+#   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-wedge-sealed --any-setup --out data/dem/heap-base-sealed
+# (its 240 d and 360 d rows are "missing": only L = 60 d ran over the sealed base)
 # Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
 # A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
 # take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The inclined-plane DEM results shipped in data/dem/, each folder made by one command below, run from
-# the repository root after `bash scripts/setup.sh` (2 cores: about 15 min for the campaign and 15 min
-# for the checks). Rerunning a command resumes it; delete a folder to redo it. These shipped folders hold
+# the repository root after `bash scripts/setup.sh` (2 cores: about 40 min for the campaign, 74 core-min
+# on 2 workers, and 40 min for the checks, one run after another). Rerunning a command resumes it; delete a folder to redo it. These shipped folders hold
 # one bisection at one dwell each (`--protocol bisection`, the measurement before issue 11), "stopped" on
 # the translational kinetic energy alone (`--stop-energy translational`); the defaults are now `converged`
 # and `total` (translational plus rotational), and a folder refuses to be resumed with another protocol or
@@ -12,29 +12,28 @@ cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
 if [[ "${1:-}" == "--issue11" ]]; then
-    # Issue 11, a stop angle that converges: (1) is done (2026-12-16), (2) too, the rest in progress. Each writes its own folder
-    # (results per run, stop_angles.csv); rerun to resume. Every run here counts rotational kinetic energy
-    # in "stopped" (kpg = translational + rotational); the shipped folders above counted translation only.
-    # Costs are wall-time estimates on 2 cores with 2 workers, from the shipped campaign's (about 6e6
-    # grain-steps/s per core; a converged run, passes at 1, 2 and 4 s, taken as 4 to 5 one-dwell bisections),
-    # at dt = 1e-5 s. They run at dt = 2e-5 s, which moves no theta_stop beyond the bisection's precision
-    # (data/dem/dt-convergence-plane.md) and costs 0.5-0.6 of the wall time: about half the estimates.
+    # Issue 11, a stop angle that converges: (1), (1b), (2), (4) and (6) are done; (3) and (5) are in
+    # progress. Each writes its own folder (results per run, stop_angles.csv); rerun to resume. Every run
+    # here counts rotational kinetic energy in "stopped" (kpg = translational + rotational); the shipped
+    # folders above counted translation only. All run at dt = 2e-5 s, which moves no theta_stop beyond the
+    # bisection's precision (data/dem/dt-convergence-plane.md). The costs below are the measured wall times
+    # on 2 cores with 2 workers (the sum of the runs' wall times, halved).
     dt=(--dt 2e-5)
 
     # (1) Observation time: one-dwell bisections at dwells 0.5, 1, 2, 4 s (the maximum extension 3 x the
-    # dwell, as the converged passes scale it), R = 2, 6, 14, seeds 1 and 2, 20 d x 10 d. About 2 h.
+    # dwell, as the converged passes scale it), R = 2, 6, 14, seeds 1 and 2, 20 d x 10 d. About 42 min.
     for pair in 0.5:1.5 1:3 2:6 4:12; do
         dwell=${pair%%:*} max_dwell=${pair##*:}
         $gf dem plane "${dt[@]}" --protocol bisection --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
             --dwell "$dwell" --max-dwell "$max_dwell" --out "data/dem/issue11/dwell-$dwell"
     done
     # (1b) The converged definition (the default protocol) on the main campaign's thicknesses: the table
-    # Fig. 3 and the report take, with statistical and systematic parts. About 3 h.
+    # Fig. 3 and the report take, with statistical and systematic parts. About 1 h.
     $gf dem plane "${dt[@]}" --R 2 4 6 10 14 20 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 \
         --longest-dwell 4 --out data/dem/issue11/converged-20x10
 
     # (2) The paper's descent at 1 and 0.25 deg/s, R = 2, 6, 14, seeds 1 and 2 (compare with (1b): does the
-    # descent reach the converged angle as the rate falls?). About 1 h.
+    # descent reach the converged angle as the rate falls?). About 47 min.
     for rate in 1 0.25; do
         $gf dem plane "${dt[@]}" --protocol descent --rate "$rate" --R 2 6 14 --seeds 1 2 --workers 2 --flow-angle 30 \
             --out "data/dem/issue11/descent-$rate"
@@ -56,7 +55,7 @@ if [[ "${1:-}" == "--issue11" ]]; then
     $gf dem sweep data/dem/issue11/converged-20x10 data/dem/issue11/converged-100x20 --out data/dem/issue11/footprint
 
     # (4) Base: RSA coverage 0.3 and a jammed (saturated) monolayer at R = 6, 14, converged; coverage 0.5 is
-    # (1b)'s R6 and R14 rows. About 2 h.
+    # (1b)'s R6 and R14 rows. About 34 min.
     $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base-coverage 0.3 \
         --out data/dem/issue11/base-0.3
     $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --base jammed \
