@@ -339,6 +339,12 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
     assert main(["dem", "status", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a campaign folder (no campaign.json)" in err[0]
+    # A good folder beside bad ones is still reported; the bad ones are named on one line, exit 2.
+    assert main(["dem", "status", str(folder), str(tmp_path / "nowhere"), str(tmp_path / "nor-here")]) == 2
+    out, err = capsys.readouterr()
+    assert "1 failed" in out
+    err = err.strip().splitlines()
+    assert len(err) == 1 and "nowhere: not a campaign folder" in err[0] and "nor-here: not a campaign folder" in err[0]
 
 
 def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_last_line(tmp_path):

@@ -364,11 +364,21 @@ def cmd_status(args):
 
     from granflow.dem.campaign import campaign_status, status_text
 
-    statuses = [campaign_status(folder) for folder in args.folders]
-    if args.format == "json":
-        print(json.dumps(statuses, indent=2))
-    else:
-        print("\n".join(status_text(s) for s in statuses))
+    # Every readable folder is reported; the ones that are not campaigns are named together at the end
+    # (one line, exit 2), so that a mistyped folder does not hide the others' state.
+    statuses, bad = [], []
+    for folder in args.folders:
+        try:
+            statuses.append(campaign_status(folder))
+        except ValueError as exc:
+            bad.append(str(exc))
+    if statuses:
+        if args.format == "json":
+            print(json.dumps(statuses, indent=2))
+        else:
+            print("\n".join(status_text(s) for s in statuses))
+    if bad:
+        raise ValueError("; ".join(bad))
     return 0
 
 
