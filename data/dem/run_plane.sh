@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../.."
 gf=.venv/bin/granflow
 
 if [[ "${1:-}" == "--issue11" ]]; then
-    # Issue 11, a stop angle that converges: (1), (1b), (2), (4) and (6) are done; (3) and (5) are in
+    # Issue 11, a stop angle that converges: (1), (1b), (2), (4), (5) and (6) are done; (3) is in
     # progress. Each writes its own folder (results per run, stop_angles.csv); rerun to resume. Every run
     # here counts rotational kinetic energy in "stopped" (kpg = translational + rotational); the shipped
     # folders above counted translation only. All run at dt = 2e-5 s, which moves no theta_stop beyond the
@@ -64,7 +64,7 @@ if [[ "${1:-}" == "--issue11" ]]; then
         --out data/dem/issue11/base
 
     # (5) The stopping criterion: ke_stop a decade below and above its 1e-4 m g d, R = 6, 14, converged;
-    # 1e-4 is (1b). About 2 h.
+    # 1e-4 is (1b). About 1 h (2026-12-21: 1.8 h, on a machine at half the usual per-core pace).
     for ke in 1e-5 1e-3; do
         $gf dem plane "${dt[@]}" --R 6 14 --seeds 1 2 --workers 2 --flow-angle 30 --precision 0.5 --ke-stop "$ke" \
             --out "data/dem/issue11/ke-stop-$ke"
