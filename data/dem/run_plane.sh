@@ -47,9 +47,11 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2.
     # From converged-20x10 (15-31 s simulated a run, 44 wall s per simulated s at R = 14 on one core),
     # 10 x the grains: about 0.5, 1 and 2-3 h a run on one core at R = 2, 6, 14, 8 core-hours in all.
-    # A run cannot resume half-way (its probes' restarts are not kept), so each must fit in a session:
-    # on 2 ranks an R = 14 run takes about 1.5 h. Run it in the background and commit each result as it
-    # lands; R = 14 first, the session's CPU to it alone.
+    # A run cannot resume half-way (its probes' restarts are not kept), so each must fit in a session.
+    # Measured 2026-12-21, on a machine at about half the earlier per-core pace: R = 2 seed 1, 27 min on
+    # one core (13 s simulated: it converged at 2 s); R = 14 on 2 ranks, 11.6 ms a step while settling,
+    # so 2.4-3.7 h a run there (half on the earlier machine). Run R = 14 at a session's start, alone on
+    # its 2 ranks, and commit each result as it lands. Done: R = 2 seed 1.
     $gf dem plane "${dt[@]}" --R 14 2 6 --seeds 1 2 --workers 1 --ranks 2 --flow-angle 30 --precision 0.5 \
         --length 100 --width 20 --out data/dem/issue11/converged-100x20
     $gf dem sweep data/dem/issue11/converged-20x10 data/dem/issue11/converged-100x20 --out data/dem/issue11/footprint
