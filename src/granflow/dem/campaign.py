@@ -129,14 +129,14 @@ def recorded_profile(profile):
     return out
 
 
-def _measure_plane(spec, run_dir, profile, log):
+def _measure_plane(spec, run_dir, profile, log, resume=False):
     setup = PlaneSetup(**spec["setup"])
     return measure(setup, run_dir, profile, protocol=spec.get("protocol", "bisection"), low=spec["low"],
                    precision=spec["precision"], longest_dwell=spec.get("longest_dwell", LONGEST_DWELL),
-                   rate=spec.get("rate", 1.0), log=log)
+                   rate=spec.get("rate", 1.0), log=log, resume=resume)
 
 
-def _measure_heap(spec, run_dir, profile, log):
+def _measure_heap(spec, run_dir, profile, log, resume=False):
     from granflow.dem.heap import HeapSetup, heap_experiment
 
     setup = HeapSetup(**spec["setup"])
@@ -169,17 +169,44 @@ def job_key(thickness, seed):
     return f"R{thickness:g}-s{seed}"
 
 
+#: Kinds of run whose finished stages an interrupted run's rerun reads back (a plane run's prepare and
+#: probes); a heap run is one engine run and starts again.
+RESUMABLE = ("plane",)
+
+
+def _job_record(spec):
+    """What job.json holds: the run's spec without the attempt id (which every rerun changes)."""
+    return json.loads(json.dumps({k: v for k, v in spec.items() if k != "attempt"}, sort_keys=True))
+
+
+def resumable_job(spec):
+    """True when the run directory holds an interrupted run of this very job (its job.json equals the
+    spec) of a kind that resumes (:data:`RESUMABLE`): then :func:`run_job` keeps it."""
+    if spec["kind"] not in RESUMABLE:
+        return False
+    try:
+        return json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text()) == _job_record(spec)
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+
+
 def run_job(spec):
     """Run one measurement of a campaign; module-level so any executor can pickle it. Returns the result.
 
-    The run directory is emptied first (a run is redone from scratch); the result is written atomically.
+    A run directory that holds an interrupted run of the same job (:func:`resumable_job`) is kept, and
+    the measurement reads back the stages that finished there (a plane run's prepare and probes: their
+    inputs are compared stage by stage, see :meth:`granflow.dem.templates.DeckTemplate.finished`) and
+    goes on from the first that did not; any other run directory is emptied first and the run starts
+    from scratch. The result is written atomically.
     """
     profile = EngineProfile(**spec["profile"])
     key = spec["key"]
     run_dir = pathlib.Path(spec["run_dir"])
-    if run_dir.exists():
+    resume = resumable_job(spec)
+    if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json(run_dir / "job.json", _job_record(spec))
     progress = run_dir / "progress.log"
 
     def log(line):
@@ -187,7 +214,9 @@ def run_job(spec):
             fh.write(line + "\n")
         print(f"  {key}: {line}", flush=True)
 
-    result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log)
+    if resume:
+        log("resuming the interrupted run: its finished stages are read back")
+    result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log, resume=resume)
     result["key"] = key
     result["ranks"] = profile.ranks
     result["engine"] = profile.engine
@@ -681,7 +710,9 @@ def campaign_status(folder):
         folder, kind, command, runner (the pid holding the folder, or None), and runs: one dict per run
         campaign.json asks for (and any other the folder holds), in order, with key, state ("done",
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
-        started but no runner holds the folder now: it is redone on resume, "to run"), and for a running
+        started but no runner holds the folder now, "to run"), for a stopped run that resumes
+        (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
+        a stopped run without it is redone from scratch), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
         finished engine run's, or None] where its engine log says, and during the flow grains (in the
         box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
@@ -718,6 +749,8 @@ def campaign_status(folder):
             run["state"] = "failed"
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             run["state"] = "running" if runner is not None else "stopped"
+            if runner is None and recorded.get("kind", "plane") in RESUMABLE and (run_dir / "job.json").is_file():
+                run["finished_stages"] = _finished_stages(run_dir)
             if runner is not None:
                 progress = _engine_progress(run_dir)
                 if progress is not None:
@@ -733,6 +766,11 @@ def campaign_status(folder):
         out.append(run)
     return {"folder": str(folder), "kind": recorded.get("kind", "plane"), "command": recorded.get("command"),
             "runner": runner, "runs": out}
+
+
+def _finished_stages(run_dir):
+    """How many stages of a plane run finished in `run_dir` (prepare, probes: their result.json)."""
+    return sum(1 for path in run_dir.rglob("result.json") if read_result(path) is not None)
 
 
 def status_text(status):
@@ -758,6 +796,10 @@ def status_text(status):
             if "grains" in run:
                 text += (f"; {run['grains']:.0f} grains in the box, {run['grains_rate']:+.0f} per simulated s "
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
+        elif "finished_stages" in run:
+            n = run["finished_stages"]
+            text += (f"; a rerun goes on after its {n} finished stage{'s' if n != 1 else ''}" if n
+                     else "; a rerun starts it again (no stage had finished)")
         elif "last" in run:
             if "elapsed" in run:
                 text += f" for {run['elapsed'] / 60.0:.0f} min"
@@ -1027,6 +1069,10 @@ class Runner:
             total = len(self.setups)
             done = total - len(todo)
             log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
+            for spec in todo:
+                if resumable_job(spec):
+                    n = _finished_stages(pathlib.Path(spec["run_dir"]))
+                    log(f"  {spec['key']}: interrupted; goes on after its {n} finished stage{'s' if n != 1 else ''}")
             own = executor is None and bool(todo)
             if own:
                 context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")

@@ -49,6 +49,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import shutil
 import time
 
 import numpy as np
@@ -158,6 +159,7 @@ class Probe:
     end_state: str = ""  # restart file of the final state
     still_decelerating: bool = False  # not stopped, but still slowing down when max_dwell ran out
     dwell: float = 0.0  # the dwell this probe ran with [s]
+    reused: bool = False  # read back from an interrupted run of the same measurement, not rerun
 
 
 class PreparePlane(DeckTemplate):
@@ -254,9 +256,27 @@ PROBE = ProbePlane()
 DESCENT = DescentPlane()
 
 
-def prepare(setup, run_dir, profile=None):
-    """Build, settle, kick and flow the layer; returns a dict with the measured thickness and paths."""
+def _fresh(run_dir):
+    """An empty stage folder: what a stage killed mid-run left there goes first."""
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    return run_dir
+
+
+def prepare(setup, run_dir, profile=None, resume=False):
+    """Build, settle, kick and flow the layer; returns a dict with the measured thickness and paths.
+
+    With `resume`, a prepare that finished in `run_dir` with the same set-up and engine line
+    (:meth:`DeckTemplate.finished`) and still has its flowing state is read back instead of rerun
+    (then `reused` is True); anything else there is cleared and the stage runs.
+    """
     run_dir = pathlib.Path(run_dir)
+    if resume:
+        info = PREPARE.finished(setup, run_dir, profile, required=("restart", "wall_time", "n_grains"))
+        restart = run_dir / "flowing.restart"
+        if info is not None and restart.is_file():
+            return info | {"restart": str(restart.resolve()), "reused": True}
+        _fresh(run_dir)
     info = PREPARE.execute(setup, run_dir, profile)
     write_json(run_dir / "result.json", info)
     return info
@@ -298,13 +318,42 @@ def _decelerating(ends, setup):
     return float(np.mean(ends[-n:])) < setup.decel_ratio * float(np.mean(ends[-2 * n:-n]))
 
 
-def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_out="end.restart"):
+def _reused_probe(setup, run_dir, theta, restart_in, profile, dwell, restart_out):
+    """The Probe a finished probe recorded in `run_dir` with these very inputs, or None (see :func:`probe`)."""
+    recorded = PROBE.finished(setup, run_dir, profile, required=tuple(f.name for f in dataclasses.fields(Probe)
+                                                                      if f.name != "reused"),
+                              theta=theta, restart_in=restart_in, restart_out=restart_out, dwell=dwell, part=1)
+    if recorded is None or recorded["theta"] != float(theta) or recorded["dwell"] != float(dwell):
+        return None
+    # The end state where this folder holds it now (the record's path may be another checkout's): the
+    # last part's restart, in the probe's folder or its last extension-<n>.
+    recorded_end = pathlib.Path(recorded["end_state"])
+    part = recorded_end.parent.name if recorded_end.parent.name.startswith("extension-") else ""
+    end_state = run_dir.resolve() / part / recorded_end.name
+    if not recorded["stopped"] and not end_state.is_file():
+        return None  # a flowing probe's end is where the next probes start
+    fields = {f.name for f in dataclasses.fields(Probe)}
+    return Probe(**{k: v for k, v in recorded.items() if k in fields} | {
+        "run_dir": str(run_dir), "end_state": str(end_state), "reused": True})
+
+
+def probe(setup, run_dir, theta, restart_in, profile=None, dwell=None, restart_out="end.restart", resume=False):
     """Restart from a flowing state at angle theta; run until calm, or until the dwell ends with the
     flow no longer decelerating (a layer still slowing down at the end of a dwell gets another dwell,
-    up to `max_dwell` in all, and is called flowing only if it has not stopped by then)."""
+    up to `max_dwell` in all, and is called flowing only if it has not stopped by then).
+
+    With `resume`, a probe that finished in `run_dir` from the same state with the same set-up, angle,
+    dwell and engine line is read back instead of rerun (its Probe has `reused` True); anything else
+    there (a probe killed mid-dwell) is cleared and the probe runs.
+    """
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     dwell = setup.dwell if dwell is None else dwell
+    if resume:
+        reused = _reused_probe(setup, run_dir, theta, restart_in, profile, dwell, restart_out)
+        if reused is not None:
+            return reused
+        _fresh(run_dir)
     ends, steps, wall, part, start = np.array([]), 0, 0.0, 0, str(restart_in)
     while True:
         part += 1
@@ -402,18 +451,19 @@ class _Prober:
     end of the lowest probe of the pass that flowed; the saved state at flow_angle before any did), as a
     descent would, without the steps. Calling it with an angle runs a probe and says whether it stopped."""
 
-    def __init__(self, setup, folder, profile, restart, log, probes):
+    def __init__(self, setup, folder, profile, restart, log, probes, resume=False):
         self.setup, self.folder, self.profile, self.restart, self.log = setup, folder, profile, restart, log
-        self.probes = probes
+        self.probes, self.resume = probes, resume
 
     def __call__(self, theta):
         folder = self.folder / f"probe-{len(self.probes) + 1:02d}-{theta:07.3f}"
-        p = probe(self.setup, folder, theta, self.restart, self.profile)
+        p = probe(self.setup, folder, theta, self.restart, self.profile, resume=self.resume)
         if not p.stopped and theta < self.setup.flow_angle:
             self.restart = p.end_state
         self.probes.append(p)
         self.log(f"probe {theta:.3f} deg (dwell {self.setup.dwell:g} s): {'stopped' if p.stopped else 'flowing'} "
-                 f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated)")
+                 f"(KE/grain {p.ke_final:.3g} m g d, {p.simulated_time:.2f} s simulated"
+                 f"{'; read back from the interrupted run' if p.reused else ''})")
         return p.stopped
 
 
@@ -489,10 +539,11 @@ def _converge(pass_prober, dwell, *, low, flow_angle, precision, longest_dwell, 
             "dwell_final": dwell}
 
 
-def _prepared(setup, run_dir, profile, log):
-    prep = prepare(setup, run_dir / "prepare", profile)
+def _prepared(setup, run_dir, profile, log, resume=False):
+    prep = prepare(setup, run_dir / "prepare", profile, resume=resume)
     log(f"prepared R={prep['measured_thickness']:.2f} d ({prep['n_grains']} grains), "
-        f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d")
+        f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d"
+        f"{'; read back from the interrupted run' if prep.get('reused') else ''}")
     if not prep["flowing_at_flow_angle"]:
         raise ConfigError(f"the layer stopped at flow_angle = {setup.flow_angle:g} deg; raise it", run_dir)
     return prep
@@ -500,8 +551,11 @@ def _prepared(setup, run_dir, profile, log):
 
 def _result(setup, prep, probes, lo, hi, precision, start, protocol="bisection"):
     """The record every protocol writes: theta_stop the bracket's centre, statistical_error its
-    half-width, systematic_error None (unknown: a protocol that measures it sets it)."""
+    half-width, systematic_error None (unknown: a protocol that measures it sets it). wall_time counts
+    the stages read back from an interrupted run at their recorded cost (`resumed_stages` of them)."""
     theta = 0.5 * (lo + hi)
+    reused = ([prep] if prep.get("reused") else []) + [p for p in probes if p.reused]
+    reused_wall = sum(float(r["wall_time"]) if isinstance(r, dict) else r.wall_time for r in reused)
     return {
         "protocol": protocol,
         "theta_stop": theta,
@@ -521,14 +575,15 @@ def _result(setup, prep, probes, lo, hi, precision, start, protocol="bisection")
         "probe_angles": [p.theta for p in probes],
         "simulated_time_probes": sum(p.simulated_time for p in probes),
         "simulated_time_prepare": prep["simulated_time"],
-        "wall_time": time.perf_counter() - start,
+        "wall_time": time.perf_counter() - start + reused_wall,
+        "resumed_stages": len(reused),
         "engine_version": prep["engine_version"],
         "setup": setup.to_dict(),
         "precision": precision,
     }
 
 
-def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, log=None):
+def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, log=None, resume=False):
     """Bracket theta_stop by bisection on probes restarted from one flowing state, at one dwell.
 
     Parameters
@@ -542,6 +597,10 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
         Width of the final bracket. [deg]
     log : callable, optional
         Receives one line per stage (angle, outcome, kinetic energy).
+    resume : bool
+        Read back the stages an interrupted run of this same measurement finished in `run_dir`
+        (:func:`prepare`, :func:`probe`): the bisection takes the same path, so it goes on from the
+        first stage that did not finish. Default False: every stage runs.
 
     Returns
     -------
@@ -556,9 +615,9 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
-    prep = _prepared(setup, run_dir, profile, log)
+    prep = _prepared(setup, run_dir, profile, log, resume)
     probes = []
-    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes)
+    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes, resume)
     lo, hi = float(low), float(setup.flow_angle)
     if not run_probe(lo):
         raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
@@ -569,7 +628,7 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
 
 
 def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, longest_dwell=LONGEST_DWELL,
-                         margin=None, log=None):
+                         margin=None, log=None, resume=False):
     """theta_stop as the limit in observation time: bisections with the dwell doubled until it holds.
 
     The first pass is :func:`find_stop_angle`'s bisection at `setup.dwell`. Each later pass doubles
@@ -591,6 +650,8 @@ def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.
     margin : float, optional
         Widening of the last bracket on each side; default: `precision`. [deg]
     log : callable, optional
+    resume : bool
+        As :func:`find_stop_angle`: every pass's finished probes are read back.
 
     Returns
     -------
@@ -616,13 +677,13 @@ def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
-    prep = _prepared(setup, run_dir, profile, log)
+    prep = _prepared(setup, run_dir, profile, log, resume)
     per_pass = []
 
     def pass_prober(dwell, factor):
         pass_setup = dataclasses.replace(setup, dwell=dwell, max_dwell=setup.max_dwell * factor)
         folder = run_dir if not per_pass else run_dir / f"dwell-{dwell:g}"
-        per_pass.append(_Prober(pass_setup, folder, profile, prep["restart"], log, []))
+        per_pass.append(_Prober(pass_setup, folder, profile, prep["restart"], log, [], resume))
         return per_pass[-1]
 
     outcome = _converge(pass_prober, setup.dwell, low=low, flow_angle=setup.flow_angle, precision=precision,
@@ -665,7 +726,7 @@ def descent_stop(theta, ke, ke_stop, calm_checks, start_angle):
     return float(theta[first]), above
 
 
-def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=None):
+def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=None, resume=False):
     """The paper's protocol: from the flowing state at `flow_angle`, lower the angle at `rate` until
     the layer is calm.
 
@@ -682,6 +743,9 @@ def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=Non
     low : float
         The descent gives up here: a layer still flowing at `low` is a ConfigError (lower it). [deg]
     log : callable, optional
+    resume : bool
+        Read back a prepare an interrupted run finished (:func:`prepare`); the descent itself, one
+        engine run, is rerun.
 
     Returns
     -------
@@ -700,7 +764,9 @@ def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=Non
     profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
-    prep = _prepared(setup, run_dir, profile, log)
+    prep = _prepared(setup, run_dir, profile, log, resume)
+    if resume:
+        _fresh(run_dir / "descent")
     run = DESCENT.execute(setup, run_dir / "descent", profile, rate=rate, low=low, restart_in=prep["restart"])
     last = {name: np.array([block[name][-1] for block in run.thermo]) for name in ("kpg", "th", "kef", "ker")
             if all(name in block for block in run.thermo)}
@@ -721,17 +787,18 @@ def descend_at_rate(setup, run_dir, profile=None, *, rate=1.0, low=15.0, log=Non
 
 
 def measure(setup, run_dir, profile=None, *, protocol=PROTOCOLS[0], low=15.0, precision=0.25,
-            longest_dwell=LONGEST_DWELL, rate=1.0, log=None):
+            longest_dwell=LONGEST_DWELL, rate=1.0, log=None, resume=False):
     """One stop-angle measurement by name: "converged" (:func:`converged_stop_angle`), "bisection"
     (:func:`find_stop_angle`) or "descent" (:func:`descend_at_rate`); the options a protocol does not
-    use are ignored (`precision` by the descent, whose bracket is set by its rate)."""
+    use are ignored (`precision` by the descent, whose bracket is set by its rate). `resume` reads back
+    the stages an interrupted run of the same measurement finished in `run_dir`."""
     check_protocol(protocol)
     if protocol == "converged":
         return converged_stop_angle(setup, run_dir, profile, low=low, precision=precision,
-                                    longest_dwell=longest_dwell, log=log)
+                                    longest_dwell=longest_dwell, log=log, resume=resume)
     if protocol == "bisection":
-        return find_stop_angle(setup, run_dir, profile, low=low, precision=precision, log=log)
-    return descend_at_rate(setup, run_dir, profile, rate=rate, low=low, log=log)
+        return find_stop_angle(setup, run_dir, profile, low=low, precision=precision, log=log, resume=resume)
+    return descend_at_rate(setup, run_dir, profile, rate=rate, low=low, log=log, resume=resume)
 
 
 def descend(setup, run_dir, profile=None, *, step=0.25, low=15.0, log=None):

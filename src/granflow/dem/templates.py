@@ -10,11 +10,12 @@ family (see :data:`granflow.dem.engine.ENGINES`), not a second copy of this sequ
 
 from __future__ import annotations
 
+import json
 import pathlib
 
 from granflow.dem.deck import base_commands, check_variables, deck_includes, random_monolayer, resolve_deck
 from granflow.dem.engine import EngineProfile, run_deck
-from granflow.dem.files import write_json
+from granflow.dem.files import read_result, write_json
 from granflow.dem.material import prime_seed
 
 #: LIGGGHTS wants seeds that are primes above 10000: the fixed ones of the particle templates.
@@ -82,9 +83,35 @@ class DeckTemplate:
         variables = self.variables(setup, **context)
         deck = resolve_deck(name, variables, self.title, profile.engine)  # refuses a bad set-up first
         files = self.files(setup, engine=profile.engine, **context)
-        write_json(run_dir / "params.json", {
-            "stage": self.stage, "setup": setup.to_dict(), "deck": variables,
-            "engine": {"engine": profile.engine, "argv": profile.argv(), "ranks": profile.ranks},
-        } | self.params(setup, **context))
+        write_json(run_dir / "params.json", self.planned_params(setup, profile, variables=variables, **context))
         run = run_deck(profile, run_dir, deck, files=deck_includes(name, profile.engine) | files)
         return self.read_results(setup, run_dir, run, **context)
+
+    def planned_params(self, setup, profile=None, variables=None, **context):
+        """What :meth:`execute` records in params.json for this stage (nothing is run or written): the
+        stage, the set-up, the deck variables, the engine's command line, and :meth:`params`' extras.
+        Two runs of a stage with equal planned params run the same deck the same way."""
+        profile = profile or EngineProfile()
+        variables = self.variables(setup, **context) if variables is None else variables
+        return {
+            "stage": self.stage, "setup": setup.to_dict(), "deck": variables,
+            "engine": {"engine": profile.engine, "argv": profile.argv(), "ranks": profile.ranks},
+        } | self.params(setup, **context)
+
+    def finished(self, setup, run_dir, profile=None, required=(), **context):
+        """The result this stage recorded in `run_dir` (its result.json) if it finished there with the
+        same planned params (:meth:`planned_params`, compared as params.json reads back), else None.
+
+        result.json is written, atomically, only after a stage's results were read, so a stage killed
+        mid-run has none; a stage run with another set-up, deck or engine line does not compare equal.
+        """
+        run_dir = pathlib.Path(run_dir)
+        recorded = read_result(run_dir / "result.json", required)
+        if recorded is None:
+            return None
+        try:
+            params = json.loads((run_dir / "params.json").read_text())
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+        planned = json.loads(json.dumps(self.planned_params(setup, profile, **context), sort_keys=True))
+        return recorded if params == planned else None

@@ -1,0 +1,204 @@
+"""An interrupted plane run goes on from its finished stages instead of starting again.
+
+A plane run is a prepare and a chain of probes, each its own engine run that writes result.json only
+once its results were read. A rerun of the same job (same spec, job.json) reads back every stage whose
+inputs (params.json, as the stage would write it now) are unchanged and runs the rest. The tests that
+need no engine check the comparisons on recorded folders; the real ones interrupt tiny runs of both
+engines the way a kill leaves them and compare the resumed result with the uninterrupted one.
+"""
+
+import json
+import os
+import shutil
+
+import pytest
+
+from granflow.dem.campaign import Campaign, campaign_status, resumable_job, run_job, status_text
+from granflow.dem.engine import ENGINES, EngineProfile
+from granflow.dem.errors import SetupError
+from granflow.dem.files import write_json
+from granflow.dem.plane import PROBE, PlaneSetup, Probe, probe
+
+TINY = PlaneSetup(thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
+                  dwell=0.25, max_dwell=0.5)
+
+
+#: An engine line that cannot run: a probe that tries to run fails (SetupError), one read back does not.
+NO_ENGINE = EngineProfile(binary="/nonexistent/granflow-test-engine")
+
+
+def _recorded_probe(folder, setup=TINY, theta=22.5, restart_in="/x/prepare/flowing.restart", stopped=False):
+    """A probe folder as a finished probe leaves it (no engine): params.json, result.json, end state."""
+    folder.mkdir(parents=True)
+    write_json(folder / "params.json", PROBE.planned_params(setup, NO_ENGINE, theta=theta, restart_in=restart_in,
+                                                            restart_out="end.restart", dwell=setup.dwell, part=1))
+    (folder / "end.restart").write_bytes(b"state")
+    record = Probe(theta=theta, stopped=stopped, simulated_time=0.25, wall_time=3.0, ke_final=0.01,
+                   run_dir=str(folder.resolve()), end_state=str((folder / "end.restart").resolve()), dwell=setup.dwell)
+    write_json(folder / "result.json", record.__dict__)
+    return record
+
+
+def test_a_finished_probe_with_the_same_inputs_is_read_back_and_nothing_runs(tmp_path):
+    folder = tmp_path / "probe-02-022.500"
+    _recorded_probe(folder)
+    # The binary does not exist: a probe that ran would fail, so this one was read back.
+    back = probe(TINY, folder, 22.5, "/x/prepare/flowing.restart", NO_ENGINE, resume=True)
+    assert back.reused and back.theta == 22.5 and not back.stopped and back.wall_time == 3.0
+    assert back.end_state == str((folder / "end.restart").resolve())
+    assert PROBE.finished(TINY, folder, NO_ENGINE, theta=22.5, restart_in="/x/prepare/flowing.restart",
+                          restart_out="end.restart", dwell=TINY.dwell, part=1) is not None
+    assert PROBE.finished(TINY, folder, EngineProfile(ranks=2), theta=22.5, restart_in="/x/prepare/flowing.restart",
+                          restart_out="end.restart", dwell=TINY.dwell, part=1) is None  # another engine line
+
+
+def test_a_probe_that_ended_in_an_extension_is_read_back_with_that_extensions_end_state(tmp_path):
+    # A layer still decelerating at the end of its dwell got more dwells (extension-1, extension-2); the
+    # record names another checkout's path: the state is found in this folder's last extension.
+    folder = tmp_path / "probe-03-026.250"
+    record = _recorded_probe(folder)
+    (folder / "extension-2").mkdir()
+    (folder / "extension-2" / "end.restart").write_bytes(b"state")
+    write_json(folder / "result.json", record.__dict__ | {
+        "end_state": "/elsewhere/probe-03-026.250/extension-2/end.restart", "run_dir": "/elsewhere/probe-03-026.250"})
+    back = probe(TINY, folder, 22.5, "/x/prepare/flowing.restart", NO_ENGINE, resume=True)
+    assert back.reused and back.end_state == str((folder / "extension-2" / "end.restart").resolve())
+    assert back.run_dir == str(folder)
+
+
+@pytest.mark.parametrize("change", ["theta", "restart_in", "setup", "no result", "half result", "no end state"])
+def test_a_probe_whose_inputs_or_record_differ_is_cleared_and_not_read_back(tmp_path, change):
+    folder = tmp_path / "probe-02-022.500"
+    _recorded_probe(folder)
+    theta, restart_in, setup = 22.5, "/x/prepare/flowing.restart", TINY
+    if change == "theta":
+        theta = 22.25
+    elif change == "restart_in":
+        restart_in = "/x/probe-01-030.000/end.restart"
+    elif change == "setup":
+        setup = PlaneSetup(**TINY.to_dict() | {"ke_stop": 1e-5})
+    elif change == "no result":
+        (folder / "result.json").unlink()  # killed mid-dwell: result.json comes last
+    elif change == "half result":
+        (folder / "result.json").write_text('{"theta": 22.5, "stopp')
+    else:
+        (folder / "end.restart").unlink()  # a flowing probe's end is where the next ones start
+    (folder / "extension-1").mkdir()  # what a killed probe's extension left
+    with pytest.raises(SetupError):  # it tried to run: the engine is missing
+        probe(setup, folder, theta, restart_in, NO_ENGINE, resume=True)
+    assert not (folder / "extension-1").exists() and not (folder / "result.json").exists()
+
+
+def _spec(tmp_path, **extra):
+    return {"kind": "plane", "key": "R2-s1", "run_dir": str(tmp_path / "runs" / "R2-s1"),
+            "result_path": str(tmp_path / "results" / "R2-s1.json"), "setup": TINY.to_dict(),
+            "profile": {"engine": "liggghts"}, "low": 15.0, "precision": 4.0, "protocol": "converged"} | extra
+
+
+def test_a_run_folder_resumes_only_for_the_same_job_and_a_resumable_kind(tmp_path):
+    spec = _spec(tmp_path)
+    run_dir = tmp_path / "runs" / "R2-s1"
+    assert not resumable_job(spec)  # no folder
+    run_dir.mkdir(parents=True)
+    assert not resumable_job(spec)  # a folder from before job.json: redone
+    write_json(run_dir / "job.json", {k: v for k, v in spec.items()})
+    assert resumable_job(spec | {"attempt": "123-456"})  # every rerun has a new attempt id
+    assert not resumable_job(spec | {"precision": 2.0})
+    assert not resumable_job(spec | {"profile": {"engine": "liggghts", "ranks": 2}})
+    (run_dir / "job.json").write_text('{"kind": "pla')
+    assert not resumable_job(spec)
+    heap = spec | {"kind": "heap"}
+    write_json(run_dir / "job.json", heap)
+    assert not resumable_job(heap)  # one engine run: nothing to go on from
+
+
+def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
+    folder = tmp_path / "plane"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "plane", "thicknesses": [2.0], "seeds": [1, 2, 3]}))
+    resumes = folder / "runs" / "R2-s1"
+    _recorded_probe(resumes / "probe-01-015.000")
+    _recorded_probe(resumes / "dwell-0.5" / "probe-01-019.000")
+    (resumes / "prepare").mkdir()
+    (resumes / "prepare" / "result.json").write_text('{"n_gra')  # killed while writing: not counted
+    (resumes / "job.json").write_text("{}")
+    old = folder / "runs" / "R2-s2"
+    (old / "prepare").mkdir(parents=True)  # from before job.json: a rerun starts it again
+    got = {r["key"]: r for r in campaign_status(folder)["runs"]}
+    assert got["R2-s1"]["state"] == got["R2-s2"]["state"] == "stopped"
+    assert got["R2-s1"]["finished_stages"] == 2 and "finished_stages" not in got["R2-s2"]
+    lines = status_text(campaign_status(folder)).splitlines()
+    assert "  R2-s1: stopped; a rerun goes on after its 2 finished stages" in lines
+    assert "  R2-s2: stopped" in lines and "  R2-s3: to run" in lines
+
+
+# --------------------------------------------------------------------------------------------------
+# Real runs, interrupted as a kill leaves them.
+
+ENGINE_MARKS = [pytest.param("liggghts", marks=pytest.mark.liggghts),
+                pytest.param("lammps", marks=pytest.mark.lammps)]
+
+
+def _profile(engine):
+    if shutil.which(ENGINES[engine].binary) is None:
+        pytest.skip(f"{engine} is not installed")
+    return EngineProfile(engine=engine)
+
+
+def _outcomes(result):
+    return [(p["theta"], p["stopped"], p["dwell"]) for p in result["probes"]]
+
+
+@pytest.mark.parametrize("engine", ENGINE_MARKS)
+def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_path, engine):
+    profile = _profile(engine)
+    campaign = Campaign(tmp_path, (2.0,), (1,), TINY, profile=profile, precision=4.0, protocol="converged",
+                        longest_dwell=0.5)
+    (first,) = campaign.run(workers=1)
+    result_path = tmp_path / "results" / "R2-s1.json"
+    whole = json.loads(result_path.read_text())
+    assert whole["resumed_stages"] == 0 and len(whole["passes"]) == 2
+    run_dir = tmp_path / "runs" / "R2-s1"
+    # A kill during the second pass's last probe leaves no result file for the run and none for that
+    # probe (result.json is written once its engine runs were read), only its half-written folder.
+    last = run_dir / whole["probes"][-1]["run_dir"].split("R2-s1/", 1)[1]
+    assert last.parent.name == "dwell-0.5"
+    result_path.unlink()
+    (last / "result.json").unlink()
+    (last / "extension-1").mkdir(exist_ok=True)
+    logs = sorted(p for p in run_dir.rglob("log.*") if not p.is_relative_to(last))
+    stamps = [p.stat().st_mtime_ns for p in logs]
+    assert len(logs) >= len(whole["probes"])  # prepare and every probe but the last (and their extensions)
+    (again,) = Campaign(tmp_path, (2.0,), (1,), TINY, profile=profile, precision=4.0, protocol="converged",
+                        longest_dwell=0.5).run(workers=1)
+    resumed = json.loads(result_path.read_text())
+    # The finished stages were read back, not rerun (their engine logs are untouched); the last probe ran
+    # again from the same state, so the bisection took the same path to the same bracket.
+    assert [p.stat().st_mtime_ns for p in logs] == stamps
+    assert resumed["resumed_stages"] == len(whole["probes"])  # prepare + all probes but the last
+    assert [p.get("reused", False) for p in resumed["probes"]] == [True] * (len(whole["probes"]) - 1) + [False]
+    assert _outcomes(resumed) == _outcomes(whole)
+    assert (resumed["bracket_low"], resumed["bracket_high"]) == (whole["bracket_low"], whole["bracket_high"])
+    assert resumed["theta_by_dwell"] == whole["theta_by_dwell"] and again["theta_stop"] == first["theta_stop"]
+    assert not (last / "extension-1").exists() or (last / "extension-1" / "params.json").exists()
+    assert resumed["wall_time"] >= sum(p["wall_time"] for p in resumed["probes"])
+    progress = (run_dir / "progress.log").read_text()
+    assert "resuming the interrupted run" in progress and "read back from the interrupted run" in progress
+
+
+@pytest.mark.liggghts
+def test_a_run_of_another_job_in_the_folder_is_started_again(tmp_path):
+    _profile("liggghts")
+    spec = _spec(tmp_path, protocol="bisection", precision=8.0)
+    first = run_job(spec)
+    run_dir = tmp_path / "runs" / "R2-s1"
+    stamp = (run_dir / "prepare" / "params.json").stat().st_mtime_ns
+    assert first["resumed_stages"] == 0
+    # Same job: everything is read back.
+    assert run_job(spec)["resumed_stages"] == 1 + len(first["probes"])
+    assert (run_dir / "prepare" / "params.json").stat().st_mtime_ns == stamp
+    # Another job in the same folder (another low): emptied, every stage runs.
+    other = run_job(spec | {"low": 14.0})
+    assert other["resumed_stages"] == 0 and other["probes"][0]["theta"] == 14.0
+    assert (run_dir / "prepare" / "params.json").stat().st_mtime_ns != stamp
+    assert os.path.exists(run_dir / "job.json")
