@@ -371,6 +371,21 @@ def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_las
         assert run["probes"] == 2 and run["last"].startswith("probe 22.500 deg (dwell 1 s): flowing")
         assert ("R14-s1: running for 10 min, 2 probes so far; last: probe 22.500 deg (dwell 1 s): flowing"
                 in status_text(campaign_status(folder)))
+        # Resumed 2 min ago: the rerun logs the probes it read back again; they are counted once, and the
+        # time is the rerun's.
+        (run_dir / "job.json").write_text("{}")
+        rerun = time.time() - 120.0
+        os.utime(run_dir / "job.json", (rerun, rerun))
+        with open(run_dir / "progress.log", "a") as fh:
+            fh.write("resuming the interrupted run: its finished stages are read back\n"
+                     "prepared R=13.49 d (32289 grains), KE/grain at 30 deg = 0.0123 m g d; read back from the "
+                     "interrupted run\n"
+                     "probe 15.000 deg (dwell 1 s): stopped (KE/grain 1e-06 m g d, 1.20 s simulated; read back "
+                     "from the interrupted run)\n")
+        (run,) = campaign_status(folder)["runs"]
+        assert run["probes"] == 1 and run["resumed"] and run["elapsed"] == pytest.approx(120.0, abs=30.0)
+        assert ("R14-s1: running for 2 min since it was resumed, 1 probe so far; last: probe 15.000 deg"
+                in status_text(campaign_status(folder)))
     # With no runner the run is "stopped" and nothing is read from its log.
     (run,) = campaign_status(folder)["runs"]
     assert run["state"] == "stopped" and "last" not in run

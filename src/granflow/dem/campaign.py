@@ -174,6 +174,10 @@ def job_key(thickness, seed):
 RESUMABLE = ("plane",)
 
 
+#: The line a resumed run's progress.log gets first.
+RESUMING = "resuming the interrupted run"
+
+
 def _job_record(spec):
     """What job.json holds: the run's spec without the attempt id (which every rerun changes)."""
     return json.loads(json.dumps({k: v for k, v in spec.items() if k != "attempt"}, sort_keys=True))
@@ -215,7 +219,7 @@ def run_job(spec):
         print(f"  {key}: {line}", flush=True)
 
     if resume:
-        log("resuming the interrupted run: its finished stages are read back")
+        log(f"{RESUMING}: its finished stages are read back")
     result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log, resume=resume)
     result["key"] = key
     result["ranks"] = profile.ranks
@@ -686,14 +690,19 @@ def _engine_progress(run_dir):
 def _logged_progress(run_dir):
     """What a running run's progress.log says (:func:`run_job` writes it): its last line (`last`), the
     probes it has run (`probes`, a plane run's), and, for a run whose engine progress is not read (a
-    plane run's), `elapsed` since its preparation began [s]; a plane run still preparing says so.
-    Empty for a run with neither."""
+    plane run's), `elapsed` since its preparation began [s]; a plane run still preparing says so. A
+    resumed run (`resumed` True) counts from its rerun: the probes logged since (the ones read back
+    are logged again), elapsed since the rerun began (its job.json). Empty for a run with neither."""
     out = {}
+    lines = [line for line in _tail(run_dir / "progress.log") if line.strip()]
+    resumed = [i for i, line in enumerate(lines) if line.startswith(RESUMING)]
+    if resumed:  # a rerun logs the stages it reads back again: count from its start, time this runner
+        lines, out["resumed"] = lines[resumed[-1] + 1:], True
     try:
-        out["elapsed"] = max(0.0, time.time() - (run_dir / "prepare" / "params.json").stat().st_mtime)
+        started = run_dir / ("job.json" if resumed else "prepare/params.json")
+        out["elapsed"] = max(0.0, time.time() - started.stat().st_mtime)
     except OSError:
         pass
-    lines = [line for line in _tail(run_dir / "progress.log") if line.strip()]
     if lines:
         out |= {"last": lines[-1].strip(), "probes": sum(line.startswith("probe ") for line in lines)}
     elif out:
@@ -802,7 +811,7 @@ def status_text(status):
                      else "; a rerun starts it again (no stage had finished)")
         elif "last" in run:
             if "elapsed" in run:
-                text += f" for {run['elapsed'] / 60.0:.0f} min"
+                text += f" for {run['elapsed'] / 60.0:.0f} min{' since it was resumed' if run.get('resumed') else ''}"
             if run["probes"]:
                 text += f", {run['probes']} probe{'s' if run['probes'] > 1 else ''} so far"
             text += f"; last: {run['last']}"
