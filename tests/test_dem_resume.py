@@ -8,12 +8,14 @@ engines the way a kill leaves them and compare the resumed result with the unint
 """
 
 import json
+import pathlib
 import os
 import shutil
 
 import pytest
 
 from granflow.dem.campaign import Campaign, campaign_status, resumable_job, run_job, status_text
+from granflow.dem.deck import deck_includes, resolve_deck
 from granflow.dem.engine import ENGINES, EngineProfile
 from granflow.dem.errors import SetupError
 from granflow.dem.files import write_json
@@ -30,8 +32,12 @@ NO_ENGINE = EngineProfile(binary="/nonexistent/granflow-test-engine")
 def _recorded_probe(folder, setup=TINY, theta=22.5, restart_in="/x/prepare/flowing.restart", stopped=False):
     """A probe folder as a finished probe leaves it (no engine): params.json, result.json, end state."""
     folder.mkdir(parents=True)
-    write_json(folder / "params.json", PROBE.planned_params(setup, NO_ENGINE, theta=theta, restart_in=restart_in,
-                                                            restart_out="end.restart", dwell=setup.dwell, part=1))
+    context = dict(theta=theta, restart_in=restart_in, restart_out="end.restart", dwell=setup.dwell, part=1)
+    write_json(folder / "params.json", PROBE.planned_params(setup, NO_ENGINE, **context))
+    name = PROBE.deck_for("liggghts")
+    (folder / "in.deck").write_text(resolve_deck(name, PROBE.variables(setup, **context), PROBE.title))
+    for include, text in deck_includes(name).items():
+        (folder / include).write_text(text)
     (folder / "end.restart").write_bytes(b"state")
     record = Probe(theta=theta, stopped=stopped, simulated_time=0.25, wall_time=3.0, ke_final=0.01,
                    run_dir=str(folder.resolve()), end_state=str((folder / "end.restart").resolve()), dwell=setup.dwell)
@@ -66,7 +72,8 @@ def test_a_probe_that_ended_in_an_extension_is_read_back_with_that_extensions_en
     assert back.run_dir == str(folder)
 
 
-@pytest.mark.parametrize("change", ["theta", "restart_in", "setup", "no result", "half result", "no end state"])
+@pytest.mark.parametrize("change", ["theta", "restart_in", "setup", "no result", "half result", "no end state",
+                                    "deck", "include"])
 def test_a_probe_whose_inputs_or_record_differ_is_cleared_and_not_read_back(tmp_path, change):
     folder = tmp_path / "probe-02-022.500"
     _recorded_probe(folder)
@@ -81,6 +88,10 @@ def test_a_probe_whose_inputs_or_record_differ_is_cleared_and_not_read_back(tmp_
         (folder / "result.json").unlink()  # killed mid-dwell: result.json comes last
     elif change == "half result":
         (folder / "result.json").write_text('{"theta": 22.5, "stopp')
+    elif change == "deck":  # the deck shipped now is not the one that ran
+        (folder / "in.deck").write_text((folder / "in.deck").read_text() + "\n# edited\n")
+    elif change == "include":
+        (folder / "material.in").write_text("# another material\n")
     else:
         (folder / "end.restart").unlink()  # a flowing probe's end is where the next ones start
     (folder / "extension-1").mkdir()  # what a killed probe's extension left
@@ -127,9 +138,13 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     got = {r["key"]: r for r in campaign_status(folder)["runs"]}
     assert got["R2-s1"]["state"] == got["R2-s2"]["state"] == "stopped"
     assert got["R2-s1"]["finished_stages"] == 2 and "finished_stages" not in got["R2-s2"]
+    earlier = folder / "runs" / "R4-s1"  # a run folder of an earlier command into the folder
+    _recorded_probe(earlier / "probe-01-015.000")
+    (earlier / "job.json").write_text("{}")
     lines = status_text(campaign_status(folder)).splitlines()
-    assert "  R2-s1: stopped; a rerun goes on after its 2 finished stages" in lines
+    assert "  R2-s1: stopped; a rerun of its command goes on after its 2 finished stages" in lines
     assert "  R2-s2: stopped" in lines and "  R2-s3: to run" in lines
+    assert "  R4-s1: stopped; a rerun of its command goes on after its 1 finished stage" in lines
 
 
 # --------------------------------------------------------------------------------------------------
@@ -165,7 +180,7 @@ def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_p
     assert last.parent.name == "dwell-0.5"
     result_path.unlink()
     (last / "result.json").unlink()
-    (last / "extension-1").mkdir(exist_ok=True)
+    (last / "stale.txt").write_text("what the killed probe left")
     logs = sorted(p for p in run_dir.rglob("log.*") if not p.is_relative_to(last))
     stamps = [p.stat().st_mtime_ns for p in logs]
     assert len(logs) >= len(whole["probes"])  # prepare and every probe but the last (and their extensions)
@@ -180,7 +195,7 @@ def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_p
     assert _outcomes(resumed) == _outcomes(whole)
     assert (resumed["bracket_low"], resumed["bracket_high"]) == (whole["bracket_low"], whole["bracket_high"])
     assert resumed["theta_by_dwell"] == whole["theta_by_dwell"] and again["theta_stop"] == first["theta_stop"]
-    assert not (last / "extension-1").exists() or (last / "extension-1" / "params.json").exists()
+    assert not (last / "stale.txt").exists()  # the cut-short probe ran in a cleared folder
     assert resumed["wall_time"] >= sum(p["wall_time"] for p in resumed["probes"])
     progress = (run_dir / "progress.log").read_text()
     assert "resuming the interrupted run" in progress and "read back from the interrupted run" in progress
@@ -202,3 +217,93 @@ def test_a_run_of_another_job_in_the_folder_is_started_again(tmp_path):
     assert other["resumed_stages"] == 0 and other["probes"][0]["theta"] == 14.0
     assert (run_dir / "prepare" / "params.json").stat().st_mtime_ns != stamp
     assert os.path.exists(run_dir / "job.json")
+
+
+# --------------------------------------------------------------------------------------------------
+# The whole chain without an engine: run_deck replaced by a stand-in that writes what the real one
+# writes (deck, files, end state) and a layer that stops below 21 deg and flows above.
+
+class _FakeEngine:
+    def __init__(self):
+        self.runs = []
+
+    def __call__(self, profile, run_dir, deck_text, files=None):
+        from types import SimpleNamespace
+
+        run_dir = pathlib.Path(run_dir)
+        (run_dir / "in.deck").write_text(deck_text)
+        for name, text in (files or {}).items():
+            (run_dir / name).write_text(text)
+        params = json.loads((run_dir / "params.json").read_text())
+        self.runs.append(run_dir)
+        for name in ("flowing.restart", "end.restart"):
+            (run_dir / name).write_bytes(b"state")
+        n = TINY.steps(TINY.check_interval)
+        if params["stage"] == "descent":  # the angle falls by rate * check_interval a check
+            th = [TINY.flow_angle - params["rate"] * TINY.check_interval * (i + 1) for i in range(200)]
+            thermo = [{"kpg": [1e-9 if t < 21.0 else 0.5], "th": [t], "Step": [i * n, (i + 1) * n]}
+                      for i, t in enumerate(th)]
+        else:
+            kpg = 1e-9 if params.get("theta", 30.0) < 21.0 else 0.5
+            thermo = [{"kpg": [kpg], "Step": [i * n, (i + 1) * n]} for i in range(TINY.calm_checks)]
+        return SimpleNamespace(thermo=thermo, wall_time=1.0, version="fake", log="")
+
+
+@pytest.fixture
+def fake_engine(monkeypatch):
+    from granflow.dem.plane import PreparePlane
+
+    engine = _FakeEngine()
+    monkeypatch.setattr("granflow.dem.templates.run_deck", engine)
+
+    def prepared(self, setup, run_dir, run, **context):
+        return {"restart": str((run_dir / "flowing.restart").resolve()), "wall_time": run.wall_time, "n_grains": 100,
+                "n_base": 20, "measured_thickness": 2.0, "thickness_std": 0.4, "base": setup.base,
+                "base_fraction": 0.5, "ke_end_of_flow": 0.5, "flowing_at_flow_angle": True, "simulated_time": 0.18,
+                "engine_version": run.version}
+
+    monkeypatch.setattr(PreparePlane, "read_results", prepared)
+    return engine
+
+
+def _converged(run_dir, resume):
+    from granflow.dem.plane import converged_stop_angle
+
+    return converged_stop_angle(TINY, run_dir, low=15.0, precision=2.0, longest_dwell=0.5, resume=resume)
+
+
+def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_probe_and_runs_all_after_it(tmp_path, fake_engine):
+    whole = _converged(tmp_path, resume=False)
+    probes = [pathlib.Path(p["run_dir"]) for p in whole["probes"]]
+    assert len(probes) >= 5 and len(fake_engine.runs) == 1 + len(probes)
+    assert 19.0 <= whole["bracket_low"] < 21.0 <= whole["bracket_high"] <= 23.0
+    # Killed during probe 3: it has no result. Probe 3 and every later one run anew, although the
+    # later ones' records (from the first run) would match: they started from states of that run.
+    (probes[2] / "result.json").unlink()
+    fake_engine.runs.clear()
+    resumed = _converged(tmp_path, resume=True)
+    assert fake_engine.runs == probes[2:]
+    assert [p["reused"] for p in resumed["probes"]] == [True, True] + [False] * (len(probes) - 2)
+    assert [(p["theta"], p["stopped"]) for p in resumed["probes"]] == [(p["theta"], p["stopped"]) for p in whole["probes"]]
+    assert resumed["resumed_stages"] == 3 and resumed["wall_time"] >= 3.0  # prepare, probes 1-2 at 1 s each
+    assert (resumed["bracket_low"], resumed["bracket_high"]) == (whole["bracket_low"], whole["bracket_high"])
+    # Nothing unfinished: the whole chain is read back, nothing runs.
+    fake_engine.runs.clear()
+    again = _converged(tmp_path, resume=True)
+    assert fake_engine.runs == [] and again["resumed_stages"] == 1 + len(probes)
+    # The prepare is redone (its flowing state is gone): so is every probe.
+    (tmp_path / "prepare" / "flowing.restart").unlink()
+    fake_engine.runs.clear()
+    _converged(tmp_path, resume=True)
+    assert fake_engine.runs == [tmp_path / "prepare", *probes]
+
+
+def test_a_resumed_descent_reads_back_its_prepare_and_runs_the_descent_in_a_cleared_folder(tmp_path, fake_engine):
+    from granflow.dem.plane import descend_at_rate
+
+    descend_at_rate(TINY, tmp_path, rate=10.0)
+    (tmp_path / "descent" / "stale.txt").write_text("from the interrupted run")
+    fake_engine.runs.clear()
+    result = descend_at_rate(TINY, tmp_path, rate=10.0, resume=True)
+    assert fake_engine.runs == [tmp_path / "descent"] and not (tmp_path / "descent" / "stale.txt").exists()
+    assert result["resumed_stages"] == 1 and 20.5 < result["theta_stop"] < 21.0

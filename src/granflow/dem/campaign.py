@@ -5,8 +5,9 @@ A campaign folder holds `campaign.json` (what was asked), `campaign.lock` (held 
 work, with its pid), `runs/<key>/` (engine run directories), `results/<key>.json` (written atomically
 when a run finishes; a result that reads back whole is what "done" means) and the table
 (`stop_angles.csv` or `heap.csv`, gathered from the results). Restarting a campaign skips every key
-with a readable result, redoes the others from scratch, and warns about (and redoes) a result file that
-is empty or truncated. Failed runs leave `results/<key>.error.txt`, never a result.
+with a readable result, runs the others (an interrupted plane run of the same job goes on after its
+finished stages, :func:`run_job`; any other run starts from scratch), and warns about (and redoes) a
+result file that is empty or truncated. Failed runs leave `results/<key>.error.txt`, never a result.
 
 Runs go to a `concurrent.futures.Executor`: a local process pool by default. Any executor with the same
 `submit` interface (submitit's AutoExecutor for Slurm or its local mode, dask's Client.get_executor())
@@ -179,8 +180,12 @@ RESUMING = "resuming the interrupted run"
 
 
 def _job_record(spec):
-    """What job.json holds: the run's spec without the attempt id (which every rerun changes)."""
-    return json.loads(json.dumps({k: v for k, v in spec.items() if k != "attempt"}, sort_keys=True))
+    """What job.json holds: the run's spec without the attempt id (which every rerun changes) and the
+    engine timeout (a rerun may give a longer one; it changes no stage)."""
+    record = {k: v for k, v in spec.items() if k != "attempt"}
+    if isinstance(record.get("profile"), dict):
+        record["profile"] = {k: v for k, v in record["profile"].items() if k != "timeout"}
+    return json.loads(json.dumps(record, sort_keys=True))
 
 
 def resumable_job(spec):
@@ -717,7 +722,8 @@ def campaign_status(folder):
     -------
     dict
         folder, kind, command, runner (the pid holding the folder, or None), and runs: one dict per run
-        campaign.json asks for (and any other the folder holds), in order, with key, state ("done",
+        campaign.json asks for (and any other the folder holds: a result, a failure or a run folder of an
+        earlier command), in order, with key, state ("done",
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
         started but no runner holds the folder now, "to run"), for a stopped run that resumes
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
@@ -747,6 +753,7 @@ def campaign_status(folder):
     keys = _planned_keys(recorded)
     found = {p.name[:-len(".json")] for p in results.glob("*.json")} if results.is_dir() else set()
     found |= {p.name[:-len(".error.txt")] for p in results.glob("*.error.txt")} if results.is_dir() else set()
+    found |= {p.name for p in runs.iterdir() if p.is_dir()} if runs.is_dir() else set()  # an earlier command's
     keys += sorted(found - set(keys))
     out = []
     for key in keys:
@@ -807,8 +814,8 @@ def status_text(status):
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
         elif "finished_stages" in run:
             n = run["finished_stages"]
-            text += (f"; a rerun goes on after its {n} finished stage{'s' if n != 1 else ''}" if n
-                     else "; a rerun starts it again (no stage had finished)")
+            text += (f"; a rerun of its command goes on after its {n} finished stage{'s' if n != 1 else ''}"
+                     if n else "; a rerun starts it again (no stage had finished)")
         elif "last" in run:
             if "elapsed" in run:
                 text += f" for {run['elapsed'] / 60.0:.0f} min{' since it was resumed' if run.get('resumed') else ''}"
@@ -1030,7 +1037,7 @@ class Runner:
 
     def pending(self, warn=None):
         """Specs without a readable result. An unreadable result file is set aside (as
-        `<key>.json.unreadable`) with a warning naming it, and its run is redone."""
+        `<key>.json.unreadable`) with a warning naming it, and its run is done again."""
         todo = []
         for spec in self.specs():
             path = pathlib.Path(spec["result_path"])
@@ -1038,7 +1045,7 @@ class Runner:
                 todo.append(spec)
                 continue
             if read_result(path, self.table.required) is None:
-                (warn or _warn)(f"{path} is empty, truncated or incomplete: its run is redone")
+                (warn or _warn)(f"{path} is empty, truncated or incomplete: its run is done again")
                 os.replace(path, path.with_name(path.name + ".unreadable"))
                 todo.append(spec)
         return todo

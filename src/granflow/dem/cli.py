@@ -352,8 +352,9 @@ def add_dem_parser(subparsers, parents=()):
                            "of its last finished engine run, and during the flow the grains in its box and their "
                            "change per simulated second (near zero once steady); a running plane run with how long "
                            "it has run, its probes so far and its last logged step. A stopped run (started, no "
-                           "runner now) is resumed by rerunning its command: a plane run goes on after its "
-                           "finished stages (the line says how many), a heap run starts again.")
+                           "runner now) is resumed by rerunning its command: a plane run of the same job, at the "
+                           "same path, goes on after its finished stages (the line says how many), a heap run "
+                           "starts again.")
     p.add_argument("folders", nargs="+", help="campaign folders (--out of dem plane / dem heap)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="[%(default)s]")
     p.set_defaults(func=cmd_status)

@@ -256,6 +256,11 @@ PROBE = ProbePlane()
 DESCENT = DescentPlane()
 
 
+#: What a prepare's result.json must hold to be read back: every key the protocols read from it.
+PREPARED_KEYS = ("restart", "wall_time", "n_grains", "n_base", "measured_thickness", "ke_end_of_flow",
+                 "flowing_at_flow_angle", "simulated_time", "engine_version")
+
+
 def _fresh(run_dir):
     """An empty stage folder: what a stage killed mid-run left there goes first."""
     if run_dir.exists():
@@ -272,7 +277,7 @@ def prepare(setup, run_dir, profile=None, resume=False):
     """
     run_dir = pathlib.Path(run_dir)
     if resume:
-        info = PREPARE.finished(setup, run_dir, profile, required=("restart", "wall_time", "n_grains"))
+        info = PREPARE.finished(setup, run_dir, profile, required=PREPARED_KEYS)
         restart = run_dir / "flowing.restart"
         if info is not None and restart.is_file():
             return info | {"restart": str(restart.resolve()), "reused": True}
@@ -446,18 +451,34 @@ def check_protocol_options(protocol, given, spell=lambda name: name):
             raise ConfigError(f"{spell(name)} applies to {spell('protocol')} {' or '.join(used_by)}, not {protocol}")
 
 
+class _Chain:
+    """Whether a resumed run still reads its stages back. Each stage starts from the state of one before
+    it, so once a stage runs anew (it had not finished, or its inputs changed) every later one runs anew
+    too, in a cleared folder, even where an earlier run's record would seem to match."""
+
+    def __init__(self, resume=False, prepare_reused=False):
+        self.resume, self.read_back = bool(resume), bool(resume and prepare_reused)
+
+
 class _Prober:
     """Probes of one bisection pass: each starts from the flowing state closest above its angle (the
     end of the lowest probe of the pass that flowed; the saved state at flow_angle before any did), as a
-    descent would, without the steps. Calling it with an angle runs a probe and says whether it stopped."""
+    descent would, without the steps. Calling it with an angle runs a probe and says whether it stopped.
+    `chain` (:class:`_Chain`, shared by a run's passes) says whether it may be read back."""
 
-    def __init__(self, setup, folder, profile, restart, log, probes, resume=False):
+    def __init__(self, setup, folder, profile, restart, log, probes, chain=None):
         self.setup, self.folder, self.profile, self.restart, self.log = setup, folder, profile, restart, log
-        self.probes, self.resume = probes, resume
+        self.probes, self.chain = probes, chain or _Chain()
 
     def __call__(self, theta):
         folder = self.folder / f"probe-{len(self.probes) + 1:02d}-{theta:07.3f}"
-        p = probe(self.setup, folder, theta, self.restart, self.profile, resume=self.resume)
+        if self.chain.read_back:
+            p = probe(self.setup, folder, theta, self.restart, self.profile, resume=True)
+            self.chain.read_back = p.reused
+        else:
+            if self.chain.resume:
+                _fresh(folder)  # an earlier run's probe here started from another state
+            p = probe(self.setup, folder, theta, self.restart, self.profile)
         if not p.stopped and theta < self.setup.flow_angle:
             self.restart = p.end_state
         self.probes.append(p)
@@ -600,7 +621,8 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     resume : bool
         Read back the stages an interrupted run of this same measurement finished in `run_dir`
         (:func:`prepare`, :func:`probe`): the bisection takes the same path, so it goes on from the
-        first stage that did not finish. Default False: every stage runs.
+        first stage that did not finish; from there on every stage runs anew (each starts from the
+        state of one before it). Default False: every stage runs.
 
     Returns
     -------
@@ -617,7 +639,7 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     start = time.perf_counter()
     prep = _prepared(setup, run_dir, profile, log, resume)
     probes = []
-    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes, resume)
+    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes, _Chain(resume, prep.get("reused")))
     lo, hi = float(low), float(setup.flow_angle)
     if not run_probe(lo):
         raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
@@ -678,12 +700,12 @@ def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
     prep = _prepared(setup, run_dir, profile, log, resume)
-    per_pass = []
+    per_pass, chain = [], _Chain(resume, prep.get("reused"))
 
     def pass_prober(dwell, factor):
         pass_setup = dataclasses.replace(setup, dwell=dwell, max_dwell=setup.max_dwell * factor)
         folder = run_dir if not per_pass else run_dir / f"dwell-{dwell:g}"
-        per_pass.append(_Prober(pass_setup, folder, profile, prep["restart"], log, [], resume))
+        per_pass.append(_Prober(pass_setup, folder, profile, prep["restart"], log, [], chain))
         return per_pass[-1]
 
     outcome = _converge(pass_prober, setup.dwell, low=low, flow_angle=setup.flow_angle, precision=precision,

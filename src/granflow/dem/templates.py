@@ -14,7 +14,7 @@ import json
 import pathlib
 
 from granflow.dem.deck import base_commands, check_variables, deck_includes, random_monolayer, resolve_deck
-from granflow.dem.engine import EngineProfile, run_deck
+from granflow.dem.engine import DECK_NAME, EngineProfile, run_deck
 from granflow.dem.files import read_result, write_json
 from granflow.dem.material import prime_seed
 
@@ -99,12 +99,15 @@ class DeckTemplate:
         } | self.params(setup, **context)
 
     def finished(self, setup, run_dir, profile=None, required=(), **context):
-        """The result this stage recorded in `run_dir` (its result.json) if it finished there with the
-        same planned params (:meth:`planned_params`, compared as params.json reads back), else None.
+        """The result this stage recorded in `run_dir` (its result.json, with the `required` keys) if it
+        finished there with the same inputs, else None (nothing is run or written).
 
+        The same inputs: params.json reads back as :meth:`planned_params` now, and the deck, its shipped
+        includes and the set-up's files (base.in) on disk are the text :meth:`execute` would write now.
         result.json is written, atomically, only after a stage's results were read, so a stage killed
-        mid-run has none; a stage run with another set-up, deck or engine line does not compare equal.
+        mid-run has none. What is not compared: the engine build behind the same command line.
         """
+        profile = profile or EngineProfile()
         run_dir = pathlib.Path(run_dir)
         recorded = read_result(run_dir / "result.json", required)
         if recorded is None:
@@ -113,5 +116,17 @@ class DeckTemplate:
             params = json.loads((run_dir / "params.json").read_text())
         except (OSError, UnicodeDecodeError, ValueError):
             return None
-        planned = json.loads(json.dumps(self.planned_params(setup, profile, **context), sort_keys=True))
-        return recorded if params == planned else None
+        variables = self.variables(setup, **context)
+        planned = self.planned_params(setup, profile, variables=variables, **context)
+        if params != json.loads(json.dumps(planned, sort_keys=True)):
+            return None
+        name = self.deck_for(profile.engine)
+        texts = {DECK_NAME: resolve_deck(name, variables, self.title, profile.engine)}
+        texts |= deck_includes(name, profile.engine) | self.files(setup, engine=profile.engine, **context)
+        for file_name, text in texts.items():
+            try:
+                if (run_dir / file_name).read_text() != text:
+                    return None
+            except (OSError, UnicodeDecodeError):
+                return None
+        return recorded
