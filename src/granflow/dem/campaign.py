@@ -751,6 +751,7 @@ def campaign_status(folder):
     runner = runner_pid(folder)
     results, runs = folder / "results", folder / "runs"
     keys = _planned_keys(recorded)
+    planned = set(keys)
     found = {p.name[:-len(".json")] for p in results.glob("*.json")} if results.is_dir() else set()
     found |= {p.name[:-len(".error.txt")] for p in results.glob("*.error.txt")} if results.is_dir() else set()
     found |= {p.name for p in runs.iterdir() if p.is_dir()} if runs.is_dir() else set()  # an earlier command's
@@ -764,10 +765,12 @@ def campaign_status(folder):
         elif (results / f"{key}.error.txt").exists() and not run_dir.exists():
             run["state"] = "failed"
         elif run_dir.is_dir() and any(run_dir.iterdir()):
-            run["state"] = "running" if runner is not None else "stopped"
-            if runner is None and recorded.get("kind", "plane") in RESUMABLE and (run_dir / "job.json").is_file():
+            # The runner runs what campaign.json asks for: another command's run folder is not its own.
+            active = runner is not None and (key in planned or not planned)
+            run["state"] = "running" if active else "stopped"
+            if not active and recorded.get("kind", "plane") in RESUMABLE and (run_dir / "job.json").is_file():
                 run["finished_stages"] = _finished_stages(run_dir)
-            if runner is not None:
+            if active:
                 progress = _engine_progress(run_dir)
                 if progress is not None:
                     run["step"], run["steps"], run["pace"], balance = progress
