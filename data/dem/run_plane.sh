@@ -47,7 +47,9 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # (3) The paper's footprint, 100 d x 20 d (10 x the area), converged, R = 2, 6, 14, seeds 1 and 2.
     # From converged-20x10 (15-31 s simulated a run, 44 wall s per simulated s at R = 14 on one core),
     # 10 x the grains: about 0.5, 1 and 2-3 h a run on one core at R = 2, 6, 14, 8 core-hours in all.
-    # A run cannot resume half-way (its probes' restarts are not kept), so each must fit in a session.
+    # Since 2026-12-21 a stopped run goes on after its finished probes when its command is rerun on the
+    # machine that holds its run folder (`granflow dem status` says how many stages it reads back); on a
+    # fresh machine it starts again, so a run that must land in one session should fit in it.
     # Measured 2026-12-21, on a machine at about half the earlier per-core pace: R = 2 seed 1, 27 min on
     # one core (13 s simulated: it converged at 2 s); R = 14 on 2 ranks, 11.6 ms a step while settling,
     # so 2.4-3.7 h a run there (half on the earlier machine). Run R = 14 at a session's start, alone on
