@@ -103,7 +103,9 @@ def test_killed_campaign_resumes_to_every_run_done_once(tmp_path):
     rows = read_table(out / CSV_NAME)
     assert [(r["R_nominal"], r["seed"]) for r in rows] == [(2.0, 1), (2.0, 2)]
     assert not list((out / "results").glob(f"{TMP_PREFIX}*"))
-    for key in KEYS:  # each run directory holds one run: one preparation, not two interleaved
-        log = (out / "runs" / key / "progress.log").read_text()
-        assert log.count("prepared") == 1, log
+    for key in KEYS:  # each run directory holds one run: one preparation, not two interleaved (a rerun
+        # that resumed it logs the preparation it read back again, saying so)
+        log = (out / "runs" / key / "progress.log").read_text().splitlines()
+        ran = [line for line in log if line.startswith("prepared") and "read back" not in line]
+        assert len(ran) == 1, log
         assert json.loads((out / "results" / f"{key}.json").read_text())["key"] == key
