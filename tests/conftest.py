@@ -15,3 +15,15 @@ def pytest_collection_modifyitems(config, items):
         # the mark, not the keywords: a parameter id "liggghts" of an engine-free test is a keyword too
         if item.get_closest_marker("liggghts") is not None:
             item.add_marker(skip)
+
+
+@pytest.fixture(params=[pytest.param("liggghts", marks=pytest.mark.liggghts),
+                        pytest.param("lammps", marks=pytest.mark.lammps)])
+def engine_profile(request):
+    """An EngineProfile of each engine in turn (its test marked as that engine's; skipped where the
+    engine is not installed)."""
+    from granflow.dem.engine import ENGINES, EngineProfile
+
+    if shutil.which(ENGINES[request.param].binary) is None:
+        pytest.skip(f"{request.param} is not installed")
+    return EngineProfile(engine=request.param)

@@ -8,15 +8,15 @@ engines the way a kill leaves them and compare the resumed result with the unint
 """
 
 import json
-import pathlib
 import os
+import pathlib
 import shutil
 
 import pytest
 
 from granflow.dem.campaign import Campaign, campaign_status, resumable_job, run_job, status_text
 from granflow.dem.deck import deck_includes, resolve_deck
-from granflow.dem.engine import ENGINES, EngineProfile
+from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import SetupError
 from granflow.dem.files import write_json
 from granflow.dem.plane import PROBE, PlaneSetup, Probe, probe
@@ -156,23 +156,12 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
 # --------------------------------------------------------------------------------------------------
 # Real runs, interrupted as a kill leaves them.
 
-ENGINE_MARKS = [pytest.param("liggghts", marks=pytest.mark.liggghts),
-                pytest.param("lammps", marks=pytest.mark.lammps)]
-
-
-def _profile(engine):
-    if shutil.which(ENGINES[engine].binary) is None:
-        pytest.skip(f"{engine} is not installed")
-    return EngineProfile(engine=engine)
-
-
 def _outcomes(result):
     return [(p["theta"], p["stopped"], p["dwell"]) for p in result["probes"]]
 
 
-@pytest.mark.parametrize("engine", ENGINE_MARKS)
-def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_path, engine):
-    profile = _profile(engine)
+def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_path, engine_profile):
+    profile = engine_profile
     campaign = Campaign(tmp_path, (2.0,), (1,), TINY, profile=profile, precision=4.0, protocol="converged",
                         longest_dwell=0.5)
     (first,) = campaign.run(workers=1)
@@ -209,7 +198,8 @@ def test_an_interrupted_converged_run_goes_on_from_its_last_finished_probe(tmp_p
 
 @pytest.mark.liggghts
 def test_a_run_of_another_job_in_the_folder_is_started_again(tmp_path):
-    _profile("liggghts")
+    if shutil.which("liggghts") is None:
+        pytest.skip("liggghts is not installed")
     spec = _spec(tmp_path, protocol="bisection", precision=8.0)
     first = run_job(spec)
     run_dir = tmp_path / "runs" / "R2-s1"
