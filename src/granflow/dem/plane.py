@@ -265,7 +265,6 @@ def _fresh(run_dir):
     """An empty stage folder: what a stage killed mid-run left there goes first."""
     if run_dir.exists():
         shutil.rmtree(run_dir)
-    return run_dir
 
 
 def prepare(setup, run_dir, profile=None, resume=False):
@@ -328,7 +327,7 @@ def _reused_probe(setup, run_dir, theta, restart_in, profile, dwell, restart_out
     recorded = PROBE.finished(setup, run_dir, profile, required=tuple(f.name for f in dataclasses.fields(Probe)
                                                                       if f.name != "reused"),
                               theta=theta, restart_in=restart_in, restart_out=restart_out, dwell=dwell, part=1)
-    if recorded is None or recorded["theta"] != float(theta) or recorded["dwell"] != float(dwell):
+    if recorded is None:  # params.json holds the angle, the dwell and the starting state: compared there
         return None
     # The end state where this folder holds it now (the record's path may be another checkout's): the
     # last part's restart, in the probe's folder or its last extension-<n>.
@@ -575,8 +574,8 @@ def _result(setup, prep, probes, lo, hi, precision, start, protocol="bisection")
     half-width, systematic_error None (unknown: a protocol that measures it sets it). wall_time counts
     the stages read back from an interrupted run at their recorded cost (`resumed_stages` of them)."""
     theta = 0.5 * (lo + hi)
-    reused = ([prep] if prep.get("reused") else []) + [p for p in probes if p.reused]
-    reused_wall = sum(float(r["wall_time"]) if isinstance(r, dict) else r.wall_time for r in reused)
+    reused = [p for p in probes if p.reused]
+    reused_wall = (prep["wall_time"] if prep.get("reused") else 0.0) + sum(p.wall_time for p in reused)
     return {
         "protocol": protocol,
         "theta_stop": theta,
@@ -597,7 +596,7 @@ def _result(setup, prep, probes, lo, hi, precision, start, protocol="bisection")
         "simulated_time_probes": sum(p.simulated_time for p in probes),
         "simulated_time_prepare": prep["simulated_time"],
         "wall_time": time.perf_counter() - start + reused_wall,
-        "resumed_stages": len(reused),
+        "resumed_stages": int(bool(prep.get("reused"))) + len(reused),
         "engine_version": prep["engine_version"],
         "setup": setup.to_dict(),
         "precision": precision,
