@@ -6,6 +6,7 @@ import json
 import os
 import pathlib
 import shlex
+import signal
 import stat
 import time
 
@@ -492,3 +493,45 @@ def test_freezing_a_filled_box_is_refused_in_one_line(tmp_path, capsys):
     assert main(["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--freeze-depth", "18"]) == 2
     (err,) = capsys.readouterr().err.strip().splitlines()
     assert "freeze_depth applies to the reduced heap only (geometry wedge)" in err and not out.exists()
+
+
+def test_an_engine_stopped_from_outside_is_a_failed_run_not_a_result(engine_profile, tmp_path):
+    """SIGTERM to the engine alone (a scheduler's, an operator's), mid-run. LIGGGHTS catches it, writes a
+    forced restart, ends its loop early and exits 0, as if its deck had finished: a 100 d x 20 d probe
+    stopped so was once recorded as a flowing probe of 0.00 s. Whatever the engine does, the run must
+    raise (RunIncomplete or RunFailed) and leave no result behind."""
+    import threading
+
+    from granflow.dem.errors import RunFailed
+    from granflow.dem.plane import PREPARE, PlaneSetup
+
+    setup = PlaneSetup(thickness=2.0, length=8.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=2.0)
+    run_dir = tmp_path / "prepare"
+    outcome = {}
+
+    def run():
+        try:
+            outcome["run"] = PREPARE.execute(setup, run_dir, engine_profile)
+        except Exception as exc:  # noqa: BLE001 - the test inspects what it was
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    log = run_dir / engine_profile.log_name
+    deadline = time.monotonic() + 60.0
+    engine = None
+    while time.monotonic() < deadline and engine is None:  # the engine, once it logs its flow run's steps
+        time.sleep(0.2)
+        if log.exists() and log.read_text(errors="replace").count("Step") >= 3:
+            for entry in pathlib.Path("/proc").iterdir():
+                try:
+                    if entry.name.isdigit() and pathlib.Path(os.readlink(entry / "cwd")) == run_dir.resolve() \
+                            and b"-in" in (entry / "cmdline").read_bytes():
+                        engine = int(entry.name)
+                except OSError:
+                    continue
+    assert engine is not None, "the engine did not reach its flow run"
+    os.kill(engine, signal.SIGTERM)
+    thread.join(timeout=120)
+    assert "run" not in outcome and isinstance(outcome.get("error"), RunFailed)  # RunIncomplete is a RunFailed
+    assert not (run_dir / "result.json").exists()

@@ -101,6 +101,11 @@ GOOD = "LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled)\nStep Atoms\n0 1\nLoo
         (GOOD, 1, RunFailed, "exited with status 1"),
         (GOOD + "ERROR: Lost atoms: original 20 current 19\n", 1, LostGrains, "lost"),
         (GOOD + "WARNING: time-step is 43.2 % of rayleigh time\n", 0, TimestepWarning, "rayleigh"),
+        # LIGGGHTS sent SIGTERM from outside: it writes a forced restart, ends the loop and exits 0 (the
+        # lines as a 100 d x 20 d probe logged them, 2026-12-21)
+        (GOOD.replace("Loop time", "  145000    14566  3.06e-05  2.92e-06  0.1966\n"
+                      "WARNING: Forced restart written (./src/output.cpp:427)\n"
+                      "  145179    14566  3.02e-05  3.00e-06  0.1947\nLoop time"), 0, RunIncomplete, "stopped by a signal"),
     ],
 )
 def test_check_log_tells_failures_apart(tmp_path, text, code, error, match):
@@ -111,7 +116,16 @@ def test_check_log_tells_failures_apart(tmp_path, text, code, error, match):
 
 def test_check_log_accepts_a_good_run(tmp_path):
     check_log(GOOD, 0, tmp_path)
-    check_log((DATA / "probe.log").read_text(), 0, tmp_path)
+    check_log((DATA / "probe.log").read_text(), 0, tmp_path, end_marker="GRANFLOW_PROBE")
+    check_log((DATA / "prepare.log").read_text(), 0, tmp_path, end_marker="GRANFLOW_PREPARED")
+
+
+def test_check_log_refuses_a_deck_that_did_not_reach_its_end(tmp_path):
+    with pytest.raises(RunIncomplete, match="no 'GRANFLOW_PROBE' in the log"):
+        check_log(GOOD, 0, tmp_path, end_marker="GRANFLOW_PROBE")
+    probe = (DATA / "probe.log").read_text()
+    with pytest.raises(RunIncomplete, match="did not reach its end"):
+        check_log(probe[:probe.index("GRANFLOW_PROBE")], 0, tmp_path, end_marker="GRANFLOW_PROBE")
 
 
 def test_last_frame_round_trip_through_gzip(tmp_path):

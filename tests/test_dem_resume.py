@@ -223,7 +223,7 @@ class _FakeEngine:
     def __init__(self):
         self.runs = []
 
-    def __call__(self, profile, run_dir, deck_text, files=None):
+    def __call__(self, profile, run_dir, deck_text, files=None, end_marker=""):
         from types import SimpleNamespace
 
         run_dir = pathlib.Path(run_dir)

@@ -55,6 +55,9 @@ class EngineFamily:
         Log lines that say the time step is too large for the contact model.
     lost_marker : str
         Log text that says grains left the domain.
+    stopped_marker : str
+        Log text that says the engine caught a signal and ended its run early ('' where it has no such
+        handling): LIGGGHTS writes a forced restart on SIGTERM and exits as if the deck had finished.
     launcher : tuple of str
         Default MPI launcher argv ("{ranks}": the rank count), its executable an absolute path where it
         was found: each engine is launched by the MPI its binary links.
@@ -71,6 +74,7 @@ class EngineFamily:
     version: re.Pattern
     timestep_patterns: tuple = ()
     lost_marker: str = "Lost atoms"
+    stopped_marker: str = ""
     launcher: tuple = ("mpirun", "-np", "{ranks}")
     launcher_hint: str = "install the MPI the engine was built with"
     binary_hint: str = "install the engine"
@@ -107,6 +111,7 @@ ENGINES = {
             re.compile(r"time-step is [\d.]+ % of (rayleigh|hertz) time", re.IGNORECASE),
             re.compile(r"time step too large or skin too small", re.IGNORECASE),
         ),
+        stopped_marker="Forced restart written",
         launcher=openmpi_launcher(), launcher_hint="install openmpi-bin (Debian), the MPI the liggghts package links",
         binary_hint="install it with `bash scripts/setup.sh` (Debian package liggghts)",
     ),
@@ -317,10 +322,16 @@ def engine_version(log_text, family=None):
     return match.group(1).strip() if match else ""
 
 
-def check_log(log_text, returncode, run_dir, family=None):
-    """Raise the error that fits a run's log and exit code; return silently for a good run."""
+def check_log(log_text, returncode, run_dir, family=None, end_marker=""):
+    """Raise the error that fits a run's log and exit code; return silently for a good run.
+
+    `end_marker`: text the deck prints as its last command; a log without it did not reach the end of
+    its deck (an engine stopped from outside, which LIGGGHTS reports as a finished run)."""
     family = family or ENGINES["liggghts"]
     tail = log_tail(log_text)
+    if family.stopped_marker and family.stopped_marker in log_text:
+        raise RunIncomplete(f"the engine was stopped by a signal and ended its run early ('{family.stopped_marker}')",
+                            run_dir, tail)
     errors = [line for line in log_text.splitlines() if line.startswith("ERROR")]
     if family.lost_marker in log_text:
         raise LostGrains("grains were lost from the domain", run_dir, tail)
@@ -334,6 +345,8 @@ def check_log(log_text, returncode, run_dir, family=None):
             raise TimestepWarning(f"time step too large: '{match.group(0)}'", run_dir, tail)
     if "Loop time of" not in log_text:
         raise RunIncomplete("no 'Loop time of' in the log: the run did not finish", run_dir, tail)
+    if end_marker and end_marker not in log_text:
+        raise RunIncomplete(f"no '{end_marker}' in the log: the deck did not reach its end", run_dir, tail)
 
 
 def _tied_to_parent(argv):
@@ -371,8 +384,9 @@ def end_all_engines():
         _LIVE.discard(proc)
 
 
-def run_deck(profile, run_dir, deck_text, files=None):
-    """Write `deck_text` (and extra `files`, name -> text) into run_dir, run the engine there, check it.
+def run_deck(profile, run_dir, deck_text, files=None, end_marker=""):
+    """Write `deck_text` (and extra `files`, name -> text) into run_dir, run the engine there, check it
+    (:func:`check_log`; `end_marker`, the text the deck's last command prints, must be in the log).
 
     The engine runs in its own process group. If this call is interrupted (a signal turned into an
     exception, KeyboardInterrupt, a timeout), the whole group is terminated before the exception goes on.
@@ -418,6 +432,6 @@ def run_deck(profile, run_dir, deck_text, files=None):
     if not text:
         text = (run_dir / STDOUT_NAME).read_text(errors="replace")
     stderr_text = (run_dir / "stderr.txt").read_text(errors="replace")
-    check_log(text + ("\n" + stderr_text if returncode != 0 else ""), returncode, run_dir, family)
+    check_log(text + ("\n" + stderr_text if returncode != 0 else ""), returncode, run_dir, family, end_marker)
     return EngineRun(run_dir=run_dir, log=text, thermo=parse_thermo(text), wall_time=wall,
                      version=engine_version(text, family))

@@ -166,6 +166,7 @@ class PreparePlane(DeckTemplate):
     """Stage 1: glued base, pour, settle, kick, flow; reads the settled thickness and the flowing state."""
 
     stage = "prepare"
+    end_marker = "GRANFLOW_PREPARED"
     deck = "plane_prepare.in"
     title = "granflow inclined plane: prepare"
     base_layer = True
@@ -212,6 +213,7 @@ class ProbePlane(DeckTemplate):
     """Stage 2: one dwell at an angle from a restart, ended early once calm; reads the engine run."""
 
     stage = "probe"
+    end_marker = "GRANFLOW_PROBE"
     deck = "plane_probe.in"
     title = "granflow inclined plane: probe"
 
@@ -234,6 +236,7 @@ class DescentPlane(DeckTemplate):
     [deg]; one thermo block per check, its last line the check (kpg, and th, the angle then)."""
 
     stage = "descent"
+    end_marker = "GRANFLOW_DESCENT"
     deck = "plane_descent.in"
     title = "granflow inclined plane: descent"
 

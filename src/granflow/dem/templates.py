@@ -36,7 +36,7 @@ class DeckTemplate:
     """One stage of a DEM set-up on one engine: write input, execute, read results.
 
     Subclasses set `stage`, `deck` (the template's file name; `decks` maps an engine family to another
-    name where it differs), `title`, `base_layer`, and implement :meth:`variables` and, where there is
+    name where it differs), `title`, `base_layer`, `end_marker`, and implement :meth:`variables` and, where there is
     something to read, :meth:`read_results`.
     """
 
@@ -45,6 +45,8 @@ class DeckTemplate:
     decks: dict = {}
     title = "granflow"
     base_layer = False  # write base.in: the glued random monolayer of the set-up's footprint
+    #: What the deck's last command prints: a run whose log lacks it did not reach the deck's end.
+    end_marker = ""
 
     def deck_for(self, engine):
         """The template file of this stage for an engine family."""
@@ -84,7 +86,8 @@ class DeckTemplate:
         deck = resolve_deck(name, variables, self.title, profile.engine)  # refuses a bad set-up first
         files = self.files(setup, engine=profile.engine, **context)
         write_json(run_dir / "params.json", self.planned_params(setup, profile, variables=variables, **context))
-        run = run_deck(profile, run_dir, deck, files=deck_includes(name, profile.engine) | files)
+        run = run_deck(profile, run_dir, deck, files=deck_includes(name, profile.engine) | files,
+                       end_marker=self.end_marker)
         return self.read_results(setup, run_dir, run, **context)
 
     def planned_params(self, setup, profile=None, variables=None, **context):
