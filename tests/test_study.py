@@ -86,6 +86,7 @@ freeze_depth = 9.0
 freeze_interval = 0.5
 freeze_line = "bins"
 base = "sealed"
+checkpoint_interval = 1.0
 
 [engine]
 engine = "liggghts"
@@ -175,6 +176,7 @@ def test_every_key_of_a_full_file_reaches_its_set_up(tmp_path):
     h = heap.setup
     assert (h.friction, h.rolling_model, h.width, h.settle_time, h.flow_time, h.feed_length) == (0.3, "cdt", 4.0, 0.3, 2.0, 8.0)
     assert (h.geometry, h.freeze_depth, h.freeze_interval, h.freeze_line, h.base) == ("wedge", 9.0, 0.5, "bins", "sealed")
+    assert h.checkpoint_interval == 1.0 and h.segments == [(0, 100000), (100000, 100000)]
     assert heap.out_dir == study.out_dir / "heap"
     assert study.profile.launcher == ("mpirun", "-np", "{ranks}") and study.profile.timeout == 3600.0
     assert (study.executor, study.workers, study.mu_eff, study.bootstrap) == ("local", 2, "stop-limit", 50)

@@ -22,8 +22,10 @@ Sections and keys (all but ``[plane]`` optional)::
     [heap]      rates (list, grains/s), lengths (list, d), seeds, geometry ("box" or "wedge"), width,
                 feed_length, bed_depth, exit_height [d], base_coverage, settle_time, flow_time [s],
                 wedge_angle, initial_angle [deg], freeze_depth [d], freeze_interval [s],
-                freeze_line ("linear", the default, or "bins") and base ("rsa", the default, or
-                "sealed": no wall under the wedge) (wedge)
+                freeze_line ("linear", the default, or "bins"), base ("rsa", the default, or
+                "sealed": no wall under the wedge) and checkpoint_interval [s] (0, the default: the
+                flow in one engine run; else a restart each interval, which a stopped run goes on
+                from) (wedge)
     [engine]    engine, binary, ranks, launcher, timeout, line_buffered
     [executor]  kind ("local", "submitit", "dask"), workers (local only), [executor.options]
     [fit]       mu_eff ("stop-limit", "joint", or a number), bootstrap
@@ -78,7 +80,7 @@ _PLANE_SETUP = {"length": _POSITIVE, "width": _POSITIVE, "base": _TEXT, "base_co
 _HEAP_SETUP = {"geometry": _TEXT, "width": _POSITIVE, "base_coverage": _POSITIVE, "settle_time": _POSITIVE,
                "flow_time": _POSITIVE, "feed_length": _POSITIVE, "bed_depth": _POSITIVE, "wedge_angle": _ANGLE,
                "initial_angle": _ANGLE, "exit_height": _POSITIVE, "freeze_depth": _NUMBER,
-               "freeze_interval": _POSITIVE, "freeze_line": _TEXT, "base": _TEXT}
+               "freeze_interval": _POSITIVE, "freeze_line": _TEXT, "base": _TEXT, "checkpoint_interval": _NUMBER}
 #: Every key a study file may hold: section -> key -> kind of value ("list of ..." for lists).
 SCHEMA = {
     "study": {"name": _TEXT, "out": _TEXT},

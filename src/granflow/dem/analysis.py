@@ -341,8 +341,13 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
                           f"interval(s))", run_dir)
     flow = join_thermo(blocks_of_log[-flow_runs:])
     if "inserted" in flow:
-        # LAMMPS: the flow run's thermo column `inserted` is fix deposit's running count, one grain a deposit.
-        inserted = int(flow["inserted"][-1])
+        # LAMMPS: the flow run's thermo column `inserted` is fix deposit's running count, one grain a
+        # deposit; a checkpointed heap has one fix per segment, each counted from zero: its count at the
+        # segment's last step.
+        step_of = np.asarray(flow["Step"])
+        ends = [int(step_of[0]) + first + steps for first, steps in getattr(setup, "segments", [(0, 0)])]
+        ends[-1] = max(ends[-1], int(step_of[-1]))
+        inserted = sum(int(flow["inserted"][step_of <= end][-1]) for end in ends)
         fed = [None] * inserted
     else:  # LIGGGHTS: one "Particle insertion" line per insertion event
         fed = insertions(log_text)

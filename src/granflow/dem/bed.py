@@ -371,7 +371,24 @@ def freeze_line_terms(edges, d, shape="linear"):
     return terms
 
 
-def flow_commands(setup, geometry, engine="liggghts"):
+def flow_segments(setup):
+    """(first step, steps) of each engine run of the heap's flow, counted from the flow's start: the
+    whole flow without checkpoints (``setup.checkpoint_interval`` 0), else runs of that length, the last
+    one what is left. [steps]"""
+    flow_steps = setup.steps(setup.flow_time)
+    every = getattr(setup, "checkpoint_interval", 0.0)
+    if not every:
+        return [(0, flow_steps)]
+    every = setup.steps(every)
+    return [(start, min(every, flow_steps - start)) for start in range(0, flow_steps, every)]
+
+
+#: The restart a segment of a checkpointed heap's flow ends with (:func:`flow_commands`), where the
+#: next segment starts from.
+CHECKPOINT_NAME = "checkpoint.restart"
+
+
+def flow_commands(setup, geometry, engine="liggghts", segment=None):
     """The flow stage of heap_bed.in (both engines): one run of `flow_steps`, or, with
     ``setup.freeze_depth > 0``, runs of `freeze_interval` between which the deep bed is frozen anew.
 
@@ -386,11 +403,24 @@ def flow_commands(setup, geometry, engine="liggghts"):
     the neighbour list, so their cost is gone. The frozen set is rebuilt every interval, so grains the surface comes down to are
     released. Frozen grains are dumped with a velocity of exactly zero, which the analysis's guard reads.
     A `GRANFLOW_FROZEN step=... n=...` line is printed each time. SI units.
+
+    `segment` (first step, steps), one of :func:`flow_segments` of a checkpointed heap, gives the
+    commands of that engine run only: its share of the flow (the frozen set renewed at its start, as
+    the one run renews it there, from the group the restart kept after the first segment), then the
+    refill's fix removed, so that the restart carries no insertion state, and, unless it is the last,
+    write_restart to CHECKPOINT_NAME. None: the whole flow in one engine run.
     """
     d = setup.diameter
     flow_steps = setup.steps(setup.flow_time)
+    first, steps_here = (0, flow_steps) if segment is None else segment
+    end = ""
+    if segment is not None:
+        # LAMMPS's thermo reads the refill's count (f_feeder): a thermo without it first, or the
+        # restart's set-up refuses the missing fix.
+        end = "thermo_style custom step atoms v_nflow c_kef v_kpg\n" if engine == "lammps" else ""
+        end += "unfix feeder\n" + (f"write_restart {CHECKPOINT_NAME}\n" if first + steps_here < flow_steps else "")
     if not setup.freeze_depth:
-        return f"run {flow_steps}\n"
+        return f"run {steps_here}\n" + end
     chunk = max(1, setup.steps(setup.freeze_interval))
     edges = freeze_bins(geometry)
     grain_volume = math.pi / 6.0
@@ -407,29 +437,36 @@ def flow_commands(setup, geometry, engine="liggghts"):
                f"(vx*vx+vy*vy+vz*vz<{FREEZE_SPEED ** 2:.9e})\n")
     spin = "omegax 0.0 omegay 0.0 omegaz 0.0" if engine == "liggghts" else "omega 0.0 0.0 0.0"
 
-    def freeze(first):
+    def freeze(first, restored=False):
         lines = [] if first else ["unfix frz\n"]
         lines += ["neigh_modify exclude none\n", "neigh_modify exclude type 2 2\n"]
-        lines += [] if first else ["group frozen delete\n"]
+        lines += [] if first and not restored else ["group frozen delete\n"]
         lines += ["group frozen variable fz\n", "velocity frozen set 0.0 0.0 0.0 units box\n",
                   f"set group frozen {spin}\n",
                   "neigh_modify exclude group frozen frozen\n", "neigh_modify exclude group frozen base\n",
                   "fix frz frozen freeze\n", 'print "GRANFLOW_FROZEN step=${fstep} n=${nfrozen}"\n']
         return lines
 
-    out += freeze(True)
+    out += freeze(True, restored=first > 0)
     done = 0
-    while done < flow_steps:
-        steps = min(chunk, flow_steps - done)
+    while done < steps_here:
+        steps = min(chunk, steps_here - done)
         out.append(f"run {steps}\n")
         done += steps
-        if done < flow_steps:
+        if done < steps_here:
             out += freeze(False)
-    return "".join(out)
+    return "".join(out) + end
+
+
+def segment_runs(setup, segment=None):
+    """How many engine runs the flow commands of one segment (:func:`flow_commands`; None: the whole
+    flow) make: 1, or one per freeze interval. [-]"""
+    steps = setup.steps(setup.flow_time) if segment is None else int(segment[1])
+    if not setup.freeze_depth:
+        return 1
+    return math.ceil(steps / max(1, setup.steps(setup.freeze_interval)))
 
 
 def flow_runs(setup):
-    """How many engine runs the flow stage of :func:`flow_commands` makes. [-]"""
-    if not setup.freeze_depth:
-        return 1
-    return math.ceil(setup.steps(setup.flow_time) / max(1, setup.steps(setup.freeze_interval)))
+    """How many engine runs the flow stage of :func:`flow_commands` makes, its segments' together. [-]"""
+    return sum(segment_runs(setup, segment) for segment in flow_segments(setup))

@@ -59,19 +59,22 @@ PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "p
 def absent_setup_value(name, recorded):
     """What a set-up field added after folders were shipped means where a folder's recorded set-up
     lacks it: freezing off (freeze_depth 0, its interval the default) and, with freezing, the freeze
-    line flat per bin ("bins", the only one then); the glued base "rsa" (the only one then). Raises
+    line flat per bin ("bins", the only one then); the glued base "rsa" (the only one then); the flow
+    in one engine run (checkpoint_interval 0). Raises
     KeyError for any other field."""
     if name in HEAP_FREEZE_DEFAULTS:
         return HEAP_FREEZE_DEFAULTS[name]
     if name == "base":
         return "rsa"
+    if name == "checkpoint_interval":
+        return 0.0
     if name == "freeze_line":
         return "bins" if recorded.get("freeze_depth") else None
     raise KeyError(name)
 
 
 #: The fields :func:`absent_setup_value` knows.
-ABSENT_MEANS_DEFAULT = ("freeze_depth", "freeze_interval", "freeze_line", "base")
+ABSENT_MEANS_DEFAULT = ("freeze_depth", "freeze_interval", "freeze_line", "base", "checkpoint_interval")
 
 
 def setup_differs(a, b):
@@ -141,8 +144,10 @@ def _measure_heap(spec, run_dir, profile, log, resume=False):
     from granflow.dem.heap import HeapSetup, heap_experiment
 
     setup = HeapSetup(**spec["setup"])
-    log(f"heap L={setup.length:g} d, Q={setup.rate:g} grains/s: running {setup.settle_time + setup.flow_time:g} s")
-    result = heap_experiment(setup, run_dir, profile)
+    segments = f", in {len(setup.segments)} segments" if setup.checkpoint_interval else ""
+    log(f"heap L={setup.length:g} d, Q={setup.rate:g} grains/s: running {setup.settle_time + setup.flow_time:g} s"
+        f"{segments}")
+    result = heap_experiment(setup, run_dir, profile, resume=resume, log=log if setup.checkpoint_interval else None)
     log(f"theta_heap={result['theta_heap']:.2f} deg, R={result['R']:.2f} d, steady from {result['steady_start']:.2f} s, "
         f"intermittent={result['intermittent']}")
     return result
@@ -157,9 +162,13 @@ def _check_plane(setup, profile):
 
 
 def _check_heap(setup, profile):
-    from granflow.dem.heap import HEAP
+    from granflow.dem.heap import HEAP, WEDGE_HEAP, WEDGE_HEAP_CONTINUE
 
     HEAP.check(setup, profile)
+    if setup.geometry == "wedge":
+        WEDGE_HEAP.check(setup, profile, segment=setup.segments[0])
+    if len(setup.segments) > 1:
+        WEDGE_HEAP_CONTINUE.check(setup, profile, segment=setup.segments[1])
 
 
 MEASUREMENTS = {"plane": _measure_plane, "heap": _measure_heap}
@@ -170,9 +179,9 @@ def job_key(thickness, seed):
     return f"R{thickness:g}-s{seed}"
 
 
-#: Kinds of run whose finished stages an interrupted run's rerun reads back (a plane run's prepare and
-#: probes); a heap run is one engine run and starts again.
-RESUMABLE = ("plane",)
+#: Kinds of run whose finished stages an interrupted run's rerun reads back: a plane run's prepare and
+#: probes, a checkpointed heap's segments (a heap without checkpoints is one engine run and starts again).
+RESUMABLE = ("plane", "heap")
 
 
 #: The line a resumed run's progress.log gets first.
@@ -188,10 +197,19 @@ def _job_record(spec):
     return json.loads(json.dumps(record, sort_keys=True))
 
 
+def resumes(record):
+    """Whether a job (its spec, or the job.json it wrote) is of a kind that resumes: a plane run, or a
+    checkpointed heap (:data:`RESUMABLE`)."""
+    if not isinstance(record, dict) or record.get("kind") not in RESUMABLE:
+        return False
+    setup = record.get("setup")
+    return record["kind"] != "heap" or bool(isinstance(setup, dict) and setup.get("checkpoint_interval"))
+
+
 def resumable_job(spec):
     """True when the run directory holds an interrupted run of this very job (its job.json equals the
-    spec) of a kind that resumes (:data:`RESUMABLE`): then :func:`run_job` keeps it."""
-    if spec["kind"] not in RESUMABLE:
+    spec) of a kind that resumes (:func:`resumes`): then :func:`run_job` keeps it."""
+    if not resumes(spec):
         return False
     try:
         return json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text()) == _job_record(spec)
@@ -666,6 +684,8 @@ def _last_loop_rate(path):
 
 def _engine_progress(run_dir):
     """(last step, total steps, pace, balance) of a heap run, from its deck's step counts; None if unknown.
+    A checkpointed heap's totals are in its first segment's params, its step (the restart keeps the
+    step count) in its latest segment's logs.
 
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
     the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the last finished
@@ -675,8 +695,10 @@ def _engine_progress(run_dir):
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
 
+    segments = sorted(run_dir.glob("segment-*/"))  # a checkpointed heap: totals in its first, steps in its last
+    params, run_dir = (segments[0] / "params.json", segments[-1]) if segments else (run_dir / "params.json", run_dir)
     try:
-        deck = json.loads((run_dir / "params.json").read_text())["deck"]
+        deck = json.loads(params.read_text())["deck"]
         total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -768,7 +790,8 @@ def campaign_status(folder):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
             run["state"] = "running" if active else "stopped"
-            if not active and recorded.get("kind", "plane") in RESUMABLE and (run_dir / "job.json").is_file():
+            job = _read_json(run_dir / "job.json")
+            if not active and isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job):
                 run["finished_stages"] = _finished_stages(run_dir)
             if active:
                 progress = _engine_progress(run_dir)
@@ -776,7 +799,8 @@ def campaign_status(folder):
                     run["step"], run["steps"], run["pace"], balance = progress
                     if balance is not None:
                         run["grains"], run["grains_rate"] = balance
-                    run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
+                    first = run_dir / "segment-01" if (run_dir / "segment-01").is_dir() else run_dir
+                    run["elapsed"] = max(0.0, time.time() - (first / "params.json").stat().st_mtime)
                 run.update(_logged_progress(run_dir))
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
@@ -787,8 +811,17 @@ def campaign_status(folder):
             "runner": runner, "runs": out}
 
 
+def _read_json(path):
+    """A JSON file's content, or None where it is missing or does not read."""
+    try:
+        return json.loads(pathlib.Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+
+
 def _finished_stages(run_dir):
-    """How many stages of a plane run finished in `run_dir` (prepare, probes: their result.json)."""
+    """How many stages of a resumable run finished in `run_dir` (a plane run's prepare and probes, a
+    checkpointed heap's segments: their result.json)."""
     return sum(1 for path in run_dir.rglob("result.json") if read_result(path) is not None)
 
 
@@ -1303,12 +1336,15 @@ class HeapCampaign(Runner):
                 path = self.out_dir / "results" / f"{key}.json"
                 run_dir = self.out_dir / "runs" / key
                 old = read_result(path, self.table.required)
-                if old is None or not (run_dir / "frames.dump").exists():
+                if old is None:
                     continue
                 # The run's own set-up (its time step, feed, geometry), not this command line's defaults.
                 fields = {f.name for f in dataclasses.fields(type(setup))}
                 setup = type(setup)(**{k: v for k, v in old["setup"].items() if k in fields})
-                new = analyse_heap(setup, run_dir, engine_log=(run_dir / self.profile.log_name).read_text(errors="replace"))
+                first = run_dir / "segment-01" if setup.checkpoint_interval else run_dir
+                if not (first / "frames.dump").exists():
+                    continue
+                new = analyse_heap(setup, run_dir, log_name=self.profile.log_name)
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]
                 new["engine"] = old.get("engine", "liggghts")

@@ -192,7 +192,7 @@ def cmd_heap(args):
                       initial_angle=args.initial_angle, exit_height=args.exit_height,
                       freeze_depth=args.freeze_depth, freeze_interval=args.freeze_interval,
                       freeze_line=args.freeze_line if args.freeze_line is not None else HeapSetup.freeze_line,
-                      base=args.base, **material(args))
+                      base=args.base, checkpoint_interval=args.checkpoint_interval, **material(args))
     campaign = HeapCampaign(args.out, tuple(args.lengths), tuple(args.rates), tuple(args.seeds), setup,
                             _profile(args))
     campaign.command = getattr(args, "command_line", None)
@@ -304,6 +304,11 @@ def add_dem_parser(subparsers, parents=()):
                    help="wedge: glued base; rsa, random grains (area fraction 0.5) over a wall under the wedge; sealed, "
                    "the wedge's glued grains laid (overlapping) until no gap a grain passes is left, so the wedge "
                    "needs no wall (cheaper); the floor's stay rsa [%(default)s]")
+    p.add_argument("--checkpoint-interval", type=non_negative, default=0.0,
+                   help="wedge: run the flow as engine runs of this many simulated s, each writing a restart, so "
+                   "that a stopped run's rerun goes on from its last finished one (on the machine that holds the "
+                   "run folder); a multiple of the freeze interval, 0.05 s dumps and 0.01 s thermo; 0: one engine "
+                   "run [%(default)s]")
     p.add_argument("--reanalyse", action="store_true", help="only analyse the finished runs again from their dumps")
     p.set_defaults(func=cmd_heap)
 
@@ -352,9 +357,9 @@ def add_dem_parser(subparsers, parents=()):
                            "of its last finished engine run, and during the flow the grains in its box and their "
                            "change per simulated second (near zero once steady); a running plane run with how long "
                            "it has run, its probes so far and its last logged step. A stopped run (started, no "
-                           "runner now) is resumed by rerunning its command: a plane run of the same job, at the "
-                           "same path, goes on after its finished stages (the line says how many), a heap run "
-                           "starts again.")
+                           "runner now) is resumed by rerunning its command: a plane run or a checkpointed heap run "
+                           "of the same job, at the same path, goes on after its finished stages (the line says "
+                           "how many), a heap run without checkpoints starts again.")
     p.add_argument("folders", nargs="+", help="campaign folders (--out of dem plane / dem heap)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="[%(default)s]")
     p.set_defaults(func=cmd_status)

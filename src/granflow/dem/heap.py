@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import shutil
 
 import numpy as np
 
@@ -65,6 +66,11 @@ class HeapSetup(GrainMaterial):
     #: "bins", flat across each bin (the campaigns before it; at 9 d bins it comes 1.8 d up at a bin's
     #: downhill end). With freeze_depth 0 it is recorded as None (and None with freezing is "linear").
     freeze_line: str | None = "linear"
+    #: Reduced heap only: the flow stage runs as engine runs of this length, each from the restart the one
+    #: before wrote, so that a run stopped mid-flow goes on from its last finished segment (`run_heap`
+    #: with resume); a multiple of freeze_interval (with freezing), dump_interval, thermo_interval and
+    #: feed_every. 0: the flow is one engine run (the campaigns before it). [s]
+    checkpoint_interval: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -76,6 +82,7 @@ class HeapSetup(GrainMaterial):
         if self.geometry == "wedge":
             bed.geometry_of(self)  # validates the wedge, the bed and the box together
         self._check_freeze()
+        self._check_checkpoints()
         check_coverage(self.base_coverage)
         bed.check_base(self.base, bed.geometry_of(self) if self.geometry == "wedge" else None)
         if self.base != "rsa" and self.geometry != "wedge":
@@ -121,6 +128,27 @@ class HeapSetup(GrainMaterial):
             raise ConfigError(f"freeze_interval = {self.freeze_interval:g} s is longer than flow_time = "
                               f"{self.flow_time:g} s")
 
+    def _check_checkpoints(self):
+        every = self.checkpoint_interval
+        if not math.isfinite(every) or every < 0.0:
+            raise ConfigError(f"checkpoint_interval = {every:g} s must be 0 (one engine run) or positive")
+        if not every:
+            return
+        if self.geometry != "wedge":
+            raise ConfigError("checkpoint_interval applies to the reduced heap only (geometry wedge)")
+        if every > self.flow_time:
+            raise ConfigError(f"checkpoint_interval = {every:g} s is longer than flow_time = {self.flow_time:g} s")
+        steps = self.steps(every)
+        periods = {"dump_interval": self.dump_interval, "thermo_interval": self.thermo_interval,
+                   "feed_every": self.feed_every}
+        if self.freeze_depth:
+            periods["freeze_interval"] = self.freeze_interval
+        for name, period in periods.items():
+            if steps % max(1, self.steps(period)):
+                raise ConfigError(f"checkpoint_interval = {every:g} s must be a whole multiple of {name} = "
+                                  f"{period:g} s, so that each segment ends where the one engine run would "
+                                  "dump, log, refill and renew the frozen set")
+
     def variables(self):
         """Deck variables: the material's, and rot_weight 1 for the shared thermo's kpg (translational plus
         rotational; the heap's analysis reads the dumps, not kpg)."""
@@ -137,6 +165,12 @@ class HeapSetup(GrainMaterial):
         if self.geometry == "wedge":
             return bed.geometry_of(self).bed_grains()
         return round(self.length * self.width * self.pile_height * 0.6 / (math.pi / 6.0))
+
+    @property
+    def segments(self):
+        """(first step, steps) of each engine run of the flow, counted from its start (one without
+        checkpoints; :func:`granflow.dem.bed.flow_segments`). [steps]"""
+        return bed.flow_segments(self)
 
     @property
     def flow_runs(self):
@@ -157,6 +191,7 @@ class HeapRun(DeckTemplate):
     deck = "heap.in"
     title = "granflow heap"
     base_layer = True
+    end_marker = "GRANFLOW_HEAP"
 
     def variables(self, setup, **context):
         d = setup.diameter
@@ -195,9 +230,9 @@ class WedgeHeapRun(HeapRun):
             "dump_every": setup.steps(setup.dump_interval), "thermo_every": setup.steps(setup.thermo_interval),
         }
 
-    def files(self, setup, engine="liggghts", **context):
+    def files(self, setup, engine="liggghts", segment=None, **context):
         """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
-        freezing) and wedge.in (the wedge's wall, :func:`granflow.dem.bed.wedge_wall_commands`) in the
+        freezing; of a checkpointed heap, its first segment's share) and wedge.in (the wedge's wall, :func:`granflow.dem.bed.wedge_wall_commands`) in the
         engine's commands; wedge.stl, the wedge's mesh, for LIGGGHTS under an rsa base only (the LAMMPS
         deck's wedge is a wall on an inclined plane region; a sealed base needs no wall)."""
         geometry = bed.geometry_of(setup)
@@ -207,33 +242,135 @@ class WedgeHeapRun(HeapRun):
         files = {
             "base.in": bed.glued_commands(glued, setup.diameter),
             "fill.in": bed.pour_commands(blocks, setup.width, setup.diameter, seeds, engine=engine),
-            "flow.in": bed.flow_commands(setup, geometry, engine=engine),
+            "flow.in": bed.flow_commands(setup, geometry, engine=engine, segment=segment),
             "wedge.in": bed.wedge_wall_commands(setup.base, engine),
         }
         if engine == "liggghts" and setup.base == "rsa":
             files["wedge.stl"] = bed.wedge_stl(geometry, setup.diameter)
         return files
 
-    def params(self, setup, **context):
+    def params(self, setup, segment=None, **context):
         g = bed.geometry_of(setup)
         return {"geometry": {"wedge_foot": g.wedge_foot, "wedge_top": g.wedge_top, "top_height": g.top_height,
-                             "bed_grains": g.bed_grains()}}
+                             "bed_grains": g.bed_grains()}} | ({"segment": list(segment)} if segment else {})
 
-    def read_results(self, setup, run_dir, run, **context):
-        if len(run.thermo) != 3 + setup.flow_runs:
-            raise OutputError(f"the reduced-heap log has {len(run.thermo)} runs, not {3 + setup.flow_runs} (start, "
-                              f"settle, relax, and the flow in {setup.flow_runs} interval(s))", run_dir)
+    def read_results(self, setup, run_dir, run, segment=None, **context):
+        runs = bed.segment_runs(setup, segment)
+        if len(run.thermo) != 3 + runs:
+            raise OutputError(f"the reduced-heap log has {len(run.thermo)} runs, not {3 + runs} (start, "
+                              f"settle, relax, and the flow in {runs} interval(s))", run_dir)
+        return run
+
+
+class WedgeHeapContinue(WedgeHeapRun):
+    """One later segment of a checkpointed reduced heap's flow, from the restart the one before wrote."""
+
+    stage = "heap-wedge-continue"
+    deck = "heap_bed_continue.in"
+    title = "granflow reduced heap, continued"
+
+    def variables(self, setup, *, segment=(0, 1), restart_in="checkpoint.restart", index=2, **context):
+        # A seed of its own for each segment's refill (the restart keeps no insertion state).
+        return super().variables(setup) | {
+            "restart_in": str(restart_in), "flow_steps": int(segment[1]),
+            "seed_feed": prime_seed(104729 * setup.seed + 1009 * int(index)),
+        }
+
+    def files(self, setup, engine="liggghts", segment=None, **context):
+        """flow.in (this segment's share of the flow) and the wedge's wall (wedge.in, wedge.stl): the
+        glued grains and the bed come with the restart."""
+        files = super().files(setup, engine=engine, segment=segment)
+        return {name: text for name, text in files.items() if name not in ("base.in", "fill.in")}
+
+    def params(self, setup, segment=None, index=2, **context):
+        return super().params(setup, segment=segment) | {"index": int(index)}
+
+    def read_results(self, setup, run_dir, run, segment=None, **context):
+        runs = bed.segment_runs(setup, segment)
+        if len(run.thermo) != runs:
+            raise OutputError(f"the continued heap's log has {len(run.thermo)} runs, not {runs} (the segment's "
+                              "flow intervals)", run_dir)
         return run
 
 
 HEAP = HeapRun()
 WEDGE_HEAP = WedgeHeapRun()
+WEDGE_HEAP_CONTINUE = WedgeHeapContinue()
+
+#: What a finished segment of a checkpointed heap records in its folder's result.json.
+SEGMENT_KEYS = ("segment", "steps", "wall_time", "engine_version")
+
+
+def segment_folder(run_dir, index):
+    """The folder of a checkpointed heap's segment `index` (1, 2, ...) in its run folder."""
+    return pathlib.Path(run_dir) / f"segment-{index:02d}"
+
+
+@dataclasses.dataclass(frozen=True)
+class HeapRunSummary:
+    """What :func:`run_segments` ran: the engine's version, the wall time of every segment (a resumed
+    run's read-back ones included), the segments, and how many were read back."""
+
+    version: str
+    wall_time: float
+    segments: int
+    resumed_segments: int = 0
 
 
 def run_heap(setup, run_dir, profile=None):
-    """Run the heap deck in run_dir and return the raw series (no analysis). See :func:`analyse_heap`."""
+    """Run the heap deck in run_dir and return the checked engine run (no analysis, see
+    :func:`analyse_heap`). A checkpointed heap runs in segments: :func:`run_segments`."""
+    if setup.checkpoint_interval:
+        raise ConfigError("a checkpointed heap (checkpoint_interval > 0) runs in segments: use run_segments")
     template = WEDGE_HEAP if setup.geometry == "wedge" else HEAP
     return template.execute(setup, run_dir, profile)
+
+
+def run_segments(setup, run_dir, profile=None, resume=False, log=None):
+    """Run a checkpointed heap's engine runs in run_dir (no analysis, see :func:`analyse_heap`); returns a
+    :class:`HeapRunSummary`.
+
+    Segment k runs in ``segment-<k>`` (:func:`segment_folder`): the first makes the bed and runs the
+    flow's first ``setup.checkpoint_interval``, each later one starts from the restart of the one before.
+    With `resume`, the segments that finished with the same inputs (:meth:`DeckTemplate.finished`; the
+    restart the next one starts from still there) are read back, up to the first that did not; it and
+    every later one run anew, each in a cleared folder. `log` gets one line per segment.
+    """
+    from granflow.dem.engine import EngineProfile
+
+    profile = profile or EngineProfile()
+    run_dir = pathlib.Path(run_dir)
+    if not setup.checkpoint_interval:
+        raise ConfigError("run_segments needs a checkpointed heap (checkpoint_interval > 0)")
+    segments = setup.segments
+    read_back, restart, walls, versions, reused = bool(resume), None, [], [], 0
+    for index, segment in enumerate(segments, 1):
+        folder = segment_folder(run_dir, index)
+        template = WEDGE_HEAP if index == 1 else WEDGE_HEAP_CONTINUE
+        context = {"segment": tuple(segment)} | ({} if index == 1 else {"restart_in": restart, "index": index})
+        last = index == len(segments)
+        recorded = template.finished(setup, folder, profile, required=SEGMENT_KEYS, **context) if read_back else None
+        if recorded is not None and not last and not (folder / bed.CHECKPOINT_NAME).is_file():
+            recorded = None  # the next segment starts from its restart
+        if recorded is None:
+            read_back = False
+            was_read = False
+            if folder.exists():
+                shutil.rmtree(folder)  # what a segment killed mid-run, or an earlier chain, left
+            run = template.execute(setup, folder, profile, **context)
+            recorded = {"segment": index, "steps": list(segment), "wall_time": run.wall_time,
+                        "engine_version": run.version}
+            write_json(folder / "result.json", recorded)
+        else:
+            reused, was_read = reused + 1, True
+        walls.append(float(recorded["wall_time"]))
+        versions.append(recorded["engine_version"])
+        restart = str((folder / bed.CHECKPOINT_NAME).resolve())
+        if log is not None:
+            t0, t1 = (setup.dt * (segment[0] + n) for n in (0, segment[1]))
+            log(f"segment {index}/{len(segments)} (flow {t0:g}-{t1:g} s): "
+                + ("read back from the interrupted run" if was_read else f"ran in {walls[-1]:.0f} s"))
+    return HeapRunSummary(version=versions[-1], wall_time=sum(walls), segments=len(segments), resumed_segments=reused)
 
 
 def insertions(log_text, fix_id="feeder"):
@@ -241,21 +378,52 @@ def insertions(log_text, fix_id="feeder"):
     return analysis.insertions(log_text, fix_id)
 
 
-def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, engine_log=None):
-    """Analyse a finished heap run from its files (see :func:`granflow.dem.analysis.heap_analysis`)."""
+def heap_outputs(setup, run_dir, log_name=LOG_NAME):
+    """(engine log text, dump frames) of a finished heap run: its one engine run's, or a checkpointed
+    heap's segments' in order, logs one after the other and the frames of each segment after the last
+    step of the one before (a segment's dump repeats the step the one before ended on)."""
     run_dir = pathlib.Path(run_dir)
-    log_text = engine_log if engine_log is not None else (run_dir / LOG_NAME).read_text(errors="replace")
-    frames = parse_dump(run_dir / "frames.dump")
+    if not getattr(setup, "checkpoint_interval", 0.0):
+        return (run_dir / log_name).read_text(errors="replace"), parse_dump(run_dir / "frames.dump")
+    texts, frames = [], []
+    for index in range(1, len(setup.segments) + 1):
+        folder = segment_folder(run_dir, index)
+        texts.append((folder / log_name).read_text(errors="replace"))
+        last = frames[-1]["step"] if frames else -1
+        frames += [frame for frame in parse_dump(folder / "frames.dump") if frame["step"] > last]
+    return "\n".join(texts), frames
+
+
+def analyse_heap(setup, run_dir, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, engine_log=None,
+                 log_name=LOG_NAME):
+    """Analyse a finished heap run from its files (see :func:`granflow.dem.analysis.heap_analysis`);
+    `engine_log`, the one engine run's log text where it is at hand, else the logs named `log_name`."""
+    run_dir = pathlib.Path(run_dir)
+    if engine_log is not None and not setup.checkpoint_interval:
+        log_text, frames = engine_log, parse_dump(run_dir / "frames.dump")
+    else:
+        log_text, frames = heap_outputs(setup, run_dir, log_name)
     return analysis.heap_analysis(setup, log_text, frames, x_margins=x_margins, block_count=block_count,
                                   window=window, run_dir=run_dir)
 
 
-def heap_experiment(setup, run_dir, profile=None):
-    """Run and analyse one heap; writes result.json in run_dir and returns it."""
+def heap_experiment(setup, run_dir, profile=None, resume=False, log=None):
+    """Run and analyse one heap; writes result.json in run_dir and returns it. `resume` and `log`: see
+    :func:`run_segments` (a checkpointed heap's result records its segments and how many were read back;
+    its wall_time includes theirs)."""
+    from granflow.dem.engine import EngineProfile
+
+    profile = profile or EngineProfile()
     run_dir = pathlib.Path(run_dir)
-    run = run_heap(setup, run_dir, profile)
-    result = analyse_heap(setup, run_dir, engine_log=run.log)
+    if setup.checkpoint_interval:
+        run = run_segments(setup, run_dir, profile, resume=resume, log=log)
+        result = analyse_heap(setup, run_dir, log_name=profile.log_name)
+    else:
+        run = run_heap(setup, run_dir, profile)
+        result = analyse_heap(setup, run_dir, engine_log=run.log)
     result.update(wall_time=run.wall_time, engine_version=run.version, setup=setup.to_dict(),
                   simulated_time=setup.settle_time + setup.flow_time)
+    if setup.checkpoint_interval:
+        result.update(segments=run.segments, resumed_segments=run.resumed_segments)
     write_json(run_dir / "result.json", result)
     return result

@@ -1,0 +1,248 @@
+"""A checkpointed reduced heap (`HeapSetup(checkpoint_interval=...)`): its flow as engine runs that each
+start from the restart the one before wrote, so that a run stopped mid-flow goes on from its last
+finished segment.
+
+The engine-free tests check the segments, the flow commands of each (together, the one run's), the
+set-up's refusals and the campaign's gate. The real tiny runs, on each engine, check that the segments
+make one continuous flow (frames every dump interval across the seams, the refill at its rate, the
+frozen set renewed where the one run renews it), and that a run stopped in its second segment reads its
+first back and reruns the second to the same frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+from granflow.dem import bed
+from granflow.dem.campaign import absent_setup_value, resumable_job, resumes
+from granflow.dem.errors import ConfigError
+from granflow.dem.files import write_json
+from granflow.dem.heap import WEDGE_HEAP, WEDGE_HEAP_CONTINUE, HeapSetup, run_heap, segment_folder
+
+TINY = HeapSetup(length=24.0, width=4.0, geometry="wedge", bed_depth=8.0, exit_height=3.0, feed_length=6.0,
+                 rate=1000.0, settle_time=0.15, relax_time=0.02, flow_time=0.2, dump_interval=0.05)
+
+
+def _runs(text):
+    return [int(n) for n in re.findall(r"^run (\d+)$", text, re.M)]
+
+
+def test_segments_cover_the_flow_and_the_last_takes_what_is_left():
+    assert TINY.segments == [(0, 20000)]
+    assert dataclasses.replace(TINY, checkpoint_interval=0.1).segments == [(0, 10000), (10000, 10000)]
+    three = dataclasses.replace(TINY, flow_time=0.25, checkpoint_interval=0.1)
+    assert three.segments == [(0, 10000), (10000, 10000), (20000, 5000)]
+    assert sum(n for _, n in three.segments) == three.steps(three.flow_time)
+
+
+@pytest.mark.parametrize("engine", ["liggghts", "lammps"])
+@pytest.mark.parametrize("freeze", [0.0, 8.0])
+def test_the_segments_flow_commands_are_the_one_runs_cut_at_its_renewals(engine, freeze):
+    one = dataclasses.replace(TINY, flow_time=0.25, **({"freeze_depth": freeze, "freeze_interval": 0.05} if freeze else {}))
+    cut = dataclasses.replace(one, checkpoint_interval=0.1)
+    g = bed.geometry_of(one)
+    whole = bed.flow_commands(one, g, engine=engine)
+    parts = [bed.flow_commands(cut, g, engine=engine, segment=s) for s in cut.segments]
+    cut_runs = [n for p in parts for n in _runs(p)]
+    if freeze:  # cut where the one run renews the frozen set: the same runs
+        assert cut_runs == _runs(whole) and cut.flow_runs == one.flow_runs
+    else:  # one run, cut in three
+        assert cut_runs == [10000, 10000, 5000] and _runs(whole) == [25000] and cut.flow_runs == 3
+    assert [bed.segment_runs(cut, s) for s in cut.segments] == [len(_runs(p)) for p in parts]
+    assert cut.flow_runs == len(cut_runs)
+    for k, text in enumerate(parts):
+        last = k == len(parts) - 1
+        assert text.rstrip().endswith("unfix feeder" if last else f"write_restart {bed.CHECKPOINT_NAME}")
+        assert text.count("unfix feeder") == 1  # the restart carries no insertion state
+        assert ("thermo_style" in text) == (engine == "lammps")  # LAMMPS: a thermo without f_feeder first
+        if freeze:
+            # renewed at each segment's start, as the one run renews it there; after the first, from the
+            # group the restart kept
+            assert text.count("group frozen variable fz") == len(_runs(text))
+            assert ("group frozen delete" in text.split("group frozen variable fz")[0]) == (k > 0)
+            assert text.count("GRANFLOW_FROZEN") == len(_runs(text))
+    assert "write_restart" not in whole and "unfix feeder" not in whole  # the one run's text is as before
+
+
+def test_continued_segments_get_their_start_their_seed_and_no_pour(tmp_path):
+    cut = dataclasses.replace(TINY, checkpoint_interval=0.1)
+    first = WEDGE_HEAP.variables(cut, segment=cut.segments[0])
+    later = WEDGE_HEAP_CONTINUE.variables(cut, segment=cut.segments[1], restart_in="/runs/s/checkpoint.restart", index=2)
+    third = WEDGE_HEAP_CONTINUE.variables(cut, segment=cut.segments[1], restart_in="x", index=3)
+    assert later["restart_in"] == "/runs/s/checkpoint.restart" and later["flow_steps"] == 10000
+    assert len({first["seed_feed"], later["seed_feed"], third["seed_feed"]}) == 3
+    for engine in ("liggghts", "lammps"):
+        files = WEDGE_HEAP_CONTINUE.files(cut, engine=engine, segment=cut.segments[1])
+        assert "base.in" not in files and "fill.in" not in files and "flow.in" in files
+        assert ("wedge.stl" in files) == (engine == "liggghts")
+        from granflow.dem.engine import EngineProfile
+
+        WEDGE_HEAP_CONTINUE.check(cut, EngineProfile(engine=engine), segment=cut.segments[1], restart_in="x", index=2)
+    params = WEDGE_HEAP_CONTINUE.planned_params(cut, segment=cut.segments[1], restart_in="x", index=2)
+    assert params["segment"] == [10000, 10000] and params["index"] == 2 and params["deck"]["restart_in"] == "x"
+    with pytest.raises(ConfigError, match="run_segments"):
+        run_heap(cut, tmp_path)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"checkpoint_interval": -1.0}, "must be 0"),
+    ({"checkpoint_interval": float("nan")}, "must be 0"),
+    ({"checkpoint_interval": 0.5}, "longer than flow_time"),
+    ({"checkpoint_interval": 0.07}, "multiple of dump_interval"),
+    ({"checkpoint_interval": 0.1, "freeze_depth": 8.0, "freeze_interval": 0.04}, "multiple of freeze_interval"),
+    ({"checkpoint_interval": 0.1, "geometry": "box"}, "reduced heap only"),
+])
+def test_a_checkpoint_interval_that_cannot_cut_the_flow_is_refused(change, message):
+    fields = TINY.to_dict() | change
+    with pytest.raises(ConfigError, match=message):
+        HeapSetup(**fields)
+
+
+def test_only_a_checkpointed_heap_resumes_and_older_folders_read_as_one_engine_run(tmp_path):
+    run_dir = tmp_path / "runs" / "L24-Q1000-s1"
+    run_dir.mkdir(parents=True)
+    spec = {"kind": "heap", "key": "L24-Q1000-s1", "run_dir": str(run_dir), "result_path": str(tmp_path / "r.json"),
+            "setup": dataclasses.replace(TINY, checkpoint_interval=0.1).to_dict(),
+            "profile": {"engine": "liggghts", "ranks": 1}}
+    write_json(run_dir / "job.json", spec)
+    assert resumes(spec) and resumable_job(spec | {"attempt": "1-2"})
+    assert not resumable_job(spec | {"setup": spec["setup"] | {"checkpoint_interval": 0.05}})
+    one_run = spec | {"setup": TINY.to_dict()}
+    write_json(run_dir / "job.json", one_run)
+    assert not resumes(one_run) and not resumable_job(one_run)
+    assert absent_setup_value("checkpoint_interval", {}) == 0.0
+
+
+def _frames_steps(frames):
+    return [f["step"] for f in frames]
+
+
+@pytest.mark.parametrize("freeze", [0.0, 8.0])
+def test_a_tiny_checkpointed_heap_is_one_flow_and_resumes_after_its_finished_segment(engine_profile, freeze, tmp_path):
+    """Two segments of 0.1 s. One flow: frames every 0.05 s from the flow's start to its end, none twice;
+    the refill at its rate in each segment (LIGGGHTS: 5 grains every 0.005 s; LAMMPS: one every 100
+    steps, 100 a segment); with freezing, the renewals at 0, 0.05, 0.1 and 0.15 s as the one run's. Then
+    the second segment is made to look killed (no result.json) and a resumed run reads the first back,
+    leaves its files alone and reruns the second to the same frames (one rank: the same numbers)."""
+    from granflow.dem.heap import heap_experiment, heap_outputs
+
+    setup = dataclasses.replace(TINY, checkpoint_interval=0.1,
+                                **({"freeze_depth": freeze, "freeze_interval": 0.05} if freeze else {}))
+    profile = dataclasses.replace(engine_profile, timeout=300)
+    lines = []
+    result = heap_experiment(setup, tmp_path, profile, log=lines.append)
+    assert result["segments"] == 2 and result["resumed_segments"] == 0
+    assert [line.split(":")[0] for line in lines] == ["segment 1/2 (flow 0-0.1 s)", "segment 2/2 (flow 0.1-0.2 s)"]
+    first, second = segment_folder(tmp_path, 1), segment_folder(tmp_path, 2)
+    assert (first / bed.CHECKPOINT_NAME).is_file() and not (second / bed.CHECKPOINT_NAME).exists()
+    log_text, frames = heap_outputs(setup, tmp_path, profile.log_name)
+    from granflow.dem.parsers import parse_thermo
+
+    flow_start = int(parse_thermo(log_text)[-setup.flow_runs]["Step"][0])
+    flow_end = flow_start + setup.steps(setup.flow_time)
+    # every multiple of the 5000-step dump interval in the flow, as the one run dumps them, across the seam
+    expected_steps = list(range(-(-flow_start // 5000) * 5000, flow_end + 1, 5000))
+    assert len(expected_steps) >= 4 and _frames_steps(frames) == expected_steps
+    assert result["times"] == pytest.approx([(s - flow_start) * setup.dt for s in expected_steps])
+    # the refill: LIGGGHTS inserts 5 grains every 0.005 s from each segment's first step (one insertion
+    # more at the seam at most), LAMMPS one grain every 100 steps
+    expected = round(setup.rate * setup.flow_time)
+    assert expected <= result["inserted"] <= expected + 10
+    if engine_profile.engine == "lammps":
+        assert result["inserted"] == expected
+    if freeze:
+        assert result["frozen_times"] == pytest.approx([0.0, 0.05, 0.1, 0.15])
+        assert result["frozen_grains"][0] > 0 and result["frozen_grains"][2] > 0  # renewed from the restart
+    # stopped in the second segment: its result.json was never written
+    (second / "result.json").unlink()
+    kept = {p.name: p.stat().st_mtime_ns for p in first.iterdir()}
+    lines.clear()
+    again = heap_experiment(setup, tmp_path, profile, resume=True, log=lines.append)
+    assert again["resumed_segments"] == 1 and lines[0].endswith("read back from the interrupted run")
+    assert {p.name: p.stat().st_mtime_ns for p in first.iterdir()} == kept
+    assert again["wall_time"] == pytest.approx(result["wall_time"], rel=0.5)
+    _, frames_again = heap_outputs(setup, tmp_path, profile.log_name)
+    for a, b in zip(frames, frames_again):
+        assert a["step"] == b["step"]
+        np.testing.assert_array_equal(a["columns"]["x"], b["columns"]["x"])
+    assert again["inserted"] == result["inserted"]
+    # a changed set-up starts again: the first segment's params no longer match
+    moved = dataclasses.replace(setup, rate=1200.0)
+    lines.clear()
+    heap_experiment(moved, tmp_path, profile, resume=True, log=lines.append)
+    assert not any("read back" in line for line in lines)
+    assert json.loads((first / "params.json").read_text())["setup"]["rate"] == 1200.0
+
+
+# --------------------------------------------------------------------------------------------------
+# The chain without an engine: run_deck replaced by a stand-in that writes what the real one writes
+# (the deck, its files, the restart a segment's flow.in asks for) and one thermo block per flow run.
+
+class _FakeEngine:
+    def __init__(self):
+        self.runs = []
+
+    def __call__(self, profile, run_dir, deck_text, files=None, end_marker=""):
+        from types import SimpleNamespace
+
+        run_dir = pathlib.Path(run_dir)
+        (run_dir / "in.deck").write_text(deck_text)
+        for name, text in (files or {}).items():
+            (run_dir / name).write_text(text)
+        if f"write_restart {bed.CHECKPOINT_NAME}" in files["flow.in"]:
+            (run_dir / bed.CHECKPOINT_NAME).write_bytes(b"state")
+        self.runs.append(run_dir.name)
+        blocks = len(_runs(files["flow.in"])) + (3 if "fill.in" in files else 0)
+        return SimpleNamespace(thermo=[{"Step": [0, 1]}] * blocks, wall_time=2.0, version="fake", log="")
+
+
+@pytest.fixture
+def fake_engine(monkeypatch):
+    engine = _FakeEngine()
+    monkeypatch.setattr("granflow.dem.templates.run_deck", engine)
+    return engine
+
+
+def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_all_after_it(tmp_path, fake_engine):
+    from granflow.dem.heap import run_segments
+
+    setup = dataclasses.replace(TINY, flow_time=0.3, checkpoint_interval=0.1)
+    names = ["segment-01", "segment-02", "segment-03"]
+    whole = run_segments(setup, tmp_path)
+    assert fake_engine.runs == names and (whole.segments, whole.resumed_segments, whole.wall_time) == (3, 0, 6.0)
+    assert not (segment_folder(tmp_path, 3) / bed.CHECKPOINT_NAME).exists()  # the last writes none
+
+    def rerun():
+        fake_engine.runs.clear()
+        return run_segments(setup, tmp_path, resume=True)
+
+    assert rerun().resumed_segments == 3 and fake_engine.runs == []
+    (segment_folder(tmp_path, 2) / "result.json").unlink()  # stopped in its second segment
+    again = rerun()
+    assert fake_engine.runs == names[1:] and again.resumed_segments == 1 and again.wall_time == 6.0
+    # A redone first segment redoes every later one, though their records would match.
+    (segment_folder(tmp_path, 1) / "result.json").unlink()
+    assert rerun().resumed_segments == 0 and fake_engine.runs == names
+    # The restart the next one starts from is gone: that segment runs again, and all after it.
+    (segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).unlink()
+    assert rerun().resumed_segments == 1 and fake_engine.runs == names[1:]
+    # A deck include that reads otherwise than it would now: that segment and all after it.
+    with open(segment_folder(tmp_path, 3) / "flow.in", "a") as fh:
+        fh.write("# edited\n")
+    assert rerun().resumed_segments == 2 and fake_engine.runs == names[2:]
+    # A segment's folder is cleared before it runs: nothing of the run before is left in it.
+    (segment_folder(tmp_path, 3) / "stale.txt").write_text("x")
+    (segment_folder(tmp_path, 3) / "result.json").unlink()
+    rerun()
+    assert not (segment_folder(tmp_path, 3) / "stale.txt").exists()
+    # Each later segment starts from the restart of the one before, by its absolute path.
+    params = json.loads((segment_folder(tmp_path, 3) / "params.json").read_text())
+    assert params["deck"]["restart_in"] == str((segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).resolve())
+    with pytest.raises(ConfigError, match="needs a checkpointed heap"):
+        run_segments(TINY, tmp_path)
