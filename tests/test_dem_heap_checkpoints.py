@@ -246,3 +246,23 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
     assert params["deck"]["restart_in"] == str((segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).resolve())
     with pytest.raises(ConfigError, match="needs a checkpointed heap"):
         run_segments(TINY, tmp_path)
+
+
+def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another_set_up(tmp_path, capsys):
+    # How a run is cut into engine runs is not its physics: a folder whose runs were one engine run each
+    # (or that predates the option) takes checkpointed runs; the set-up check gets past it (the engine,
+    # here `true`, then fails the run: exit 1, nothing recorded), and still refuses a physics change.
+    from granflow.cli import main
+
+    for recorded in (HeapSetup(geometry="wedge").to_dict(),
+                     {k: v for k, v in HeapSetup(geometry="wedge").to_dict().items() if k != "checkpoint_interval"}):
+        out = tmp_path / f"c{len(recorded)}"
+        out.mkdir()
+        (out / "campaign.json").write_text(json.dumps({"kind": "heap", "profile": {"engine": "liggghts"},
+                                                       "setup": recorded}))
+        argv = ["dem", "heap", "--out", str(out), "--binary", "true", "--rates", "2000", "--geometry", "wedge",
+                "--flow-time", "4", "--checkpoint-interval", "1"]
+        assert main(argv) == 1
+        assert not list((out / "results").glob("*.json"))
+        assert main([*argv, "--bed-depth", "20"]) == 2
+        assert "was run with bed_depth = 14.0" in capsys.readouterr().err

@@ -54,6 +54,11 @@ LOCK_NAME = "campaign.lock"
 
 #: Per kind of campaign, the set-up fields that differ between its runs (not compared on resume).
 PER_RUN = {"plane": {"thickness", "seed"}, "heap": {"length", "rate", "seed", "pile_height"}}
+#: Set-up fields of how a run is cut into engine runs, not of its physics: a folder's runs may differ in
+#: them (as in their rank counts), so they are not compared on resume either. A checkpointed heap differs
+#: from one engine run only in its refill's random stream, restarted each segment
+#: (docs/guide/dem_heap.rst, "Checkpoints").
+RUN_CONTROL = {"checkpoint_interval"}
 
 
 def absent_setup_value(name, recorded):
@@ -1034,14 +1039,15 @@ class Runner:
     def _check_same_setup(self):
         """ConfigError if this folder's campaign.json records another set-up (a time step, the grains, a
         footprint...) than this campaign's: resuming would mix two set-ups in one table. Fields set run
-        by run (:data:`PER_RUN`) and those the folder does not record (older folders) are not compared,
+        by run (:data:`PER_RUN`), run control (:data:`RUN_CONTROL`) and those the folder does not record
+        (older folders) are not compared,
         except those of :data:`ABSENT_MEANS_DEFAULT`, which the folder ran at their default; the plane's
         stop_energy has its own check, with its default for older folders."""
         recorded = self._recorded().get("setup")
         if not isinstance(recorded, dict):
             return
         for name, value in self.setup.to_dict().items():
-            if name in PER_RUN[self.kind] or name == "stop_energy":
+            if name in PER_RUN[self.kind] or name in RUN_CONTROL or name == "stop_energy":
                 continue
             if name not in recorded:
                 # A field newer than the folder: the folder ran as absent_setup_value says (freezing off;
