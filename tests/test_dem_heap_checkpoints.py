@@ -266,3 +266,36 @@ def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another
         assert not list((out / "results").glob("*.json"))
         assert main([*argv, "--bed-depth", "20"]) == 2
         assert "was run with bed_depth = 14.0" in capsys.readouterr().err
+
+
+def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says_what_a_rerun_keeps(tmp_path):
+    # A run in its third of four segments: the totals come from the first segment's deck (the flow's
+    # whole 400000 steps), the step from the third's log (a restart keeps the step count); stopped, the
+    # line says a rerun goes on after its two finished segments.
+    from granflow.dem.campaign import CampaignLock, campaign_status, status_text
+
+    folder = tmp_path / "heap"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "heap", "lengths": [120.0], "rates": [2000.0],
+                                                      "seeds": [1]}))
+    run_dir = folder / "runs" / "L120-Q2000-s1"
+    setup = dataclasses.replace(TINY, length=120.0, flow_time=8.0, checkpoint_interval=2.0, dt=2e-5)
+    write_json(run_dir / "job.json", {"kind": "heap", "setup": setup.to_dict()})
+    deck = {"settle_steps": 20000, "relax_steps": 2500, "flow_steps": 400000, "dt": 2e-5}
+    for k in (1, 2, 3):
+        write_json(segment_folder(run_dir, k) / "params.json", {"deck": deck | ({"flow_steps": 100000} if k > 1 else {})})
+    for k in (1, 2):
+        write_json(segment_folder(run_dir, k) / "result.json", {"segment": k})
+    (segment_folder(run_dir, 1) / "log.liggghts").write_text("   122500    58000   57000  0.1  0.7\n")
+    (segment_folder(run_dir, 3) / "log.liggghts").write_text(
+        "Loop time of 150 on 1 procs for 12500 steps with 58000 atoms\n"
+        "   272500    58100   56900  0.1  0.7\n   272500    58100   56900  0.1  0.7\n"
+        "   277500    58032   56824  0.1  0.7\n")
+    (run,) = campaign_status(folder)["runs"]
+    assert run["state"] == "stopped" and run["finished_stages"] == 2
+    assert "a rerun of its command goes on after its 2 finished stages" in status_text(campaign_status(folder))
+    with CampaignLock(folder):
+        (run,) = campaign_status(folder)["runs"]
+        assert run["state"] == "running" and (run["step"], run["steps"]) == (277500, 422500)
+        assert run["pace"] == pytest.approx(12500 / 150) and run["grains"] == 56824
+        assert "step 277500 of 422500 (66%), about 29 min left at its last pace" in status_text(campaign_status(folder))

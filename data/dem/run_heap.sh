@@ -49,6 +49,19 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --se
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-lengths --workers 2
+# (L = 60 d ran as one engine run a heap. L = 120 d runs checkpointed, --checkpoint-interval 1: the flow as
+# 8 engine runs of 1 s, each from the restart of the one before, so that a run stopped at a session's end
+# goes on after its last finished second on the machine that holds it; the interval is run control, so
+# the folder takes them; one worker beside a plane campaign:)
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --checkpoint-interval 1 \
+    --out data/dem/heap-wedge-lengths --workers 1
+# The check of checkpointing: L = 60 d seed 1 checkpointed, beside the one-run seeds above (the same
+# set-up; only the refill's random stream differs, restarted each second):
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 --flow-time 8 \
+    --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --checkpoint-interval 1 \
+    --out data/dem/heap-checkpointed --workers 1
+#   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-checkpointed --out data/dem/heap-checkpointed-check
 # L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d). L = 480 d started at 22 deg (2026-12-16,
 # stopped after 2.8 s of flow, no result): from a surface below theta_stop of the flowing layer the flow
 # front advances by deposition at about 60 d/s (x = 114 d at 2.05 s, 160 d at 2.8 s), so it would reach
