@@ -303,3 +303,35 @@ def test_a_resumed_descent_reads_back_its_prepare_and_runs_the_descent_in_a_clea
     result = descend_at_rate(TINY, tmp_path, rate=10.0, resume=True)
     assert fake_engine.runs == [tmp_path / "descent"] and not (tmp_path / "descent" / "stale.txt").exists()
     assert result["resumed_stages"] == 1 and 20.5 < result["theta_stop"] < 21.0
+
+
+def test_status_of_a_run_that_failed_while_the_runner_works_on_others_is_failed(tmp_path):
+    # A runner holds the folder; R2-s2's last attempt failed (its error written after its last logged
+    # line): failed, and what a rerun keeps, not "running". Once a rerun logs again, it is running.
+    import os
+    import time
+
+    from granflow.dem.campaign import CampaignLock
+
+    folder = tmp_path / "plane"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "plane", "thicknesses": [2.0], "seeds": [1, 2]}))
+    run_dir = folder / "runs" / "R2-s2"
+    _recorded_probe(run_dir / "probe-01-015.000")
+    (run_dir / "job.json").write_text("{}")
+    (run_dir / "progress.log").write_text("probe 15.000 deg (dwell 0.5 s): stopped\n")
+    error = folder / "results" / "R2-s2.error.txt"
+    error.write_text("engine error: ERROR on proc 0: Cannot open restart file\n")
+    past = time.time() - 60.0
+    os.utime(run_dir / "progress.log", (past, past))
+    with CampaignLock(folder):
+        got = {r["key"]: r for r in campaign_status(folder)["runs"]}
+        assert got["R2-s2"]["state"] == "failed" and got["R2-s2"]["finished_stages"] == 1
+        assert "  R2-s2: failed; a rerun of its command goes on after its 1 finished stage" in \
+            status_text(campaign_status(folder)).splitlines()
+        with open(run_dir / "progress.log", "a") as fh:  # the rerun's first line
+            fh.write("resuming the interrupted run: its finished stages are read back\n")
+        os.utime(error, (past - 60.0, past - 60.0))
+        assert {r["key"]: r for r in campaign_status(folder)["runs"]}["R2-s2"]["state"] == "running"
+    error.unlink()
+    assert {r["key"]: r for r in campaign_status(folder)["runs"]}["R2-s2"]["state"] == "stopped"

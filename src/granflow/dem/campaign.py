@@ -789,8 +789,11 @@ def campaign_status(folder):
         run_dir = runs / key
         if (results / f"{key}.json").exists():
             run["state"] = "done"
-        elif (results / f"{key}.error.txt").exists() and not run_dir.exists():
+        elif _failed_last(results / f"{key}.error.txt", run_dir):
             run["state"] = "failed"
+            job = _read_json(run_dir / "job.json")
+            if isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job):
+                run["finished_stages"] = _finished_stages(run_dir)
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
@@ -814,6 +817,21 @@ def campaign_status(folder):
         out.append(run)
     return {"folder": str(folder), "kind": recorded.get("kind", "plane"), "command": recorded.get("command"),
             "runner": runner, "runs": out}
+
+
+def _failed_last(error, run_dir):
+    """Whether a run's last attempt failed: its error file is there, and its run folder is gone or has
+    logged nothing since (a rerun's first line in progress.log comes after the error it retries; while
+    a runner works on the others, a failed run waits for the next rerun)."""
+    try:
+        failed_at = error.stat().st_mtime
+    except OSError:
+        return False
+    progress = run_dir / "progress.log"
+    try:
+        return (progress if progress.exists() else run_dir).stat().st_mtime <= failed_at
+    except OSError:
+        return True  # no run folder: nothing ran since
 
 
 def _read_json(path):
