@@ -819,6 +819,11 @@ def campaign_status(folder):
             "runner": runner, "runs": out}
 
 
+def _count(n, noun):
+    """'1 probe', '2 probes': a count and its noun, plural unless the count is one."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def _failed_last(error, run_dir):
     """Whether a run's last attempt failed: its error file is there, and its run folder is gone or has
     logged nothing since (a rerun's first line in progress.log comes after the error it retries; while
@@ -873,13 +878,13 @@ def status_text(status):
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
         elif "finished_stages" in run:
             n = run["finished_stages"]
-            text += (f"; a rerun of its command goes on after its {n} finished stage{'s' if n != 1 else ''}"
+            text += (f"; a rerun of its command goes on after its {_count(n, 'finished stage')}"
                      if n else "; a rerun starts it again (no stage had finished)")
         elif "last" in run:
             if "elapsed" in run:
                 text += f" for {run['elapsed'] / 60.0:.0f} min{' since it was resumed' if run.get('resumed') else ''}"
             if run["probes"]:
-                text += f", {run['probes']} probe{'s' if run['probes'] > 1 else ''} so far"
+                text += f", {_count(run['probes'], 'probe')} so far"
             text += f"; last: {run['last']}"
         lines.append(text)
     return "\n".join(lines)
@@ -1148,7 +1153,7 @@ class Runner:
             for spec in todo:
                 if resumable_job(spec):
                     n = _finished_stages(pathlib.Path(spec["run_dir"]))
-                    log(f"  {spec['key']}: interrupted; goes on after its {n} finished stage{'s' if n != 1 else ''}")
+                    log(f"  {spec['key']}: interrupted; goes on after its {_count(n, 'finished stage')}")
             own = executor is None and bool(todo)
             if own:
                 context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
