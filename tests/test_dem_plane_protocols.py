@@ -9,7 +9,6 @@ may depend on the dwell as a creeping layer's would.
 import json
 import math
 import pathlib
-import shutil
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ import pytest
 from granflow.cli import main
 from granflow.dem.campaign import CSV_NAME, TABLES, Campaign, plane_defaults, read_table, summarize
 from granflow.dem.deck import SATURATION_SPACING, saturated_monolayer
-from granflow.dem.engine import ENGINES, EngineProfile
+from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import ConfigError
 from granflow.dem.plane import (PROTOCOLS, PlaneSetup, _bisect, _converge, _rebracket, converged_stop_angle,
                                 descend_at_rate, descent_stop)
@@ -305,20 +304,11 @@ def test_protocol_options_are_checked_as_parsed(tmp_path, capsys, option, messag
 
 TINY = PlaneSetup(thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
                   dwell=0.25, max_dwell=0.5)
-ENGINE_MARKS = [pytest.param("liggghts", marks=pytest.mark.liggghts),
-                pytest.param("lammps", marks=pytest.mark.lammps)]
 
 
-def _profile(engine):
-    if shutil.which(ENGINES[engine].binary) is None:
-        pytest.skip(f"{engine} is not installed")
-    return EngineProfile(engine=engine)
-
-
-@pytest.mark.parametrize("engine", ENGINE_MARKS)
-def test_descent_lowers_the_angle_at_its_rate_and_counts_rotation(tmp_path, engine):
+def test_descent_lowers_the_angle_at_its_rate_and_counts_rotation(tmp_path, engine_profile):
     rate, low = 20.0, 10.0
-    result = descend_at_rate(TINY, tmp_path, _profile(engine), rate=rate, low=low)
+    result = descend_at_rate(TINY, tmp_path, engine_profile, rate=rate, low=low)
     theta = np.array(result["descent_theta"])
     # One check every check_interval: the angle at check k is flow_angle - rate * k * dt_check, to the
     # thermo output's printed digits (1e-6 deg).
@@ -338,10 +328,9 @@ def test_descent_lowers_the_angle_at_its_rate_and_counts_rotation(tmp_path, engi
     assert (tmp_path / "stop_angle.json").exists()
 
 
-@pytest.mark.parametrize("engine", ENGINE_MARKS)
-def test_converged_measurement_doubles_the_dwell_on_a_jammed_base(tmp_path, engine):
+def test_converged_measurement_doubles_the_dwell_on_a_jammed_base(tmp_path, engine_profile):
     setup = PlaneSetup(**{**TINY.to_dict(), "base": "jammed"})
-    result = converged_stop_angle(setup, tmp_path, _profile(engine), low=12.0, precision=4.0, longest_dwell=0.5)
+    result = converged_stop_angle(setup, tmp_path, engine_profile, low=12.0, precision=4.0, longest_dwell=0.5)
     passes = result["passes"]
     assert [p["dwell"] for p in passes] == [0.25, 0.5][:len(passes)] and len(passes) == 2
     assert [p["max_dwell"] for p in passes] == [0.5, 1.0]

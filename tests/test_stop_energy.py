@@ -11,7 +11,6 @@ import json
 import math
 import pathlib
 import re
-import shutil
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from granflow.dem.campaign import (CSV_COLUMNS, CSV_NAME, SETUP_COLUMNS, TABLES,
                                    read_table)
 from granflow.dem.compare import compare_rows, compare_tables
 from granflow.dem.deck import check_variables, deck_includes, resolve_deck
-from granflow.dem.engine import ENGINES, EngineProfile
+from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import ConfigError
 from granflow.dem.files import write_json
 from granflow.dem.heap import HEAP, WEDGE_HEAP, HeapSetup
@@ -229,15 +228,10 @@ def test_the_option_reaches_the_set_up(tmp_path, monkeypatch):
 
 TINY = PlaneSetup(thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
                   dwell=0.1, max_dwell=0.1)
-ENGINE_MARKS = [pytest.param("liggghts", marks=pytest.mark.liggghts),
-                pytest.param("lammps", marks=pytest.mark.lammps)]
 
 
-@pytest.mark.parametrize("engine", ENGINE_MARKS)
-def test_kpg_counts_what_the_rule_says(tmp_path, engine):
-    if shutil.which(ENGINES[engine].binary) is None:
-        pytest.skip(f"{engine} is not installed")
-    profile = EngineProfile(engine=engine)
+def test_kpg_counts_what_the_rule_says(tmp_path, engine_profile):
+    profile = engine_profile
     prep = PREPARE.execute(TINY, tmp_path / "prepare", profile)
     mgd = TINY.density * math.pi / 6 * TINY.diameter ** 3 * TINY.gravity * TINY.diameter
     for stop_energy, weight in (("translational", 0.0), ("total", 1.0)):
