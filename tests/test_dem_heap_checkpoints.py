@@ -197,6 +197,8 @@ class _FakeEngine:
             (run_dir / name).write_text(text)
         if f"write_restart {bed.CHECKPOINT_NAME}" in files["flow.in"]:
             (run_dir / bed.CHECKPOINT_NAME).write_bytes(b"state")
+        for name in (profile.log_name, "frames.dump"):
+            (run_dir / name).write_text("")
         self.runs.append(run_dir.name)
         blocks = len(_runs(files["flow.in"])) + (3 if "fill.in" in files else 0)
         return SimpleNamespace(thermo=[{"Step": [0, 1]}] * blocks, wall_time=2.0, version="fake", log="")
@@ -241,6 +243,9 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
     (segment_folder(tmp_path, 3) / "result.json").unlink()
     rerun()
     assert not (segment_folder(tmp_path, 3) / "stale.txt").exists()
+    # The analysis reads each segment's log and dump: a segment without its dump runs again.
+    (segment_folder(tmp_path, 2) / "frames.dump").unlink()
+    assert rerun().resumed_segments == 1 and fake_engine.runs == names[1:]
     # Each later segment starts from the restart of the one before, by its absolute path.
     params = json.loads((segment_folder(tmp_path, 3) / "params.json").read_text())
     assert params["deck"]["restart_in"] == str((segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).resolve())
@@ -299,3 +304,56 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
         assert run["state"] == "running" and (run["step"], run["steps"]) == (277500, 422500)
         assert run["pace"] == pytest.approx(12500 / 150) and run["grains"] == 56824
         assert "step 277500 of 422500 (66%), about 29 min left at its last pace" in status_text(campaign_status(folder))
+
+
+def test_a_chain_stopped_right_after_a_redone_segment_reads_back_no_segment_of_the_chain_before(tmp_path,
+                                                                                                fake_engine,
+                                                                                                monkeypatch):
+    # Segment 1 is redone (its record gone); the run is stopped right after it, before segment 2's turn.
+    # Segments 2 and 3 of the chain before started from the old segment 1's restart: the next rerun must
+    # not read them back, though their params (the same restart path) would match.
+    from granflow.dem import heap
+    from granflow.dem.heap import run_segments
+
+    setup = dataclasses.replace(TINY, flow_time=0.3, checkpoint_interval=0.1)
+    run_segments(setup, tmp_path)
+    (segment_folder(tmp_path, 1) / "result.json").unlink()
+    real = heap.WEDGE_HEAP_CONTINUE.execute
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(heap.WEDGE_HEAP_CONTINUE, "execute", stop)
+    with pytest.raises(KeyboardInterrupt):
+        run_segments(setup, tmp_path, resume=True)
+    assert (segment_folder(tmp_path, 1) / "result.json").is_file()
+    assert not (segment_folder(tmp_path, 3) / "result.json").exists()
+    monkeypatch.setattr(heap.WEDGE_HEAP_CONTINUE, "execute", real)
+    fake_engine.runs.clear()
+    again = run_segments(setup, tmp_path, resume=True)
+    assert again.resumed_segments == 1 and fake_engine.runs == ["segment-02", "segment-03"]
+
+
+def test_a_segment_without_its_dump_is_an_incomplete_run_named_in_one_line(tmp_path, fake_engine):
+    from granflow.dem.errors import OutputError
+    from granflow.dem.heap import heap_outputs, run_segments
+
+    setup = dataclasses.replace(TINY, flow_time=0.3, checkpoint_interval=0.1)
+    run_segments(setup, tmp_path)
+    (segment_folder(tmp_path, 2) / "frames.dump").unlink()
+    with pytest.raises(OutputError, match="segment 2 of 3 has no frames.dump: the run is not complete"):
+        heap_outputs(setup, tmp_path, "log.liggghts")
+
+
+def test_segment_folders_are_ordered_by_number():
+    import tempfile
+
+    from granflow.dem.heap import segment_folders
+
+    with tempfile.TemporaryDirectory() as root:
+        root = pathlib.Path(root)
+        for k in (100, 9, 11, 2):
+            segment_folder(root, k).mkdir()
+        (root / "segment-xx").mkdir()
+        (root / "segment-03.txt").write_text("")
+        assert [p.name for p in segment_folders(root)] == ["segment-02", "segment-09", "segment-11", "segment-100"]

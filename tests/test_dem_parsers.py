@@ -120,6 +120,11 @@ def test_check_log_accepts_a_good_run(tmp_path):
     check_log((DATA / "prepare.log").read_text(), 0, tmp_path, end_marker="GRANFLOW_PREPARED")
 
 
+def test_check_log_reads_a_stop_said_on_the_screen_only(tmp_path):
+    with pytest.raises(RunIncomplete, match="stopped by a signal"):
+        check_log(GOOD, 0, tmp_path, screen_text="WARNING: Forced restart written (./src/output.cpp:427)\n")
+
+
 def test_check_log_refuses_a_deck_that_did_not_reach_its_end(tmp_path):
     with pytest.raises(RunIncomplete, match="no 'GRANFLOW_PROBE' in the log"):
         check_log(GOOD, 0, tmp_path, end_marker="GRANFLOW_PROBE")

@@ -699,24 +699,33 @@ def _engine_progress(run_dir):
     The balance, during the flow only, is :func:`_grains_balance` (None before the flow or unknown).
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
+    from granflow.dem.heap import segment_folders
 
-    segments = sorted(run_dir.glob("segment-*/"))  # a checkpointed heap: totals in its first, steps in its last
-    params, run_dir = (segments[0] / "params.json", segments[-1]) if segments else (run_dir / "params.json", run_dir)
+    # A checkpointed heap: totals in its first segment's params; step and pace in its latest segment
+    # that logged any (the one just begun may not have yet), the pace from an earlier one if need be.
+    segments = segment_folders(run_dir)
+    params = (segments[0] if segments else run_dir) / "params.json"
     try:
         deck = json.loads(params.read_text())["deck"]
         total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
     except (OSError, ValueError, KeyError, TypeError):
         return None
     names = sorted({family.log_name for family in ENGINES.values()} | {STDOUT_NAME})
-    found = [(step, name) for step, name in ((_last_step(run_dir / n), n) for n in names) if step is not None]
-    if not found:
+    logged = []  # (folder, its most advanced output's name, that output's last step), latest first
+    for folder in reversed(segments) if segments else [run_dir]:
+        found = [(step, name) for step, name in ((_last_step(folder / n), n) for n in names) if step is not None]
+        if found:
+            step, name = max(found)
+            logged.append((folder, name, step))
+    if not logged:
         return None
-    step, name = max(found)
+    folder, name, step = logged[0]
     try:
-        balance = _grains_balance(_tail(run_dir / name), float(deck["dt"])) if step > total - int(deck["flow_steps"]) else None
+        balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - int(deck["flow_steps"]) else None
     except (KeyError, TypeError, ValueError):
         balance = None
-    return step, total, _last_loop_rate(run_dir / name), balance
+    pace = next((rate for rate in (_last_loop_rate(f / n) for f, n, _ in logged) if rate is not None), None)
+    return step, total, pace, balance
 
 
 def _logged_progress(run_dir):
@@ -807,8 +816,8 @@ def campaign_status(folder):
                     run["step"], run["steps"], run["pace"], balance = progress
                     if balance is not None:
                         run["grains"], run["grains_rate"] = balance
-                    first = run_dir / "segment-01" if (run_dir / "segment-01").is_dir() else run_dir
-                    run["elapsed"] = max(0.0, time.time() - (first / "params.json").stat().st_mtime)
+                    if not (run_dir / "segment-01").is_dir():  # a resumed checkpointed heap's would mislead
+                        run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
                 run.update(_logged_progress(run_dir))
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
@@ -871,7 +880,7 @@ def status_text(status):
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
             if run.get("pace"):
                 text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
-            elif share > 0.02:
+            elif share > 0.02 and "elapsed" in run:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
             if "grains" in run:
                 text += (f"; {run['grains']:.0f} grains in the box, {run['grains_rate']:+.0f} per simulated s "

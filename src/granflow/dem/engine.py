@@ -322,14 +322,15 @@ def engine_version(log_text, family=None):
     return match.group(1).strip() if match else ""
 
 
-def check_log(log_text, returncode, run_dir, family=None, end_marker=""):
+def check_log(log_text, returncode, run_dir, family=None, end_marker="", screen_text=""):
     """Raise the error that fits a run's log and exit code; return silently for a good run.
 
     `end_marker`: text the deck prints as its last command; a log without it did not reach the end of
-    its deck (an engine stopped from outside, which LIGGGHTS reports as a finished run)."""
+    its deck (an engine stopped from outside, which LIGGGHTS reports as a finished run). `screen_text`,
+    the engine's captured stdout, is read for the family's stopped_marker too."""
     family = family or ENGINES["liggghts"]
     tail = log_tail(log_text)
-    if family.stopped_marker and family.stopped_marker in log_text:
+    if family.stopped_marker and family.stopped_marker in log_text + screen_text:
         raise RunIncomplete(f"the engine was stopped by a signal and ended its run early ('{family.stopped_marker}')",
                             run_dir, tail)
     errors = [line for line in log_text.splitlines() if line.startswith("ERROR")]
@@ -432,6 +433,7 @@ def run_deck(profile, run_dir, deck_text, files=None, end_marker=""):
     if not text:
         text = (run_dir / STDOUT_NAME).read_text(errors="replace")
     stderr_text = (run_dir / "stderr.txt").read_text(errors="replace")
-    check_log(text + ("\n" + stderr_text if returncode != 0 else ""), returncode, run_dir, family, end_marker)
+    check_log(text + ("\n" + stderr_text if returncode != 0 else ""), returncode, run_dir, family, end_marker,
+              screen_text=(run_dir / STDOUT_NAME).read_text(errors="replace"))
     return EngineRun(run_dir=run_dir, log=text, thermo=parse_thermo(text), wall_time=wall,
                      version=engine_version(text, family))

@@ -350,9 +350,15 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
         context = {"segment": tuple(segment)} | ({} if index == 1 else {"restart_in": restart, "index": index})
         last = index == len(segments)
         recorded = template.finished(setup, folder, profile, required=SEGMENT_KEYS, **context) if read_back else None
-        if recorded is not None and not last and not (folder / bed.CHECKPOINT_NAME).is_file():
-            recorded = None  # the next segment starts from its restart
+        needed = [profile.log_name, "frames.dump"] + ([] if last else [bed.CHECKPOINT_NAME])
+        if recorded is not None and not all((folder / name).is_file() for name in needed):
+            recorded = None  # the analysis reads its log and dump, the next segment starts from its restart
         if recorded is None:
+            if read_back or index == 1:
+                # From here every segment runs anew: no later one of an earlier chain may be read back,
+                # even if this run is stopped before it reaches them (each started from a restart this
+                # chain replaces). Their records go first, then their folders as their turns come.
+                _forget_segments(run_dir, index)
             read_back = False
             was_read = False
             if folder.exists():
@@ -373,6 +379,24 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
     return HeapRunSummary(version=versions[-1], wall_time=sum(walls), segments=len(segments), resumed_segments=reused)
 
 
+def segment_folders(run_dir):
+    """The segment folders a checkpointed heap left in run_dir, by their number (segment-100 after
+    segment-99), whatever chain left them."""
+    found = []
+    for path in pathlib.Path(run_dir).glob("segment-*"):
+        number = path.name[len("segment-"):]
+        if path.is_dir() and number.isdigit():
+            found.append((int(number), path))
+    return [path for _, path in sorted(found)]
+
+
+def _forget_segments(run_dir, first):
+    """Remove the result.json of segment `first` and of every one after it (of whatever chain left them)."""
+    for path in segment_folders(run_dir):
+        if int(path.name[len("segment-"):]) >= first:
+            (path / "result.json").unlink(missing_ok=True)
+
+
 def insertions(log_text, fix_id="feeder"):
     """(step, grains inserted) for every insertion event of one insert fix, from the log."""
     return analysis.insertions(log_text, fix_id)
@@ -381,13 +405,18 @@ def insertions(log_text, fix_id="feeder"):
 def heap_outputs(setup, run_dir, log_name=LOG_NAME):
     """(engine log text, dump frames) of a finished heap run: its one engine run's, or a checkpointed
     heap's segments' in order, logs one after the other and the frames of each segment after the last
-    step of the one before (a segment's dump repeats the step the one before ended on)."""
+    step of the one before (a segment's dump repeats the step the one before ended on where that is a
+    dump step). OutputError, naming the segment, where one lacks its log or dump."""
     run_dir = pathlib.Path(run_dir)
     if not getattr(setup, "checkpoint_interval", 0.0):
         return (run_dir / log_name).read_text(errors="replace"), parse_dump(run_dir / "frames.dump")
     texts, frames = [], []
     for index in range(1, len(setup.segments) + 1):
         folder = segment_folder(run_dir, index)
+        for name in (log_name, "frames.dump"):
+            if not (folder / name).is_file():
+                raise OutputError(f"segment {index} of {len(setup.segments)} has no {name}: the run is not "
+                                  "complete (rerun its command to resume it)", folder)
         texts.append((folder / log_name).read_text(errors="replace"))
         last = frames[-1]["step"] if frames else -1
         frames += [frame for frame in parse_dump(folder / "frames.dump") if frame["step"] > last]
