@@ -294,6 +294,51 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_probe_and_runs_al
     assert fake_engine.runs == [tmp_path / "prepare", *probes]
 
 
+def test_a_run_stopped_right_after_a_redone_stage_reads_back_no_later_stage_of_the_run_before(tmp_path, fake_engine,
+                                                                                             monkeypatch):
+    # Probe 3 is redone (its record gone) and the run is stopped right after it, before probe 4's turn.
+    # Probes 4 on, of the run before, started from probe 3's old end state: the next rerun must not read
+    # them back, though their records (same angle, same state path) would match. Likewise after a
+    # redone prepare, for every probe.
+    from granflow.dem import plane
+
+    whole = _converged(tmp_path, resume=False)
+    probes = [pathlib.Path(p["run_dir"]) for p in whole["probes"]]
+    real = plane.probe
+
+    def stop_after(n):
+        calls = []
+
+        def probe(*args, **kwargs):
+            if len(calls) == n:
+                raise KeyboardInterrupt
+            calls.append(1)
+            return real(*args, **kwargs)
+        return probe
+
+    (probes[2] / "result.json").unlink()
+    monkeypatch.setattr(plane, "probe", stop_after(1))  # probe 3 runs, probe 4 is where it stops
+    with pytest.raises(KeyboardInterrupt):
+        _converged(tmp_path, resume=True)
+    assert (probes[2] / "result.json").is_file()
+    assert not any((p / "result.json").exists() for p in probes[3:])
+    monkeypatch.setattr(plane, "probe", real)
+    fake_engine.runs.clear()
+    resumed = _converged(tmp_path, resume=True)
+    assert fake_engine.runs == probes[3:] and resumed["resumed_stages"] == 4  # prepare, probes 1-3
+    # The prepare is redone and the run stopped before its first probe: no probe reads back after.
+    (tmp_path / "prepare" / "flowing.restart").unlink()
+    monkeypatch.setattr(plane, "probe", stop_after(0))
+    with pytest.raises(KeyboardInterrupt):
+        _converged(tmp_path, resume=True)
+    assert (tmp_path / "prepare" / "result.json").is_file()
+    assert not any((p / "result.json").exists() for p in probes)
+    monkeypatch.setattr(plane, "probe", real)
+    fake_engine.runs.clear()
+    _converged(tmp_path, resume=True)
+    assert fake_engine.runs == probes
+
+
 def test_a_resumed_descent_reads_back_its_prepare_and_runs_the_descent_in_a_cleared_folder(tmp_path, fake_engine):
     from granflow.dem.plane import descend_at_rate
 

@@ -265,9 +265,32 @@ PREPARED_KEYS = ("restart", "wall_time", "n_grains", "n_base", "measured_thickne
 
 
 def _fresh(run_dir):
-    """An empty stage folder: what a stage killed mid-run left there goes first."""
+    """An empty stage folder: what a stage killed mid-run left there goes first (its record first of
+    all, so that a stop mid-removal leaves nothing that reads back)."""
     if run_dir.exists():
+        (run_dir / "result.json").unlink(missing_ok=True)
         shutil.rmtree(run_dir)
+
+
+def _forget_stages(root, keep=()):
+    """Remove the record (result.json) of every stage folder under a run's folder `root` but those in
+    `keep`: once a stage runs anew, every later one must too, since each started from a state this run
+    replaces; removed before that stage runs, so a run stopped at any moment after never reads one back."""
+    kept = {pathlib.Path(k).resolve() for k in keep}
+    for record in pathlib.Path(root).rglob("result.json"):
+        stage = record.parent.name
+        if (stage in ("prepare", "descent") or stage.startswith("probe-")) and record.parent.resolve() not in kept:
+            record.unlink(missing_ok=True)
+
+
+def _reused_prepare(setup, run_dir, profile):
+    """What a prepare that finished in `run_dir` with these inputs recorded (with `reused` True), if it
+    still has its flowing state, else None (see :func:`prepare`)."""
+    info = PREPARE.finished(setup, run_dir, profile, required=PREPARED_KEYS)
+    restart = run_dir / "flowing.restart"
+    if info is not None and restart.is_file():
+        return info | {"restart": str(restart.resolve()), "reused": True}
+    return None
 
 
 def prepare(setup, run_dir, profile=None, resume=False):
@@ -279,10 +302,9 @@ def prepare(setup, run_dir, profile=None, resume=False):
     """
     run_dir = pathlib.Path(run_dir)
     if resume:
-        info = PREPARE.finished(setup, run_dir, profile, required=PREPARED_KEYS)
-        restart = run_dir / "flowing.restart"
-        if info is not None and restart.is_file():
-            return info | {"restart": str(restart.resolve()), "reused": True}
+        reused = _reused_prepare(setup, run_dir, profile)
+        if reused is not None:
+            return reused
         _fresh(run_dir)
     info = PREPARE.execute(setup, run_dir, profile)
     write_json(run_dir / "result.json", info)
@@ -458,8 +480,16 @@ class _Chain:
     it, so once a stage runs anew (it had not finished, or its inputs changed) every later one runs anew
     too, in a cleared folder, even where an earlier run's record would seem to match."""
 
-    def __init__(self, resume=False, prepare_reused=False):
+    def __init__(self, resume=False, prepare_reused=False, root=None):
         self.resume, self.read_back = bool(resume), bool(resume and prepare_reused)
+        self.root = None if root is None else pathlib.Path(root)
+        self.kept = [self.root / "prepare"] if self.root is not None else []  # the stages read back so far
+
+    def stop_reading(self):
+        """From the current stage on, every stage runs anew: the later records of the run before go now."""
+        self.read_back = False
+        if self.root is not None:
+            _forget_stages(self.root, self.kept)
 
 
 class _Prober:
@@ -474,10 +504,14 @@ class _Prober:
 
     def __call__(self, theta):
         folder = self.folder / f"probe-{len(self.probes) + 1:02d}-{theta:07.3f}"
+        p = None
         if self.chain.read_back:
-            p = probe(self.setup, folder, theta, self.restart, self.profile, resume=True)
-            self.chain.read_back = p.reused
-        else:
+            p = _reused_probe(self.setup, folder, theta, self.restart, self.profile, self.setup.dwell, "end.restart")
+            if p is None:
+                self.chain.stop_reading()
+            else:
+                self.chain.kept.append(folder)
+        if p is None:
             if self.chain.resume:
                 _fresh(folder)  # an earlier run's probe here started from another state
             p = probe(self.setup, folder, theta, self.restart, self.profile)
@@ -563,6 +597,8 @@ def _converge(pass_prober, dwell, *, low, flow_angle, precision, longest_dwell, 
 
 
 def _prepared(setup, run_dir, profile, log, resume=False):
+    if resume and _reused_prepare(setup, run_dir / "prepare", profile) is None:
+        _forget_stages(run_dir)  # every stage after it started from the state a new prepare replaces
     prep = prepare(setup, run_dir / "prepare", profile, resume=resume)
     log(f"prepared R={prep['measured_thickness']:.2f} d ({prep['n_grains']} grains), "
         f"KE/grain at {setup.flow_angle:g} deg = {prep['ke_end_of_flow']:.3g} m g d"
@@ -641,7 +677,8 @@ def find_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.25, l
     start = time.perf_counter()
     prep = _prepared(setup, run_dir, profile, log, resume)
     probes = []
-    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes, _Chain(resume, prep.get("reused")))
+    run_probe = _Prober(setup, run_dir, profile, prep["restart"], log, probes,
+                        _Chain(resume, prep.get("reused"), root=run_dir))
     lo, hi = float(low), float(setup.flow_angle)
     if not run_probe(lo):
         raise ConfigError(f"the layer still flows at low = {lo:g} deg; lower it", run_dir)
@@ -702,7 +739,7 @@ def converged_stop_angle(setup, run_dir, profile=None, *, low=15.0, precision=0.
     run_dir = pathlib.Path(run_dir)
     start = time.perf_counter()
     prep = _prepared(setup, run_dir, profile, log, resume)
-    per_pass, chain = [], _Chain(resume, prep.get("reused"))
+    per_pass, chain = [], _Chain(resume, prep.get("reused"), root=run_dir)
 
     def pass_prober(dwell, factor):
         pass_setup = dataclasses.replace(setup, dwell=dwell, max_dwell=setup.max_dwell * factor)
