@@ -357,3 +357,13 @@ def test_segment_folders_are_ordered_by_number():
         (root / "segment-xx").mkdir()
         (root / "segment-03.txt").write_text("")
         assert [p.name for p in segment_folders(root)] == ["segment-02", "segment-09", "segment-11", "segment-100"]
+
+
+def test_the_heap_table_says_how_many_engine_runs_each_flow_took():
+    from granflow.dem.campaign import TABLES
+
+    result = {"setup": dataclasses.replace(TINY, checkpoint_interval=0.1).to_dict(), "length": 24.0, "width": 4.0,
+              "rate": 1000.0, "seed": 1, "steady": False, "wall_time": 1.0, "engine_version": "x", "segments": 2}
+    assert TABLES["heap"].row(result)["segments"] == 2
+    del result["segments"]  # a one-run heap's result, and every result from before checkpoints
+    assert TABLES["heap"].row(result)["segments"] == 1

@@ -400,13 +400,14 @@ HEAP_COLUMNS = ("length", "width", "rate", "rate_per_width", "seed", "steady", "
                 "theta_heap", "theta_heap_std", "theta_surface", "theta_surface_std", "theta_interface",
                 "theta_interface_err", "parallel", "guard_distance", "guard_ok", "usable",
                 "R", "R_std", "R_inflection", "R_vertical", "R_inflection_vertical",
-                "inserted", "inserted_rate", "left_the_box", "simulated_time", "wall_time", "ranks",
+                "inserted", "inserted_rate", "left_the_box", "simulated_time", "wall_time", "ranks", "segments",
                 "engine", "engine_version") + HEAP_SETUP_COLUMNS
 
 
 def _heap_row(result):
     row = {name: result.get(name) for name in HEAP_COLUMNS if name not in HEAP_SETUP_COLUMNS}
     row["ranks"] = result.get("ranks", 1)
+    row["segments"] = result.get("segments", 1)  # engine runs of the flow: more than 1 where checkpointed
     row["engine"] = result.get("engine", "liggghts")  # results from before the column: LIGGGHTS, the only engine then
     # Results from before the reduced heap carry no geometry: they are filled boxes.
     defaults = {"geometry": "box", "bed_depth": None, "wedge_angle": None, "initial_angle": None, "exit_height": None,
@@ -429,7 +430,8 @@ TABLES = {
 }
 
 _BOOL_COLUMNS = {"steady", "intermittent", "parallel", "guard_ok", "usable", "converged"}
-_INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box"}
+_INT_COLUMNS = {"seed", "n_probes", "n_grains", "n_base", "ranks", "calm_checks", "inserted", "left_the_box",
+                "segments"}
 _STR_COLUMNS = {"engine", "engine_version", "rolling_model", "key", "geometry", "protocol", "base", "stop_energy",
                 "freeze_line"}
 
