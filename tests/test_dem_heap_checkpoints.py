@@ -24,6 +24,7 @@ from granflow.dem.campaign import absent_setup_value, resumable_job, resumes
 from granflow.dem.errors import ConfigError
 from granflow.dem.files import write_json
 from granflow.dem.heap import WEDGE_HEAP, WEDGE_HEAP_CONTINUE, HeapSetup, run_heap, segment_folder
+from stand_in_engine import StandInEngine
 
 TINY = HeapSetup(length=24.0, width=4.0, geometry="wedge", bed_depth=8.0, exit_height=3.0, feed_length=6.0,
                  rate=1000.0, settle_time=0.15, relax_time=0.02, flow_time=0.2, dump_interval=0.05)
@@ -184,24 +185,16 @@ def test_a_tiny_checkpointed_heap_is_one_flow_and_resumes_after_its_finished_seg
 # The chain without an engine: run_deck replaced by a stand-in that writes what the real one writes
 # (the deck, its files, the restart a segment's flow.in asks for) and one thermo block per flow run.
 
-class _FakeEngine:
-    def __init__(self):
-        self.runs = []
+class _FakeEngine(StandInEngine):
+    wall_time = 2.0
 
-    def __call__(self, profile, run_dir, deck_text, files=None, end_marker=""):
-        from types import SimpleNamespace
-
-        run_dir = pathlib.Path(run_dir)
-        (run_dir / "in.deck").write_text(deck_text)
-        for name, text in (files or {}).items():
-            (run_dir / name).write_text(text)
+    def outputs(self, profile, run_dir, files):
         if f"write_restart {bed.CHECKPOINT_NAME}" in files["flow.in"]:
             (run_dir / bed.CHECKPOINT_NAME).write_bytes(b"state")
         for name in (profile.log_name, "frames.dump"):
             (run_dir / name).write_text("")
-        self.runs.append(run_dir.name)
         blocks = len(_runs(files["flow.in"])) + (3 if "fill.in" in files else 0)
-        return SimpleNamespace(thermo=[{"Step": [0, 1]}] * blocks, wall_time=2.0, version="fake", log="")
+        return [{"Step": [0, 1]}] * blocks
 
 
 @pytest.fixture
@@ -215,7 +208,7 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
     from granflow.dem.heap import run_segments
 
     setup = dataclasses.replace(TINY, flow_time=0.3, checkpoint_interval=0.1)
-    names = ["segment-01", "segment-02", "segment-03"]
+    names = [segment_folder(tmp_path, k) for k in (1, 2, 3)]
     whole = run_segments(setup, tmp_path)
     assert fake_engine.runs == names and (whole.segments, whole.resumed_segments, whole.wall_time) == (3, 0, 6.0)
     assert not (segment_folder(tmp_path, 3) / bed.CHECKPOINT_NAME).exists()  # the last writes none
@@ -331,7 +324,7 @@ def test_a_chain_stopped_right_after_a_redone_segment_reads_back_no_segment_of_t
     monkeypatch.setattr(heap.WEDGE_HEAP_CONTINUE, "execute", real)
     fake_engine.runs.clear()
     again = run_segments(setup, tmp_path, resume=True)
-    assert again.resumed_segments == 1 and fake_engine.runs == ["segment-02", "segment-03"]
+    assert again.resumed_segments == 1 and fake_engine.runs == [segment_folder(tmp_path, k) for k in (2, 3)]
 
 
 def test_a_segment_without_its_dump_is_an_incomplete_run_named_in_one_line(tmp_path, fake_engine):

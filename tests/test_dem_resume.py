@@ -20,6 +20,7 @@ from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import SetupError
 from granflow.dem.files import write_json
 from granflow.dem.plane import PROBE, PlaneSetup, Probe, probe
+from stand_in_engine import StandInEngine
 
 TINY = PlaneSetup(thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03, flow_time=0.05,
                   dwell=0.25, max_dwell=0.5)
@@ -219,19 +220,9 @@ def test_a_run_of_another_job_in_the_folder_is_started_again(tmp_path):
 # The whole chain without an engine: run_deck replaced by a stand-in that writes what the real one
 # writes (deck, files, end state) and a layer that stops below 21 deg and flows above.
 
-class _FakeEngine:
-    def __init__(self):
-        self.runs = []
-
-    def __call__(self, profile, run_dir, deck_text, files=None, end_marker=""):
-        from types import SimpleNamespace
-
-        run_dir = pathlib.Path(run_dir)
-        (run_dir / "in.deck").write_text(deck_text)
-        for name, text in (files or {}).items():
-            (run_dir / name).write_text(text)
+class _FakeEngine(StandInEngine):
+    def outputs(self, profile, run_dir, files):
         params = json.loads((run_dir / "params.json").read_text())
-        self.runs.append(run_dir)
         for name in ("flowing.restart", "end.restart"):
             (run_dir / name).write_bytes(b"state")
         n = TINY.steps(TINY.check_interval)
@@ -242,7 +233,7 @@ class _FakeEngine:
         else:
             kpg = 1e-9 if params.get("theta", 30.0) < 21.0 else 0.5
             thermo = [{"kpg": [kpg], "Step": [i * n, (i + 1) * n]} for i in range(TINY.calm_checks)]
-        return SimpleNamespace(thermo=thermo, wall_time=1.0, version="fake", log="")
+        return thermo
 
 
 @pytest.fixture
