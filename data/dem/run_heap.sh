@@ -79,6 +79,8 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
 # 6.55 s of the 8 s of flow; seed 2 to run):
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
+# (seed 2 with --checkpoint-interval 1 added, so that it spans sessions on the machine that holds it; the
+# interval is run control, the folder takes it)
 # The sealed glued base (--base sealed: the wedge's glued grains, overlapping, hold the bed by
 # themselves, so the wedge has no mesh wall, which is most of the fixes' cost): L = 60 d, seeds 1 and 2, the set-up of
 # heap-wedge-lengths's L = 60 d runs otherwise (so `dem compare ... --any-setup` sets them side by side):
@@ -91,14 +93,14 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs
 # (started at 28 deg, no freezing: the same start here, so the pair differs in width alone).
 #   $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --width 15 --rates 6000 --seeds 1 2 --flow-time 8 \
-#       --bed-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-width-15 --workers 1
+#       --bed-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 --out data/dem/heap-width-15 --workers 1
 #   $gf dem compare data/dem/heap-hysteresis-above data/dem/heap-width-15 --across-width --out data/dem/heap-width
 # theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there. The rates
 # come from R ~ Q^0.64, measured at L = 120 d (R = 6.6 d at 2000 grains/s, 10.3 d at 4000): 600, 1200,
 # 2500 and 5000 grains/s for R of about 3, 4.6, 7.6 and 12 d.
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths L_SAT --rates 600 1200 2500 5000 \
-#       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 \
+#       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-saturated-rates --workers 1
 # (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.
 # The sealed base, a new folder's: the same heap as rsa at L = 60 d (heap-base-sealed.md), 0.79 of the
