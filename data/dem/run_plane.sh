@@ -53,7 +53,7 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # Measured 2026-12-21, on a machine at about half the earlier per-core pace: R = 2 seed 1, 27 min on
     # one core (13 s simulated: it converged at 2 s); R = 14 on 2 ranks, 11.6 ms a step while settling,
     # so 2.4-3.7 h a run there (half on the earlier machine). Run R = 14 at a session's start, alone on
-    # its 2 ranks, and commit each result as it lands. Done: R = 2 (seeds 1 and 2).
+    # its 2 ranks, and commit each result as it lands. Done: R = 2 (seeds 1 and 2), R = 6 seed 1.
     $gf dem plane "${dt[@]}" --R 14 2 6 --seeds 1 2 --workers 1 --ranks 2 --flow-angle 30 --precision 0.5 \
         --length 100 --width 20 --out data/dem/issue11/converged-100x20
     $gf dem sweep data/dem/issue11/converged-20x10 data/dem/issue11/converged-100x20 --out data/dem/issue11/footprint
