@@ -67,9 +67,9 @@ class HeapSetup(GrainMaterial):
     #: downhill end). With freeze_depth 0 it is recorded as None (and None with freezing is "linear").
     freeze_line: str | None = "linear"
     #: Reduced heap only: the flow stage runs as engine runs of this length, each from the restart the one
-    #: before wrote, so that a run stopped mid-flow goes on from its last finished segment (`run_heap`
-    #: with resume); a multiple of freeze_interval (with freezing), dump_interval, thermo_interval and
-    #: feed_every. 0: the flow is one engine run (the campaigns before it). [s]
+    #: before wrote, so that a run stopped mid-flow goes on from its last finished segment
+    #: (`run_segments` with resume); a multiple of freeze_interval (with freezing), dump_interval,
+    #: thermo_interval and feed_every. 0: the flow is one engine run (the campaigns before it). [s]
     checkpoint_interval: float = 0.0
 
     def __post_init__(self):
@@ -232,8 +232,8 @@ class WedgeHeapRun(HeapRun):
 
     def files(self, setup, engine="liggghts", segment=None, **context):
         """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
-        freezing; of a checkpointed heap, its first segment's share) and wedge.in (the wedge's wall, :func:`granflow.dem.bed.wedge_wall_commands`) in the
-        engine's commands; wedge.stl, the wedge's mesh, for LIGGGHTS under an rsa base only (the LAMMPS
+        freezing; of a checkpointed heap, its first segment's share) and wedge.in (the wedge's wall,
+        :func:`granflow.dem.bed.wedge_wall_commands`) in the engine's commands; wedge.stl, the wedge's mesh, for LIGGGHTS under an rsa base only (the LAMMPS
         deck's wedge is a wall on an inclined plane region; a sealed base needs no wall)."""
         geometry = bed.geometry_of(setup)
         blocks = bed.pour_blocks(geometry)
