@@ -412,13 +412,13 @@ def flow_commands(setup, geometry, engine="liggghts", segment=None):
     """
     d = setup.diameter
     flow_steps = setup.steps(setup.flow_time)
-    first, steps_here = (0, flow_steps) if segment is None else segment
+    start, steps_here = (0, flow_steps) if segment is None else segment
     end = ""
     if segment is not None:
         # LAMMPS's thermo reads the refill's count (f_feeder): a thermo without it first, or the
         # restart's set-up refuses the missing fix.
         end = "thermo_style custom step atoms v_nflow c_kef v_kpg\n" if engine == "lammps" else ""
-        end += "unfix feeder\n" + (f"write_restart {CHECKPOINT_NAME}\n" if first + steps_here < flow_steps else "")
+        end += "unfix feeder\n" + (f"write_restart {CHECKPOINT_NAME}\n" if start + steps_here < flow_steps else "")
     if not setup.freeze_depth:
         return f"run {steps_here}\n" + end
     chunk = max(1, setup.steps(setup.freeze_interval))
@@ -447,7 +447,7 @@ def flow_commands(setup, geometry, engine="liggghts", segment=None):
                   "fix frz frozen freeze\n", 'print "GRANFLOW_FROZEN step=${fstep} n=${nfrozen}"\n']
         return lines
 
-    out += freeze(True, restored=first > 0)
+    out += freeze(True, restored=start > 0)
     done = 0
     while done < steps_here:
         steps = min(chunk, steps_here - done)
