@@ -360,3 +360,22 @@ def test_the_heap_table_says_how_many_engine_runs_each_flow_took():
     assert TABLES["heap"].row(result)["segments"] == 2
     del result["segments"]  # a one-run heap's result, and every result from before checkpoints
     assert TABLES["heap"].row(result)["segments"] == 1
+
+
+def test_a_tiny_checkpointed_heap_on_two_ranks_is_one_flow(engine_profile, tmp_path):
+    """The same two segments, with freezing, on 2 MPI ranks (the box cut along x): a restart written and
+    read by both ranks, the frozen group renewed from it on both. One flow: every dump step once, the
+    refill at its rate, the renewals at 0, 0.05, 0.1 and 0.15 s."""
+    from granflow.dem.heap import heap_experiment, heap_outputs
+    from granflow.dem.parsers import parse_thermo
+
+    setup = dataclasses.replace(TINY, checkpoint_interval=0.1, freeze_depth=8.0, freeze_interval=0.05)
+    profile = dataclasses.replace(engine_profile, ranks=2, timeout=300)
+    result = heap_experiment(setup, tmp_path, profile)
+    log_text, frames = heap_outputs(setup, tmp_path, profile.log_name)
+    flow_start = int(parse_thermo(log_text)[-setup.flow_runs]["Step"][0])
+    expected_steps = list(range(-(-flow_start // 5000) * 5000, flow_start + setup.steps(setup.flow_time) + 1, 5000))
+    assert _frames_steps(frames) == expected_steps
+    assert round(setup.rate * setup.flow_time) <= result["inserted"] <= round(setup.rate * setup.flow_time) + 10
+    assert result["frozen_times"] == pytest.approx([0.0, 0.05, 0.1, 0.15]) and result["frozen_grains"][2] > 0
+    assert result["segments"] == 2
