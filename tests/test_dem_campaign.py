@@ -1,8 +1,11 @@
-"""Campaign bookkeeping that needs no engine: waiting on non-concurrent.futures jobs, summaries."""
+"""Campaign bookkeeping that needs no engine: waiting on non-concurrent.futures jobs, summaries, and
+the runs' progress lines."""
+
+import sys
 
 import pytest
 
-from granflow.dem.campaign import completed, summarize
+from granflow.dem.campaign import completed, say, summarize
 
 
 class PollingJob:
@@ -36,3 +39,27 @@ def test_summary_takes_the_union_of_brackets_and_the_seed_spread():
     assert second["theta_stop"] == pytest.approx(23.65)
     assert (second["low"], second["high"], second["error"]) == (23.0, 24.4, pytest.approx(0.7))
     assert second["seed_std"] == pytest.approx(0.6364, abs=1e-4)
+
+
+class Writes:
+    """Stands for an unbuffered stdout: keeps each write as the terminal would receive it."""
+
+    def __init__(self):
+        self.chunks = []
+
+    def write(self, text):
+        self.chunks.append(text)
+
+    def flush(self):
+        pass
+
+
+def test_a_progress_line_is_one_write_so_runs_at_once_do_not_run_together(monkeypatch):
+    # Under PYTHONUNBUFFERED, print("line") wrote the line and its newline apart, and two runs going at
+    # once printed "... in 8 segments  L120-Q2000-s2: ..." on one line (2026-12-22).
+    out = Writes()
+    monkeypatch.setattr(sys, "stdout", out)
+    say("  L120-Q2000-s1: running 8.4 s, in 8 segments")
+    say("  L120-Q2000-s2: running 8.4 s, in 8 segments")
+    assert out.chunks == ["  L120-Q2000-s1: running 8.4 s, in 8 segments\n",
+                          "  L120-Q2000-s2: running 8.4 s, in 8 segments\n"]

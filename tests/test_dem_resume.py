@@ -11,10 +11,12 @@ import json
 import os
 import pathlib
 import shutil
+import sys
 
 import pytest
 
-from granflow.dem.campaign import Campaign, campaign_status, resumable_job, run_job, status_text
+from granflow.dem.campaign import (Campaign, _job_record, campaign_status, job_differences, resumable_job, run_job,
+                                   status_text)
 from granflow.dem.deck import deck_includes, resolve_deck
 from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import SetupError
@@ -122,6 +124,40 @@ def test_a_run_folder_resumes_only_for_the_same_job_and_a_resumable_kind(tmp_pat
     heap = spec | {"kind": "heap"}
     write_json(run_dir / "job.json", heap)
     assert not resumable_job(heap)  # one engine run: nothing to go on from
+
+
+class _Holds:
+    """An executor that runs nothing: its jobs fail at once, as a cluster job lost before it starts."""
+
+    def submit(self, fn, spec):
+        import concurrent.futures
+
+        future = concurrent.futures.Future()
+        future.set_exception(RuntimeError("not run"))
+        return future
+
+
+def test_a_stopped_run_that_will_not_resume_is_named_with_what_changed_before_it_starts_anew(tmp_path):
+    # An engine line that exists (the check before a run finds it); nothing runs it here.
+    campaign = Campaign(tmp_path, (2.0,), (1,), TINY, profile=EngineProfile(binary=sys.executable), precision=4.0)
+    (spec,) = campaign.specs()
+    run_dir = pathlib.Path(spec["run_dir"])
+    assert job_differences(spec) is None  # nothing ran
+    _recorded_probe(run_dir / "probe-01-015.000")
+    write_json(run_dir / "job.json", _job_record(spec | {"profile": spec["profile"] | {"ranks": 2}, "precision": 2.0}))
+    assert job_differences(spec) == ["precision", "profile.ranks"]
+    assert job_differences(spec | {"attempt": "1-2", "profile": spec["profile"] | {"timeout": 60.0, "ranks": 2},
+                                   "precision": 2.0}) == []  # neither changes a stage
+    lines = []
+    campaign.run(executor=_Holds(), log=lines.append)
+    assert ("  R2-s1: its interrupted run ran with other precision, profile.ranks: it starts anew "
+            "(1 finished stage not read back)") in lines
+    # The same job: it goes on, and the line says so instead.
+    write_json(run_dir / "job.json", _job_record(spec))
+    lines.clear()
+    campaign.run(executor=_Holds(), log=lines.append)
+    assert "  R2-s1: interrupted; goes on after its 1 finished stage" in lines
+    assert not any("starts anew" in line for line in lines)
 
 
 def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):

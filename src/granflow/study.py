@@ -695,7 +695,7 @@ def describe_plan(study, throughput=THROUGHPUT_PER_CORE, measured=False):
 # Running, fitting, writing
 
 
-def run_study(study, log=print, command=None):
+def run_study(study, log=None, command=None):
     """Run the study's campaigns (resumable), then :func:`analyse`. Returns the exit status: 0, or 1
     when some run failed (the others are kept and analysed; rerun to retry the failed ones). `command`
     (the CLI's command line) is what the campaign folders record as made them.
@@ -706,6 +706,9 @@ def run_study(study, log=print, command=None):
         The study folder holds runs of other grains or another protocol (:func:`folder_conflicts`), the
         executor cannot be built, or (when every run succeeded) the analysis is refused.
     """
+    from granflow.dem.campaign import say
+
+    log = log or say
     check_folder(study)
     executor = make_executor(study.executor, study.executor_options, study.workers)
     failed = []

@@ -222,6 +222,34 @@ def resumable_job(spec):
         return False
 
 
+def job_differences(spec):
+    """What keeps an interrupted run in `spec`'s run directory from resuming as this job: the names of
+    the job.json entries that differ from the spec (a set-up's or the engine profile's field as
+    "setup.<name>", "profile.<name>"), sorted; [] where it would resume, None where there is no job.json
+    that reads (no earlier run, or one from before job.json)."""
+    recorded = _read_json(pathlib.Path(spec["run_dir"]) / "job.json")
+    if not isinstance(recorded, dict):
+        return None
+    wanted = _job_record(spec)
+    missing = object()  # an entry one side lacks differs, even from None
+    names = set()
+    for key in set(recorded) | set(wanted):
+        old, new = recorded.get(key, missing), wanted.get(key, missing)
+        if isinstance(old, dict) and isinstance(new, dict):
+            names |= {f"{key}.{k}" for k in set(old) | set(new) if old.get(k, missing) != new.get(k, missing)}
+        elif old != new:
+            names.add(key)
+    return sorted(names)
+
+
+def say(line):
+    """Print one line of a campaign's progress in one write. The runs going at once and the runner share
+    the terminal, and with unbuffered output (PYTHONUNBUFFERED) print writes the newline apart, which let
+    their lines run together."""
+    sys.stdout.write(f"{line}\n")
+    sys.stdout.flush()
+
+
 def run_job(spec):
     """Run one measurement of a campaign; module-level so any executor can pickle it. Returns the result.
 
@@ -244,7 +272,7 @@ def run_job(spec):
     def log(line):
         with open(progress, "a") as fh:
             fh.write(line + "\n")
-        print(f"  {key}: {line}", flush=True)
+        say(f"  {key}: {line}")
 
     if resume:
         log(f"{RESUMING}: its finished stages are read back")
@@ -1126,7 +1154,7 @@ class Runner:
                 todo.append(spec)
         return todo
 
-    def run(self, executor=None, workers=None, log=print):
+    def run(self, executor=None, workers=None, log=say):
         """Run what is not done yet; returns the gathered rows (typed).
 
         Failures are reported and listed in `self.failed`, never recorded as results. SIGTERM/SIGINT end
@@ -1162,9 +1190,16 @@ class Runner:
             done = total - len(todo)
             log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
             for spec in todo:
+                run_dir = pathlib.Path(spec["run_dir"])
                 if resumable_job(spec):
-                    n = _finished_stages(pathlib.Path(spec["run_dir"]))
+                    n = _finished_stages(run_dir)
                     log(f"  {spec['key']}: interrupted; goes on after its {_count(n, 'finished stage')}")
+                elif resumes(spec) and run_dir.is_dir() and (n := _finished_stages(run_dir)):
+                    # Say so before its finished stages go: a changed --ranks, say, starts it anew.
+                    changed = job_differences(spec)
+                    why = f"ran with other {', '.join(changed)}" if changed else "has no job.json that reads"
+                    log(f"  {spec['key']}: its interrupted run {why}: it starts anew "
+                        f"({_count(n, 'finished stage')} not read back)")
             own = executor is None and bool(todo)
             if own:
                 context = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
@@ -1367,7 +1402,7 @@ class HeapCampaign(Runner):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
                 "setup": self.setup.to_dict(), "pile_slope": self.pile_slope}
 
-    def reanalyse(self, log=print):
+    def reanalyse(self, log=say):
         """Analyse every finished run again from its dumps (after a change of the analysis); returns rows."""
         from granflow.dem.heap import analyse_heap
 
