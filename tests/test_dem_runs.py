@@ -108,6 +108,21 @@ def test_bad_parameter_is_refused_before_running(tmp_path):
         resolve_deck("plane_prepare.in", {})
 
 
+@pytest.mark.parametrize("cls, field, bad, what", [
+    (HeapSetup, "checkpoint_interval", "1", "a number"),  # was a TypeError from its comparison
+    (HeapSetup, "freeze_depth", "18", "a number"),
+    (HeapSetup, "rate", True, "a number"),
+    (HeapSetup, "seed", 2.0, "an integer"),
+    (HeapSetup, "geometry", None, "a string"),
+    (HeapSetup, "freeze_line", 1, "a string or None"),
+    (PlaneSetup, "thickness", "6", "a number"),
+    (PlaneSetup, "dt", None, "a number"),
+])
+def test_a_value_of_the_wrong_type_from_python_is_refused_by_name(cls, field, bad, what):
+    with pytest.raises(ConfigError, match=f"^{field} = {bad!r} must be {what}$"):
+        cls(**{field: bad})
+
+
 @pytest.mark.liggghts
 def test_campaign_records_no_failed_run(tmp_path, capsys, monkeypatch):
     # Lift the set-up's own time-step limit so that the engine's check/timestep/gran fails the run.

@@ -20,6 +20,21 @@ ROLLING_MODELS = ("epsd2", "cdt", "epsd")
 MAX_RAYLEIGH_FRACTION = 0.2
 
 
+#: The values a set-up's field may hold, by its annotation (the set-ups annotate with these alone).
+_FIELD_TYPES = {"float": ((int, float), "a number"), "int": ((int,), "an integer"), "str": ((str,), "a string"),
+                "str | None": ((str, type(None)), "a string or None")}
+
+
+def check_field_types(obj):
+    """Refuse, with a ConfigError naming the field, a value of the wrong type in a set-up dataclass (a
+    string where a number goes, say, from Python; the CLI and study files convert theirs first)."""
+    for field in dataclasses.fields(obj):
+        types, what = _FIELD_TYPES[field.type]
+        value = getattr(obj, field.name)
+        if isinstance(value, bool) or not isinstance(value, types):
+            raise ConfigError(f"{field.name} = {value!r} must be {what}")
+
+
 def require_positive(obj, names):
     for name in names:
         value = getattr(obj, name)
@@ -61,6 +76,7 @@ class GrainMaterial:
     dt: float = 1e-5  # [s]; about 7 % of the Rayleigh time for these grains
 
     def __post_init__(self):
+        check_field_types(self)
         require_positive(self, ("diameter", "density", "youngs", "gravity", "dt"))
         for name, low, high in (("poisson", 0.0, 0.5), ("restitution", 0.0, 1.0)):
             value = getattr(self, name)
