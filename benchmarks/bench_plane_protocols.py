@@ -2,6 +2,7 @@
 
     python benchmarks/bench_plane_protocols.py            # R = 4 on 20 d x 10 d (about 30 min of one core: run alone)
     python benchmarks/bench_plane_protocols.py --quick    # R = 2 on 6 d x 6 d, coarse: checks that it works
+    python benchmarks/bench_plane_protocols.py --seed 2   # another seed of the same (its grains, its base)
 
 Both start from the same prepared flowing state (same set-up and seed). The converged bisection
 (:func:`granflow.dem.plane.converged_stop_angle`) doubles the dwell until theta_stop moves by less than
@@ -24,6 +25,7 @@ import tempfile
 import time
 
 from granflow.dem.engine import EngineProfile
+from granflow.dem.errors import ConfigError
 from granflow.dem.plane import PlaneSetup, converged_stop_angle, descend_at_rate
 
 TARGET = 1.0 / 3.0
@@ -92,10 +94,14 @@ def main():
                         help="descent rates tried in order, deg/s")
     parser.add_argument("--dt", type=float, default=2e-5,
                         help="time step, s (issue 11's campaigns ran 2e-5) [%(default)s]")
+    parser.add_argument("--seed", type=int, default=1, help="the layer's and the base's seed [%(default)s]")
     parser.add_argument("--engine", default="liggghts")
     parser.add_argument("--out", help="keep run directories here")
     args = parser.parse_args()
-    setup = PlaneSetup(thickness=args.R, dt=args.dt)
+    try:
+        setup = PlaneSetup(thickness=args.R, dt=args.dt, seed=args.seed)
+    except ConfigError as exc:
+        parser.error(str(exc))
     options = {"precision": args.precision, "longest_dwell": args.longest_dwell, "rates": args.rates, "low": 15.0}
     if args.quick:
         setup = dataclasses.replace(setup, thickness=2.0, length=6.0, width=6.0, settle_time=0.1, kick_time=0.03,
