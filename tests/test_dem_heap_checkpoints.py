@@ -105,6 +105,24 @@ def test_a_checkpoint_interval_that_cannot_cut_the_flow_is_refused(change, messa
         HeapSetup(**fields)
 
 
+def test_a_segment_off_the_lammps_refill_cadence_is_refused_for_lammps_only(tmp_path):
+    # LAMMPS deposits one grain every round(1 / (rate dt)) steps, 33 at 3000 grains/s and dt = 1e-5 s, a
+    # fix each segment starts anew: 0.1 s (10000 steps) is not a multiple, so each segment would deposit
+    # 304 grains where the one run deposits 303.03 per 0.1 s (found by a reviewing helper).
+    from granflow.dem.campaign import DECK_CHECKS
+    from granflow.dem.engine import EngineProfile
+    from granflow.dem.heap import check_segment_refill, run_segments
+
+    off = dataclasses.replace(TINY, rate=3000.0, checkpoint_interval=0.1)
+    with pytest.raises(ConfigError, match=r"multiple of the LAMMPS refill's period, one grain every 33 steps"):
+        DECK_CHECKS["heap"](off, EngineProfile(engine="lammps"))
+    with pytest.raises(ConfigError, match="LAMMPS refill's period"):
+        run_segments(off, tmp_path, EngineProfile(engine="lammps"))
+    assert not any(tmp_path.iterdir())  # refused before anything is written
+    check_segment_refill(off, "liggghts")  # LIGGGHTS refills every feed_every, which HeapSetup checks
+    check_segment_refill(dataclasses.replace(TINY, rate=1000.0, checkpoint_interval=0.1), "lammps")  # 100 steps
+
+
 def test_only_a_checkpointed_heap_resumes_and_older_folders_read_as_one_engine_run(tmp_path):
     run_dir = tmp_path / "runs" / "L24-Q1000-s1"
     run_dir.mkdir(parents=True)
@@ -289,6 +307,7 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
         "Loop time of 150 on 1 procs for 12500 steps with 58000 atoms\n"
         "   272500    58100   56900  0.1  0.7\n   272500    58100   56900  0.1  0.7\n"
         "   277500    58032   56824  0.1  0.7\n")
+    write_json(run_dir / "result.json", {"theta_heap": 22.0})  # the run's own, before results/: not a stage
     (run,) = campaign_status(folder)["runs"]
     assert run["state"] == "stopped" and run["finished_stages"] == 2
     assert "a rerun of its command goes on after its 2 finished stages" in status_text(campaign_status(folder))
@@ -320,7 +339,7 @@ def test_a_chain_stopped_right_after_a_redone_segment_reads_back_no_segment_of_t
     with pytest.raises(KeyboardInterrupt):
         run_segments(setup, tmp_path, resume=True)
     assert (segment_folder(tmp_path, 1) / "result.json").is_file()
-    assert not (segment_folder(tmp_path, 3) / "result.json").exists()
+    assert not segment_folder(tmp_path, 3).exists()  # nor its log, which dem status would read as this run's
     monkeypatch.setattr(heap.WEDGE_HEAP_CONTINUE, "execute", real)
     fake_engine.runs.clear()
     again = run_segments(setup, tmp_path, resume=True)

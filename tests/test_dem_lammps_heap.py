@@ -47,9 +47,11 @@ def test_tiny_heap_on_lammps_through_the_seam(tmp_path):
     assert result["left_the_box"] >= 0
 
 
-def test_reanalyse_uses_each_runs_own_set_up_not_the_command_lines(tmp_path):
+@pytest.mark.parametrize("command_engine", ["lammps", "liggghts"])
+def test_reanalyse_uses_each_runs_own_set_up_not_the_command_lines(tmp_path, command_engine):
     # A run made at dt = 2e-5 s, reanalysed by a command that does not repeat --dt: its times (step x dt)
-    # and everything timed from them stay those of its own set-up.
+    # and everything timed from them stay those of its own set-up. Nor need it repeat --engine lammps:
+    # the run's log is its own engine's (log.lammps; before, it looked for log.liggghts and failed).
     import dataclasses
     import json
 
@@ -67,9 +69,10 @@ def test_reanalyse_uses_each_runs_own_set_up_not_the_command_lines(tmp_path):
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "L24-Q2000-s1.json").write_text(json.dumps(old))
     campaign = HeapCampaign(tmp_path, (24.0,), (2000.0,), (1,), HeapSetup(width=4.0, flow_time=0.3, settle_time=0.2),
-                            EngineProfile(engine="lammps"))
+                            EngineProfile(engine=command_engine))
     assert campaign.setup.dt == 1e-5
     campaign.reanalyse(log=lambda line: None)
     new = json.loads((tmp_path / "results" / "L24-Q2000-s1.json").read_text())
     assert new["times"] == pytest.approx(old["times"]) and new["setup"]["dt"] == 2e-5
+    assert new["engine"] == "lammps" and new["inserted"] == old["inserted"] == 600
     assert new["times"] != pytest.approx(heap_analysis(RECORDED, log, parse_dump(run_dir / "frames.dump"))["times"])

@@ -75,14 +75,16 @@ def test_a_probe_that_ended_in_an_extension_is_read_back_with_that_extensions_en
     assert back.run_dir == str(folder)
 
 
-@pytest.mark.parametrize("change", ["theta", "restart_in", "setup", "no result", "half result", "no end state",
-                                    "deck", "include"])
+@pytest.mark.parametrize("change", ["theta", "restart_in", "setup", "dwell", "no result", "half result",
+                                    "no end state", "deck", "include"])
 def test_a_probe_whose_inputs_or_record_differ_is_cleared_and_not_read_back(tmp_path, change):
     folder = tmp_path / "probe-02-022.500"
     _recorded_probe(folder)
-    theta, restart_in, setup = 22.5, "/x/prepare/flowing.restart", TINY
+    theta, restart_in, setup, dwell = 22.5, "/x/prepare/flowing.restart", TINY, None
     if change == "theta":
         theta = 22.25
+    elif change == "dwell":  # the same count of checks in the deck (13 of 0.02 s), another dwell
+        dwell = TINY.dwell - 0.005
     elif change == "restart_in":
         restart_in = "/x/probe-01-030.000/end.restart"
     elif change == "setup":
@@ -99,7 +101,7 @@ def test_a_probe_whose_inputs_or_record_differ_is_cleared_and_not_read_back(tmp_
         (folder / "end.restart").unlink()  # a flowing probe's end is where the next ones start
     (folder / "extension-1").mkdir()  # what a killed probe's extension left
     with pytest.raises(SetupError):  # it tried to run: the engine is missing
-        probe(setup, folder, theta, restart_in, NO_ENGINE, resume=True)
+        probe(setup, folder, theta, restart_in, NO_ENGINE, dwell=dwell, resume=True)
     assert not (folder / "extension-1").exists() and not (folder / "result.json").exists()
 
 

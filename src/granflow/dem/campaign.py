@@ -39,7 +39,7 @@ import time
 import traceback
 import warnings
 
-from granflow.dem.engine import EngineProfile, end_all_engines
+from granflow.dem.engine import ENGINES, EngineProfile, end_all_engines
 from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted
 from granflow.dem.files import read_result, remove_stale_tmp, write_atomic, write_json
 from granflow.dem.plane import (LONGEST_DWELL, PROTOCOLS, PlaneSetup, check_bisection, check_convergence,
@@ -167,9 +167,10 @@ def _check_plane(setup, profile):
 
 
 def _check_heap(setup, profile):
-    from granflow.dem.heap import HEAP, WEDGE_HEAP, WEDGE_HEAP_CONTINUE
+    from granflow.dem.heap import HEAP, WEDGE_HEAP, WEDGE_HEAP_CONTINUE, check_segment_refill
 
     HEAP.check(setup, profile)
+    check_segment_refill(setup, profile.engine)
     if setup.geometry == "wedge":
         WEDGE_HEAP.check(setup, profile, segment=setup.segments[0])
     if len(setup.segments) > 1:
@@ -889,7 +890,8 @@ def _read_json(path):
 def _finished_stages(run_dir):
     """How many stages of a resumable run finished in `run_dir` (a plane run's prepare and probes, a
     checkpointed heap's segments: their result.json)."""
-    return sum(1 for path in run_dir.rglob("result.json") if read_result(path) is not None)
+    return sum(1 for path in run_dir.rglob("result.json")
+               if path.parent != run_dir and read_result(path) is not None)  # stage folders' only
 
 
 def status_text(status):
@@ -1419,10 +1421,15 @@ class HeapCampaign(Runner):
                 first = run_dir / "segment-01" if setup.checkpoint_interval else run_dir
                 if not (first / "frames.dump").exists():
                     continue
-                new = analyse_heap(setup, run_dir, log_name=self.profile.log_name)
+                # The run's engine's log, not this command line's (a LAMMPS run reanalysed without --engine).
+                engine = old.get("engine", "liggghts")
+                new = analyse_heap(setup, run_dir, log_name=ENGINES[engine].log_name)
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]
-                new["engine"] = old.get("engine", "liggghts")
+                for name in ("segments", "resumed_segments"):  # how the run went, not what its dumps say
+                    if name in old:
+                        new[name] = old[name]
+                new["engine"] = engine
                 write_json(path, new)
                 log(f"{key}: {self.headline(new)}")
             return gather(self.out_dir, self.kind)

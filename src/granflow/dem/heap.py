@@ -301,6 +301,24 @@ WEDGE_HEAP_CONTINUE = WedgeHeapContinue()
 SEGMENT_KEYS = ("segment", "steps", "wall_time", "engine_version")
 
 
+def check_segment_refill(setup, engine):
+    """ConfigError unless each segment of a checkpointed heap ends on its engine's refill cadence.
+
+    HeapSetup checks the LIGGGHTS refill (every feed_every); the LAMMPS decks deposit one grain every
+    round(1 / (rate dt)) steps, a fix each segment starts anew, so a segment that is not a whole number
+    of those periods would deposit one grain more per segment than the one run (0.3 % at Q = 3000
+    grains/s, dt = 1e-5 s, 0.1 s segments)."""
+    if not setup.checkpoint_interval or engine != "lammps":
+        return
+    period = max(1, round(1.0 / (setup.rate * setup.dt)))
+    steps = setup.steps(setup.checkpoint_interval)
+    if steps % period:
+        raise ConfigError(f"checkpoint_interval = {setup.checkpoint_interval:g} s ({steps} steps) must be a whole "
+                          f"multiple of the LAMMPS refill's period, one grain every {period} steps at rate = "
+                          f"{setup.rate:g} grains/s and dt = {setup.dt:g} s, so that each segment refills as the "
+                          "one engine run would")
+
+
 def segment_folder(run_dir, index):
     """The folder of a checkpointed heap's segment `index` (1, 2, ...) in its run folder."""
     return pathlib.Path(run_dir) / f"segment-{index:02d}"
@@ -308,8 +326,9 @@ def segment_folder(run_dir, index):
 
 @dataclasses.dataclass(frozen=True)
 class HeapRunSummary:
-    """What :func:`run_segments` ran: the engine's version, the wall time of every segment (a resumed
-    run's read-back ones included), the segments, and how many were read back."""
+    """What :func:`run_segments` ran: the engine's version (each distinct one, in order, where segments
+    ran under different builds), the wall time summed over the segments (a resumed run's read-back ones
+    included), the segments, and how many were read back."""
 
     version: str
     wall_time: float
@@ -342,6 +361,7 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
     run_dir = pathlib.Path(run_dir)
     if not setup.checkpoint_interval:
         raise ConfigError("run_segments needs a checkpointed heap (checkpoint_interval > 0)")
+    check_segment_refill(setup, profile.engine)
     segments = setup.segments
     read_back, restart, walls, versions, reused = bool(resume), None, [], [], 0
     for index, segment in enumerate(segments, 1):
@@ -357,7 +377,7 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
             if read_back or index == 1:
                 # From here every segment runs anew: no later one of an earlier chain may be read back,
                 # even if this run is stopped before it reaches them (each started from a restart this
-                # chain replaces). Their records go first, then their folders as their turns come.
+                # chain replaces). Their records go first, then the later ones' folders.
                 _forget_segments(run_dir, index)
             read_back = False
             was_read = False
@@ -376,7 +396,8 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
             t0, t1 = (setup.dt * (segment[0] + n) for n in (0, segment[1]))
             log(f"segment {index}/{len(segments)} (flow {t0:g}-{t1:g} s): "
                 + ("read back from the interrupted run" if was_read else f"ran in {walls[-1]:.0f} s"))
-    return HeapRunSummary(version=versions[-1], wall_time=sum(walls), segments=len(segments), resumed_segments=reused)
+    return HeapRunSummary(version=", ".join(dict.fromkeys(versions)), wall_time=sum(walls), segments=len(segments),
+                          resumed_segments=reused)
 
 
 def segment_folders(run_dir):
@@ -391,10 +412,15 @@ def segment_folders(run_dir):
 
 
 def _forget_segments(run_dir, first):
-    """Remove the result.json of segment `first` and of every one after it (of whatever chain left them)."""
-    for path in segment_folders(run_dir):
-        if int(path.name[len("segment-"):]) >= first:
-            (path / "result.json").unlink(missing_ok=True)
+    """Remove the result.json of segment `first` and of every one after it (of whatever chain left them),
+    then the later ones' folders: nothing of them is read again, and `dem status`, which reads the
+    latest segment's log, would report an old chain's step."""
+    later = [path for path in segment_folders(run_dir) if int(path.name[len("segment-"):]) >= first]
+    for path in later:
+        (path / "result.json").unlink(missing_ok=True)
+    for path in later:
+        if int(path.name[len("segment-"):]) > first:
+            shutil.rmtree(path)
 
 
 def insertions(log_text, fix_id="feeder"):

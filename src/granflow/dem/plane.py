@@ -352,7 +352,9 @@ def _reused_probe(setup, run_dir, theta, restart_in, profile, dwell, restart_out
     recorded = PROBE.finished(setup, run_dir, profile, required=tuple(f.name for f in dataclasses.fields(Probe)
                                                                       if f.name != "reused"),
                               theta=theta, restart_in=restart_in, restart_out=restart_out, dwell=dwell, part=1)
-    if recorded is None:  # params.json holds the angle, the dwell and the starting state: compared there
+    # params.json holds the angle and the starting state, compared there; the deck holds the dwell only
+    # as a count of checks, which a slightly shorter dwell can share, so the record's is compared here.
+    if recorded is None or float(recorded["dwell"]) != float(dwell):
         return None
     # The end state where this folder holds it now (the record's path may be another checkout's): the
     # last part's restart, in the probe's folder or its last extension-<n>.
