@@ -131,3 +131,18 @@ def test_recorded_heap_frame_surface_angle():
     # the snapshot is the run's last frame: same angle as its recorded series, and a heap-like slope
     assert angle == pytest.approx(result["surface_angles"][-1], abs=0.05)
     assert 18.0 < angle < 30.0 and err < 1.5
+
+
+def test_the_block_spread_is_nan_without_a_warning_where_fewer_than_two_blocks_have_a_value():
+    # The L = 120 d heaps (2026-12-22) had no inflection in any block: np.nanstd printed numpy's
+    # "Degrees of freedom <= 0" warning into the campaign's output, for a NaN it was right to give.
+    import warnings
+
+    from granflow.dem.analysis import block_spread
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert math.isnan(block_spread([math.nan, math.nan, math.nan]))
+        assert math.isnan(block_spread([2.0, math.nan]))
+        assert block_spread([1.0, math.nan, 3.0]) == pytest.approx(math.sqrt(2.0))
+        assert block_spread([1.0, 2.0, 3.0]) == pytest.approx(float(np.std([1.0, 2.0, 3.0], ddof=1)))

@@ -301,6 +301,14 @@ def join_thermo(blocks):
     return {name: np.concatenate([np.asarray(b[name])[k] for b, k in zip(blocks, keep)]) for name in blocks[0]}
 
 
+def block_spread(values):
+    """Standard deviation (ddof 1) of the finite values, NaN where fewer than two are finite (a profile
+    without an inflection in every block, a single block), without numpy's degrees-of-freedom warning."""
+    finite = np.asarray(values, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    return float(np.std(finite, ddof=1)) if len(finite) > 1 else math.nan
+
+
 def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_count=3, window=0.5, run_dir=None):
     """Steady state, surface angle, velocity profile, flowing thickness and interface angle of a heap run.
 
@@ -393,8 +401,7 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     blocks = np.array_split(steady, max(1, min(block_count, len(steady) // 2)))
     per_block = [profile_block(frames, b, lines, setup, (x_lo, x_hi)) for b in blocks]
     all_frames = profile_block(frames, steady, lines, setup, (x_lo, x_hi))
-    spread = {k: float(np.nanstd([p[k] for p in per_block], ddof=1)) if len(per_block) > 1 else math.nan
-              for k in ("theta_surface", "theta_interface", "R", "R_inflection")}
+    spread = {k: block_spread([p[k] for p in per_block]) for k in ("theta_surface", "theta_interface", "R", "R_inflection")}
     # theta_heap is the angle of the solid-fluid interface (the paper's); its error combines the
     # regression's standard error with the spread over time blocks. The surface angle is its check:
     # a steady heap's interface runs parallel to its surface.
