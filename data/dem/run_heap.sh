@@ -42,8 +42,8 @@ $gf dem heap --geometry wedge --initial-angle 19 --lengths 120 --rates 2000 4000
 # grains/s: bed 18 d deep at its thinnest, the bed deeper than 18 d frozen (--freeze-depth, which takes
 # the bed's L^2 part out of the free grains; at 240 d it holds under a fifth of them; the guard checks
 # the flow stays 2 d clear of it), started at 25 deg; L = 240 d
-# runs on 2 ranks (the <= 90 min check). Until its own L = 120 d runs land, Fig. S2 takes the hysteresis
-# test's (heap-hysteresis-above, started at 28 deg, no freezing) for that length.
+# runs on 2 ranks (the <= 90 min check). Until its own L = 120 d runs landed (2026-12-22), Fig. S2 took the
+# hysteresis test's (heap-hysteresis-above, started at 28 deg, no freezing) for that length.
 # (These ran before --freeze-line, with the line flat per bin: rerun with --freeze-line bins.)
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 240 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
@@ -52,10 +52,10 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 -
 # (L = 60 d ran as one engine run a heap. L = 120 d runs checkpointed, --checkpoint-interval 1: the flow as
 # 8 engine runs of 1 s, each from the restart of the one before, so that a run stopped at a session's end
 # goes on after its last finished second on the machine that holds it; the interval is run control, so
-# the folder takes them; one worker beside a plane campaign:)
+# the folder takes them. Done 2026-12-22, both seeds at once, 55 min each on one core:)
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --checkpoint-interval 1 \
-    --out data/dem/heap-wedge-lengths --workers 1
+    --out data/dem/heap-wedge-lengths --workers 2
 # The check of checkpointing: L = 60 d seed 1 checkpointed, beside the one-run seeds above (the same
 # set-up; only the refill's random stream differs, restarted each second):
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 --flow-time 8 \

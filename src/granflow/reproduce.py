@@ -38,8 +38,8 @@ PLANE_SNAPSHOT = "dem/plane-20x10/snapshot_R10.dump.gz"
 HEAP_RATES = "dem/heap-rates"
 HEAP_LENGTHS = "dem/heap-lengths"
 #: Every campaign whose runs at HEAP_STUDY_RATE go on Fig. S2, per (geometry, length, width, seed) the
-#: later folder's run: the hysteresis test's L = 120 d heaps from above stand for L = 120 d until the
-#: box-length study (bed 18 d, frozen below 18 d) has its own; its longer heaps run with the straight
+#: later folder's run: the box-length study's own L = 120 d heaps (bed 18 d, frozen below 18 d) stand in
+#: place of the hysteresis test's from above, the later folder; its longer heaps run with the straight
 #: freeze line (heap-wedge-lengths-linear, the same set-up otherwise). Absent folders are skipped.
 HEAP_LENGTH_CAMPAIGNS = (HEAP_LENGTHS, HEAP_RATES, "dem/heap-fullbox", "dem/heap-wedge-equivalence",
                          "dem/heap-hysteresis-above", "dem/heap-wedge-lengths", "dem/heap-wedge-lengths-linear")
