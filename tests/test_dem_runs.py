@@ -113,14 +113,18 @@ def test_bad_parameter_is_refused_before_running(tmp_path):
     (HeapSetup, "freeze_depth", "18", "a number"),
     (HeapSetup, "rate", True, "a number"),
     (HeapSetup, "seed", 2.0, "an integer"),
-    (HeapSetup, "geometry", None, "a string"),
-    (HeapSetup, "freeze_line", 1, "a string or None"),
     (PlaneSetup, "thickness", "6", "a number"),
     (PlaneSetup, "dt", None, "a number"),
 ])
 def test_a_value_of_the_wrong_type_from_python_is_refused_by_name(cls, field, bad, what):
     with pytest.raises(ConfigError, match=f"^{field} = {bad!r} must be {what}$"):
         cls(**{field: bad})
+
+
+@pytest.mark.parametrize("field, bad", [("geometry", None), ("freeze_line", 1), ("base", 2.0)])
+def test_a_text_field_of_the_wrong_type_is_refused_by_its_own_check(field, bad):
+    with pytest.raises(ConfigError, match=f"^{field} = {bad!r} must be one of"):
+        HeapSetup(**{"geometry": "wedge", "freeze_depth": 18.0, field: bad})
 
 
 @pytest.mark.liggghts

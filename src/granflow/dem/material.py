@@ -20,16 +20,19 @@ ROLLING_MODELS = ("epsd2", "cdt", "epsd")
 MAX_RAYLEIGH_FRACTION = 0.2
 
 
-#: The values a set-up's field may hold, by its annotation (the set-ups annotate with these alone).
-_FIELD_TYPES = {"float": ((int, float), "a number"), "int": ((int,), "an integer"), "str": ((str,), "a string"),
-                "str | None": ((str, type(None)), "a string or None")}
+#: The values a set-up's numeric field may hold, by its annotation. (A text field is checked against
+#: its allowed values where it is used, which names them.)
+_NUMBER_TYPES = {"float": ((int, float), "a number"), "int": ((int,), "an integer")}
 
 
 def check_field_types(obj):
-    """Refuse, with a ConfigError naming the field, a value of the wrong type in a set-up dataclass (a
-    string where a number goes, say, from Python; the CLI and study files convert theirs first)."""
+    """Refuse, with a ConfigError naming the field, a value of the wrong type in a numeric field of a
+    set-up dataclass (a string where a number goes, say, from Python; the CLI and study files convert
+    theirs first), before a comparison raises TypeError on it."""
     for field in dataclasses.fields(obj):
-        types, what = _FIELD_TYPES[field.type]
+        if field.type not in _NUMBER_TYPES:
+            continue
+        types, what = _NUMBER_TYPES[field.type]
         value = getattr(obj, field.name)
         if isinstance(value, bool) or not isinstance(value, types):
             raise ConfigError(f"{field.name} = {value!r} must be {what}")
