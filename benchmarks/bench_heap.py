@@ -31,6 +31,7 @@ part grows faster than the grains. Run it with nothing else on the machine.
 import argparse
 import math
 import pathlib
+import sys
 import tempfile
 
 import numpy as np
@@ -132,9 +133,15 @@ def main():
              "frozen": {"geometry": "wedge", "freeze_depth": freeze},
              "parallel": {"geometry": "wedge", "freeze_depth": freeze, "wedge_angle": args.initial_angle},
              "sealed": {"geometry": "wedge", "freeze_depth": freeze, "base": "sealed"}}
-    rows = [measure(length=L, root=root, flow_time=args.flow_time, initial_angle=args.initial_angle, dt=args.dt,
-                    bed_depth=args.bed_depth, interval=args.interval, skip=args.skip, name=v, **known[v])
-            for L in args.lengths for v in args.variants]
+    rows = []
+    for L in args.lengths:
+        for v in args.variants:
+            rows.append(measure(length=L, root=root, flow_time=args.flow_time, initial_angle=args.initial_angle,
+                                dt=args.dt, bed_depth=args.bed_depth, interval=args.interval, skip=args.skip, name=v,
+                                **known[v]))
+            # progress on stderr as each run ends; the tables come on stdout at the end
+            print(f"{v} L = {L:g} d: {rows[-1]['wall_per_simulated_s']:.1f} wall s per simulated s "
+                  f"({len(rows)} of {len(args.lengths) * len(args.variants)} runs)", file=sys.stderr, flush=True)
     print("\n".join(tables(rows, args.variants, args.lengths, args.flow_time, args.interval)))
 
 

@@ -21,6 +21,7 @@ apart). Target (issue 11): converged bisection <= 1/3 of the descent's simulated
 import argparse
 import dataclasses
 import pathlib
+import sys
 import tempfile
 import time
 
@@ -40,15 +41,22 @@ def reaching(theta, descents, precision):
     return None
 
 
+def progress(line):
+    """A stage's line on stderr as it ends (the table comes on stdout at the end)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def run(root, setup, profile, *, precision, longest_dwell, rates, low):
     start = time.perf_counter()
     conv = converged_stop_angle(setup, root / "converged", profile, low=low, precision=precision,
-                                longest_dwell=longest_dwell)
+                                longest_dwell=longest_dwell, log=lambda line: progress(f"converged: {line}"))
     conv_wall = time.perf_counter() - start
     descents = []
     for rate in rates:
         start = time.perf_counter()
-        d = descend_at_rate(setup, root / f"descent-{rate:g}", profile, rate=rate, low=low)
+        d = descend_at_rate(setup, root / f"descent-{rate:g}", profile, rate=rate, low=low,
+                            log=lambda line, rate=rate: progress(line if line.startswith("descent") else
+                                                                 f"descent at {rate:g} deg/s: {line}"))
         descents.append((rate, d, time.perf_counter() - start))
         if reaching(conv["theta_stop"], [(r, x) for r, x, _ in descents], precision) is not None:
             break
