@@ -76,8 +76,10 @@ if [[ "${1:-}" == "--issue11" ]]; then
     $gf dem sweep data/dem/issue11/ke-stop-1e-5 data/dem/issue11/converged-20x10 data/dem/issue11/ke-stop-1e-3 \
         --against ke_stop --out data/dem/issue11/ke-stop
 
-    # (6) Cost: converged bisection vs the descent reaching the same precision, R = 4, side by side.
+    # (6) Cost: converged bisection vs the descent reaching the same precision, R = 4, side by side; seeds
+    # 1 and 2 (0.34 both; seed 2's descent within 0.5 deg needed 0.0625 deg/s, below the default ladder).
     .venv/bin/python benchmarks/bench_plane_protocols.py --R 4 --precision 0.5
+    .venv/bin/python benchmarks/bench_plane_protocols.py --R 4 --precision 0.5 --seed 2 --rates 2 1 0.5 0.25 0.125 0.0625
     exit 0
 fi
 
