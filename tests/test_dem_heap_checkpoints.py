@@ -191,12 +191,13 @@ def test_a_tiny_checkpointed_heap_is_one_flow_and_resumes_after_its_finished_seg
         assert a["step"] == b["step"]
         np.testing.assert_array_equal(a["columns"]["x"], b["columns"]["x"])
     assert again["inserted"] == result["inserted"]
-    # a changed set-up starts again: the first segment's params no longer match
-    moved = dataclasses.replace(setup, rate=1200.0)
+    # a changed set-up starts again: the first segment's params no longer match (a rate whose LAMMPS
+    # deposit period, 50 steps, divides the segment: check_segment_refill)
+    moved = dataclasses.replace(setup, rate=2000.0)
     lines.clear()
     heap_experiment(moved, tmp_path, profile, resume=True, log=lines.append)
     assert not any("read back" in line for line in lines)
-    assert json.loads((first / "params.json").read_text())["setup"]["rate"] == 1200.0
+    assert json.loads((first / "params.json").read_text())["setup"]["rate"] == 2000.0
 
 
 # --------------------------------------------------------------------------------------------------
