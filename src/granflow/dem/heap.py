@@ -419,7 +419,7 @@ def _forget_segments(run_dir, first):
     for path in later:
         (path / "result.json").unlink(missing_ok=True)
     for path in later:
-        if int(path.name[len("segment-"):]) > first:
+        if path != segment_folder(run_dir, first):  # that one is cleared just before it runs
             shutil.rmtree(path)
 
 
