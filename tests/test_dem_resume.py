@@ -162,6 +162,28 @@ def test_a_stopped_run_that_will_not_resume_is_named_with_what_changed_before_it
     assert not any("starts anew" in line for line in lines)
 
 
+def test_status_says_when_a_stopped_run_is_not_the_job_its_command_asks_for(tmp_path):
+    # campaign.json keeps a fingerprint of each run's job, so dem status can tell a stopped run that a
+    # rerun of the folder's command resumes from one it starts anew (here: another --ranks).
+    campaign = Campaign(tmp_path, (2.0,), (1,), TINY, profile=EngineProfile(binary=sys.executable), precision=4.0)
+    (spec,) = campaign.specs()
+    run_dir = pathlib.Path(spec["run_dir"])
+    _recorded_probe(run_dir / "probe-01-015.000")
+    campaign.run(executor=_Holds(), log=lambda line: None)  # writes campaign.json; the job fails unrun
+    (tmp_path / "results" / "R2-s1.error.txt").unlink()
+    write_json(run_dir / "job.json", _job_record(spec | {"profile": spec["profile"] | {"ranks": 2}}))
+    (run,) = campaign_status(tmp_path)["runs"]
+    assert run["state"] == "stopped" and run["finished_stages"] == 1 and run["same_job"] is False
+    assert ("  R2-s1: stopped; a rerun of its command starts it anew: it ran with another job than the "
+            "command's (its 1 finished stage would not be read back; the rerun's log names what differs)"
+            ) in status_text(campaign_status(tmp_path)).splitlines()
+    write_json(run_dir / "job.json", _job_record(spec | {"attempt": "1-2"}))  # the same job
+    (run,) = campaign_status(tmp_path)["runs"]
+    assert run["same_job"] is True
+    assert "  R2-s1: stopped; a rerun of its command goes on after its 1 finished stage" in \
+        status_text(campaign_status(tmp_path)).splitlines()
+
+
 def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     folder = tmp_path / "plane"
     (folder / "results").mkdir(parents=True)
@@ -177,6 +199,7 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     got = {r["key"]: r for r in campaign_status(folder)["runs"]}
     assert got["R2-s1"]["state"] == got["R2-s2"]["state"] == "stopped"
     assert got["R2-s1"]["finished_stages"] == 2 and "finished_stages" not in got["R2-s2"]
+    assert "same_job" not in got["R2-s1"]  # a folder from before campaign.json kept the jobs: no claim
     earlier = folder / "runs" / "R4-s1"  # a run folder of an earlier command into the folder
     _recorded_probe(earlier / "probe-01-015.000")
     (earlier / "job.json").write_text("{}")

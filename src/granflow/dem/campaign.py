@@ -25,6 +25,7 @@ import csv
 import ctypes
 import dataclasses
 import fcntl
+import hashlib
 import io
 import json
 import math
@@ -221,6 +222,14 @@ def resumable_job(spec):
         return json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text()) == _job_record(spec)
     except (OSError, UnicodeDecodeError, ValueError):
         return False
+
+
+def job_digest(record):
+    """A short fingerprint of a job (its spec or the job.json it wrote): campaign.json keeps one per run
+    of its command (`jobs`), so that :func:`campaign_status` can say whether a stopped run's job.json is
+    that command's job, i.e. whether a rerun of the command resumes it, without the spec's set-up."""
+    text = json.dumps(_job_record(record), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def job_differences(spec):
@@ -794,7 +803,9 @@ def campaign_status(folder):
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
         started but no runner holds the folder now, "to run"), for a stopped run that resumes
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
-        a stopped run without it is redone from scratch), and for a running
+        a stopped run without it is redone from scratch) and same_job (False where its job.json is
+        not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
+        absent where campaign.json does not say), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
         finished engine run's, or None] where its engine log says, and during the flow grains (in the
         box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
@@ -831,16 +842,13 @@ def campaign_status(folder):
             run["state"] = "done"
         elif _failed_last(results / f"{key}.error.txt", run_dir):
             run["state"] = "failed"
-            job = _read_json(run_dir / "job.json")
-            if isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job):
-                run["finished_stages"] = _finished_stages(run_dir)
+            _rerun_reads_back(run, run_dir, recorded)
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
             run["state"] = "running" if active else "stopped"
-            job = _read_json(run_dir / "job.json")
-            if not active and isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job):
-                run["finished_stages"] = _finished_stages(run_dir)
+            if not active:
+                _rerun_reads_back(run, run_dir, recorded)
             if active:
                 progress = _engine_progress(run_dir)
                 if progress is not None:
@@ -857,6 +865,19 @@ def campaign_status(folder):
         out.append(run)
     return {"folder": str(folder), "kind": recorded.get("kind", "plane"), "command": recorded.get("command"),
             "runner": runner, "runs": out}
+
+
+def _rerun_reads_back(run, run_dir, recorded):
+    """Add to a stopped or failed run's status what a rerun of the folder's command keeps of it: its
+    finished_stages where its job resumes, and `same_job` (whether its job.json is the command's job, by
+    campaign.json's `jobs`; absent where the folder does not say: older folders, another command's runs)."""
+    job = _read_json(run_dir / "job.json")
+    if not (isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job)):
+        return
+    run["finished_stages"] = _finished_stages(run_dir)
+    jobs = recorded.get("jobs")
+    if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
+        run["same_job"] = job_digest(job) == jobs[run["key"]]
 
 
 def _count(n, noun):
@@ -919,8 +940,14 @@ def status_text(status):
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
         elif "finished_stages" in run:
             n = run["finished_stages"]
-            text += (f"; a rerun of its command goes on after its {_count(n, 'finished stage')}"
-                     if n else "; a rerun starts it again (no stage had finished)")
+            if not n:
+                text += "; a rerun starts it again (no stage had finished)"
+            elif run.get("same_job") is False:
+                text += (f"; a rerun of its command starts it anew: it ran with another job than the command's "
+                         f"(its {_count(n, 'finished stage')} would not be read back; the rerun's log names "
+                         f"what differs)")
+            else:
+                text += f"; a rerun of its command goes on after its {_count(n, 'finished stage')}"
         elif "last" in run:
             if "elapsed" in run:
                 text += f" for {run['elapsed'] / 60.0:.0f} min{' since it was resumed' if run.get('resumed') else ''}"
@@ -1185,6 +1212,7 @@ class Runner:
             write_json(self.out_dir / "campaign.json", self.describe() | {
                 "kind": self.kind, "profile": recorded_profile(self.profile),
                 "command": command, "commands": command_history(recorded, self.command),
+                "jobs": {spec["key"]: job_digest(spec) for spec in self.specs()},
             })
             warn = (lambda message: log(f"warning: {message}"))
             todo = self.pending(warn)
