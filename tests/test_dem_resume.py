@@ -206,7 +206,8 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     lines = status_text(campaign_status(folder)).splitlines()
     assert "  R2-s1: stopped; a rerun of its command goes on after its 2 finished stages" in lines
     assert "  R2-s2: stopped" in lines and "  R2-s3: to run" in lines
-    assert "  R4-s1: stopped; a rerun of its command goes on after its 1 finished stage" in lines
+    assert ("  R4-s1: stopped; not in the folder's last command: a rerun of the command that ran it goes on "
+            "after its 1 finished stage") in lines
     # A runner at work runs what campaign.json asks for: the earlier command's run is still stopped.
     from granflow.dem.campaign import CampaignLock
 

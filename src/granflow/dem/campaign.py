@@ -799,7 +799,7 @@ def campaign_status(folder):
     dict
         folder, kind, command, runner (the pid holding the folder, or None), and runs: one dict per run
         campaign.json asks for (and any other the folder holds: a result, a failure or a run folder of an
-        earlier command), in order, with key, state ("done",
+        earlier command, marked earlier_command), in order, with key, state ("done",
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
         started but no runner holds the folder now, "to run"), for a stopped run that resumes
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
@@ -837,6 +837,8 @@ def campaign_status(folder):
     out = []
     for key in keys:
         run = {"key": key}
+        if planned and key not in planned:
+            run["earlier_command"] = True  # a run folder or result of another command into the folder
         run_dir = runs / key
         if (results / f"{key}.json").exists():
             run["state"] = "done"
@@ -946,6 +948,9 @@ def status_text(status):
                 text += (f"; a rerun of its command starts it anew: it ran with another job than the command's "
                          f"(its {_count(n, 'finished stage')} would not be read back; the rerun's log names "
                          f"what differs)")
+            elif run.get("earlier_command"):
+                text += (f"; not in the folder's last command: a rerun of the command that ran it goes on "
+                         f"after its {_count(n, 'finished stage')}")
             else:
                 text += f"; a rerun of its command goes on after its {_count(n, 'finished stage')}"
         elif "last" in run:
