@@ -58,8 +58,8 @@ def test_the_segments_flow_commands_are_the_one_runs_cut_at_its_renewals(engine,
     assert [bed.segment_runs(cut, s) for s in cut.segments] == [len(_runs(p)) for p in parts]
     assert cut.flow_runs == len(cut_runs)
     for k, text in enumerate(parts):
-        last = k == len(parts) - 1
-        assert text.rstrip().endswith("unfix feeder" if last else f"write_restart {bed.CHECKPOINT_NAME}")
+        # the last one too: a longer flow_time goes on from it
+        assert text.rstrip().endswith(f"unfix feeder\nwrite_restart {bed.CHECKPOINT_NAME}")
         assert text.count("unfix feeder") == 1  # the restart carries no insertion state
         assert ("thermo_style" in text) == (engine == "lammps")  # LAMMPS: a thermo without f_feeder first
         if freeze:
@@ -159,7 +159,7 @@ def test_a_tiny_checkpointed_heap_is_one_flow_and_resumes_after_its_finished_seg
     assert result["segments"] == 2 and result["resumed_segments"] == 0
     assert [line.split(":")[0] for line in lines] == ["segment 1/2 (flow 0-0.1 s)", "segment 2/2 (flow 0.1-0.2 s)"]
     first, second = segment_folder(tmp_path, 1), segment_folder(tmp_path, 2)
-    assert (first / bed.CHECKPOINT_NAME).is_file() and not (second / bed.CHECKPOINT_NAME).exists()
+    assert (first / bed.CHECKPOINT_NAME).is_file() and (second / bed.CHECKPOINT_NAME).is_file()
     log_text, frames = heap_outputs(setup, tmp_path, profile.log_name)
     from granflow.dem.parsers import parse_thermo
 
@@ -191,6 +191,21 @@ def test_a_tiny_checkpointed_heap_is_one_flow_and_resumes_after_its_finished_seg
         assert a["step"] == b["step"]
         np.testing.assert_array_equal(a["columns"]["x"], b["columns"]["x"])
     assert again["inserted"] == result["inserted"]
+    # a longer flow_time lengthens the run: both segments read back, their files untouched, a third runs
+    # from the second's restart, and the flow goes on to 0.3 s without a gap or a repeated frame
+    longer = dataclasses.replace(setup, flow_time=0.3)
+    lines.clear()
+    lengthened = heap_experiment(longer, tmp_path, profile, resume=True, log=lines.append)
+    assert lengthened["segments"] == 3 and lengthened["resumed_segments"] == 2
+    assert [line.split(": ")[1] for line in lines[:2]] == ["read back from the interrupted run"] * 2
+    assert {p.name: p.stat().st_mtime_ns for p in first.iterdir()} == kept
+    _, frames_longer = heap_outputs(longer, tmp_path, profile.log_name)
+    assert _frames_steps(frames_longer) == list(range(expected_steps[0], flow_start + longer.steps(0.3) + 1, 5000))
+    for a, b in zip(frames, frames_longer):
+        np.testing.assert_array_equal(a["columns"]["x"], b["columns"]["x"])
+    assert round(longer.rate * 0.3) <= lengthened["inserted"] <= round(longer.rate * 0.3) + 15
+    if freeze:
+        assert lengthened["frozen_times"] == pytest.approx([0.0, 0.05, 0.1, 0.15, 0.2, 0.25])
     # a changed set-up starts again: the first segment's params no longer match (a rate whose LAMMPS
     # deposit period, 50 steps, divides the segment: check_segment_refill)
     moved = dataclasses.replace(setup, rate=2000.0)
@@ -230,7 +245,7 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
     names = [segment_folder(tmp_path, k) for k in (1, 2, 3)]
     whole = run_segments(setup, tmp_path)
     assert fake_engine.runs == names and (whole.segments, whole.resumed_segments, whole.wall_time) == (3, 0, 6.0)
-    assert not (segment_folder(tmp_path, 3) / bed.CHECKPOINT_NAME).exists()  # the last writes none
+    assert (segment_folder(tmp_path, 3) / bed.CHECKPOINT_NAME).exists()  # the last too: a longer flow goes on
 
     def rerun():
         fake_engine.runs.clear()
@@ -265,6 +280,109 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
         run_segments(TINY, tmp_path)
 
 
+def test_a_longer_flow_reads_the_finished_chain_back_and_runs_only_the_segments_after_it(tmp_path, fake_engine):
+    # A segment is the same engine run in a longer flow: its params record its own steps, not the
+    # flow's total, so 0.2 s lengthened to 0.3 s runs the third segment only, from the second's restart.
+    from granflow.dem.heap import run_segments
+
+    short = dataclasses.replace(TINY, flow_time=0.2, checkpoint_interval=0.1)
+    run_segments(short, tmp_path)
+    longer = dataclasses.replace(short, flow_time=0.3)
+    fake_engine.runs.clear()
+    summary = run_segments(longer, tmp_path, resume=True)
+    assert fake_engine.runs == [segment_folder(tmp_path, 3)] and summary.resumed_segments == 2
+    params = json.loads((segment_folder(tmp_path, 3) / "params.json").read_text())
+    assert params["deck"]["restart_in"] == str((segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).resolve())
+    assert "flow_time" not in params["setup"] and params["deck"]["flow_steps"] == 10000
+    assert json.loads((segment_folder(tmp_path, 1) / "params.json").read_text())["deck"]["flow_steps"] == 10000
+    # A last segment shorter than the interval is not the longer flow's: it runs again, from the one before.
+    odd = dataclasses.replace(short, flow_time=0.25)
+    run_segments(odd, tmp_path / "odd")
+    fake_engine.runs.clear()
+    assert run_segments(longer, tmp_path / "odd", resume=True).resumed_segments == 2
+    assert fake_engine.runs == [segment_folder(tmp_path / "odd", 3)]
+    # Nothing else of the set-up may change: another rate reads nothing back.
+    fake_engine.runs.clear()
+    assert run_segments(dataclasses.replace(longer, rate=2000.0), tmp_path, resume=True).resumed_segments == 0
+
+
+def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
+    """A heap campaign folder as a finished run of TINY with `flow_time` leaves it (its command's
+    campaign.json, the run's job.json and result), without an engine."""
+    import sys
+
+    from granflow.dem.campaign import HeapCampaign, _job_record, job_digest
+    from granflow.dem.engine import EngineProfile
+
+    setup = dataclasses.replace(TINY, flow_time=flow_time, checkpoint_interval=checkpoint_interval)
+    # an engine line that exists (a campaign's check before a run finds it); nothing runs it here
+    campaign = HeapCampaign(tmp_path / "heap", lengths=(24.0,), rates=(1000.0,), setup=setup,
+                            profile=EngineProfile(binary=sys.executable))
+    (spec,) = campaign.specs()
+    write_json(pathlib.Path(spec["run_dir"]) / "job.json", _job_record(spec))
+    result = {"setup": spec["setup"], "length": 24.0, "width": 4.0, "rate": 1000.0, "seed": 1, "steady": True,
+              "wall_time": 10.0, "engine_version": "x", "theta_heap": 22.0, "R": 3.0, "intermittent": False}
+    write_json(pathlib.Path(spec["result_path"]), result)
+    write_json(campaign.out_dir / "campaign.json", campaign.describe() | {
+        "kind": "heap", "profile": {"engine": "liggghts"}, "jobs": {spec["key"]: job_digest(spec)}})
+    return campaign, spec
+
+
+def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_never_shortened(tmp_path):
+    from granflow.dem.campaign import HeapCampaign, campaign_status, job_digest, shorter_flow, status_text
+
+    campaign, spec = _heap_folder(tmp_path, 0.2)
+    write_json(pathlib.Path(spec["run_dir"]) / "segment-01" / "result.json", {"segment": 1})
+    longer = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
+                          setup=dataclasses.replace(campaign.setup, flow_time=0.3), profile=campaign.profile)
+    (long_spec,) = longer.specs()
+    longer._check_same_setup()  # accepted: its runs are lengthened
+    assert campaign.pending() == [] and [s["key"] for s in longer.pending()] == [spec["key"]]
+    job = json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text())
+    assert shorter_flow(job, long_spec) == 0.2 and resumable_job(long_spec)
+    assert shorter_flow(json.loads(pathlib.Path(spec["result_path"]).read_text()), long_spec) == 0.2
+    assert shorter_flow(job, spec) is None  # the same flow: resumed or done, not lengthened
+    moved = long_spec | {"setup": long_spec["setup"] | {"rate": 2000.0}}
+    assert shorter_flow(job, moved) is None and not resumable_job(moved)
+    # dem status, once the command asks the longer flow: the result stands, the run is to lengthen
+    recorded = json.loads((campaign.out_dir / "campaign.json").read_text())
+    write_json(campaign.out_dir / "campaign.json", recorded | longer.describe() | {
+        "jobs": {spec["key"]: job_digest(long_spec)}})
+    (run,) = campaign_status(campaign.out_dir)["runs"]
+    assert run["state"] == "to lengthen" and run["lengthens_from"] == 0.2
+    assert run["finished_stages"] == 1 and run["same_job"] is True
+    assert ("to lengthen (its result, which stands till then, has 0.2 s of flow; the command asks a longer one)"
+            "; a rerun of its command goes on after its 1 finished stage") in status_text(campaign_status(campaign.out_dir))
+    # the rerun says so before it runs; a lengthening that fails leaves the result as it was
+    from test_dem_resume import _Holds
+
+    lines = []
+    longer.run(executor=_Holds(), log=lines.append)
+    assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 1 finished stage" in lines
+    assert json.loads(pathlib.Path(spec["result_path"]).read_text())["setup"]["flow_time"] == 0.2
+    assert campaign_status(campaign.out_dir)["runs"][0]["state"] == "failed"
+    # a shorter flow is refused, naming what the folder takes
+    shorter = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
+                           setup=dataclasses.replace(campaign.setup, flow_time=0.1))
+    with pytest.raises(ConfigError, match=r"flow_time = 0.3, not 0.1: give the same value to resume it or a longer "
+                                          r"one to lengthen its runs \(a flow is lengthened, never shortened\)"):
+        shorter._check_same_setup()
+
+
+def test_a_longer_flow_time_of_heaps_without_checkpoints_is_refused():
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as root:
+        campaign, _ = _heap_folder(pathlib.Path(root), 0.2, checkpoint_interval=0.0)
+        from granflow.dem.campaign import HeapCampaign
+
+        longer = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
+                              setup=dataclasses.replace(campaign.setup, flow_time=0.3))
+        with pytest.raises(ConfigError, match="with --checkpoint-interval, a longer one to lengthen its runs"):
+            longer._check_same_setup()
+        assert longer.pending() == []  # a result of a one-run heap is never lengthened
+
+
 def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another_set_up(tmp_path, capsys):
     # How a run is cut into engine runs is not its physics: a folder whose runs were one engine run each
     # (or that predates the option) takes checkpointed runs; the set-up check gets past it (the engine,
@@ -286,9 +404,10 @@ def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another
 
 
 def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says_what_a_rerun_keeps(tmp_path):
-    # A run in its third of four segments: the totals come from the first segment's deck (the flow's
-    # whole 400000 steps), the step from the third's log (a restart keeps the step count); stopped, the
-    # line says a rerun goes on after its two finished segments.
+    # A run in its third of four segments: the totals come from the first segment's deck (settle and
+    # relax) and the job's flow_time (the whole 400000 steps: each segment's deck has its own 100000),
+    # the step from the third's log (a restart keeps the step count); stopped, the line says a rerun
+    # goes on after its two finished segments.
     from granflow.dem.campaign import CampaignLock, campaign_status, status_text
 
     folder = tmp_path / "heap"
@@ -298,9 +417,9 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
     run_dir = folder / "runs" / "L120-Q2000-s1"
     setup = dataclasses.replace(TINY, length=120.0, flow_time=8.0, checkpoint_interval=2.0, dt=2e-5)
     write_json(run_dir / "job.json", {"kind": "heap", "setup": setup.to_dict()})
-    deck = {"settle_steps": 20000, "relax_steps": 2500, "flow_steps": 400000, "dt": 2e-5}
+    deck = {"settle_steps": 20000, "relax_steps": 2500, "flow_steps": 100000, "dt": 2e-5}
     for k in (1, 2, 3):
-        write_json(segment_folder(run_dir, k) / "params.json", {"deck": deck | ({"flow_steps": 100000} if k > 1 else {})})
+        write_json(segment_folder(run_dir, k) / "params.json", {"deck": deck})
     for k in (1, 2):
         write_json(segment_folder(run_dir, k) / "result.json", {"segment": k})
     (segment_folder(run_dir, 1) / "log.liggghts").write_text("   122500    58000   57000  0.1  0.7\n")

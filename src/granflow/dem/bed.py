@@ -407,8 +407,9 @@ def flow_commands(setup, geometry, engine="liggghts", segment=None):
     `segment` (first step, steps), one of :func:`flow_segments` of a checkpointed heap, gives the
     commands of that engine run only: its share of the flow (the frozen set renewed at its start, as
     the one run renews it there, from the group the restart kept after the first segment), then the
-    refill's fix removed, so that the restart carries no insertion state, and, unless it is the last,
-    write_restart to CHECKPOINT_NAME. None: the whole flow in one engine run.
+    refill's fix removed, so that the restart carries no insertion state, and write_restart to
+    CHECKPOINT_NAME (the last one's too: a longer flow_time goes on from it). None: the whole flow in
+    one engine run.
     """
     d = setup.diameter
     flow_steps = setup.steps(setup.flow_time)
@@ -418,7 +419,7 @@ def flow_commands(setup, geometry, engine="liggghts", segment=None):
         # LAMMPS's thermo reads the refill's count (f_feeder): a thermo without it first, or the
         # restart's set-up refuses the missing fix.
         end = "thermo_style custom step atoms v_nflow c_kef v_kpg\n" if engine == "lammps" else ""
-        end += "unfix feeder\n" + (f"write_restart {CHECKPOINT_NAME}\n" if start + steps_here < flow_steps else "")
+        end += f"unfix feeder\nwrite_restart {CHECKPOINT_NAME}\n"
     if not setup.freeze_depth:
         return f"run {steps_here}\n" + end
     chunk = max(1, setup.steps(setup.freeze_interval))

@@ -215,13 +215,42 @@ def resumes(record):
 
 def resumable_job(spec):
     """True when the run directory holds an interrupted run of this very job (its job.json equals the
-    spec) of a kind that resumes (:func:`resumes`): then :func:`run_job` keeps it."""
+    spec), or a checkpointed heap's run of it with a shorter flow (:func:`shorter_flow`), of a kind that
+    resumes (:func:`resumes`): then :func:`run_job` keeps it."""
     if not resumes(spec):
         return False
     try:
-        return json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text()) == _job_record(spec)
+        recorded = json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return False
+    return recorded == _job_record(spec) or shorter_flow(recorded, spec) is not None
+
+
+def shorter_flow(recorded, spec):
+    """The flow_time [s] of `recorded` (a job.json, or a result's set-up under "setup") where it is the
+    checkpointed heap job `spec` but for a shorter flow, else None. Such a run is lengthened, not
+    redone: its segments are the first ones of the longer flow (:func:`granflow.dem.heap.run_segments`
+    reads them back), so a rerun with a longer --flow-time runs only the segments after them."""
+    wanted = _job_record(spec)
+    if wanted.get("kind") != "heap" or not isinstance(recorded, dict):
+        return None
+    old, new = recorded.get("setup"), wanted.get("setup")
+    if not (isinstance(old, dict) and isinstance(new, dict) and new.get("checkpoint_interval")):
+        return None
+    try:
+        before, after = float(old["flow_time"]), float(new["flow_time"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not before < after:
+        return None
+
+    def rest(record):
+        return {k: v for k, v in record.items() if k != "setup"} | {
+            "setup": {k: v for k, v in record["setup"].items() if k != "flow_time"}}
+
+    if "kind" not in recorded:  # a result: its set-up only
+        return before if rest({"setup": old}) == rest({"setup": new}) else None
+    return before if rest(recorded) == rest(wanted) else None
 
 
 def job_digest(record):
@@ -266,13 +295,15 @@ def run_job(spec):
     A run directory that holds an interrupted run of the same job (:func:`resumable_job`) is kept, and
     the measurement reads back the stages that finished there (a plane run's prepare and probes: their
     inputs are compared stage by stage, see :meth:`granflow.dem.templates.DeckTemplate.finished`) and
-    goes on from the first that did not; any other run directory is emptied first and the run starts
-    from scratch. The result is written atomically.
+    goes on from the first that did not (a checkpointed heap's run of a shorter flow, after its last
+    segment: :func:`shorter_flow`); any other run directory is emptied first and the run starts from
+    scratch. The result is written atomically.
     """
     profile = EngineProfile(**spec["profile"])
     key = spec["key"]
     run_dir = pathlib.Path(spec["run_dir"])
     resume = resumable_job(spec)
+    before = shorter_flow(_read_json(run_dir / "job.json"), spec) if resume else None
     if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -285,7 +316,8 @@ def run_job(spec):
         say(f"  {key}: {line}")
 
     if resume:
-        log(f"{RESUMING}: its finished stages are read back")
+        log(f"{RESUMING}: its finished stages are read back" + (
+            "" if before is None else f" (its flow lengthened from {before:g} s to {spec['setup']['flow_time']:g} s)"))
     result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log, resume=resume)
     result["key"] = key
     result["ranks"] = profile.ranks
@@ -729,8 +761,9 @@ def _last_loop_rate(path):
 
 def _engine_progress(run_dir):
     """(last step, total steps, pace, balance) of a heap run, from its deck's step counts; None if unknown.
-    A checkpointed heap's totals are in its first segment's params, its step (the restart keeps the
-    step count) in its latest segment's logs.
+    A checkpointed heap's totals are its first segment's settle and relax (its params) and its job's
+    flow_time (job.json: no segment records the whole flow's, which a rerun may lengthen), its step (the
+    restart keeps the step count) in its latest segment's logs.
 
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
     the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the last finished
@@ -741,14 +774,19 @@ def _engine_progress(run_dir):
     from granflow.dem.engine import ENGINES, STDOUT_NAME
     from granflow.dem.heap import segment_folders
 
-    # A checkpointed heap: totals in its first segment's params; step and pace in its latest segment
-    # that logged any (the one just begun may not have yet), the pace from an earlier one if need be.
+    # A checkpointed heap: settle and relax in its first segment's params, the flow in its job.json;
+    # step and pace in its latest segment that logged any (the one just begun may not have yet), the
+    # pace from an earlier one if need be.
     segments = segment_folders(run_dir)
     params = (segments[0] if segments else run_dir) / "params.json"
     try:
         deck = json.loads(params.read_text())["deck"]
-        total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps", "flow_steps"))
-    except (OSError, ValueError, KeyError, TypeError):
+        flow = int(deck["flow_steps"])
+        if segments:
+            job = json.loads((run_dir / "job.json").read_text())["setup"]
+            flow = max(1, round(float(job["flow_time"]) / float(job["dt"])))
+        total = sum(int(deck[k]) for k in ("settle_steps", "relax_steps")) + flow
+    except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
         return None
     names = sorted({family.log_name for family in ENGINES.values()} | {STDOUT_NAME})
     logged = []  # (folder, its most advanced output's name, that output's last step), latest first
@@ -761,7 +799,7 @@ def _engine_progress(run_dir):
         return None
     folder, name, step = logged[0]
     try:
-        balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - int(deck["flow_steps"]) else None
+        balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - flow else None
     except (KeyError, TypeError, ValueError):
         balance = None
     pace = next((rate for rate in (_last_loop_rate(f / n) for f, n, _ in logged) if rate is not None), None)
@@ -801,7 +839,9 @@ def campaign_status(folder):
         campaign.json asks for (and any other the folder holds: a result, a failure or a run folder of an
         earlier command, marked earlier_command), in order, with key, state ("done",
         "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
-        started but no runner holds the folder now, "to run"), for a stopped run that resumes
+        started but no runner holds the folder now, "to lengthen" for a checkpointed heap whose result
+        has a shorter flow than the command's, with lengthens_from its flow_time [s], "to run"), for a
+        stopped run that resumes
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
         a stopped run without it is redone from scratch) and same_job (False where its job.json is
         not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
@@ -840,11 +880,19 @@ def campaign_status(folder):
         if planned and key not in planned:
             run["earlier_command"] = True  # a run folder or result of another command into the folder
         run_dir = runs / key
-        if (results / f"{key}.json").exists():
+        before = _result_flow_shorter(results / f"{key}.json", recorded) if key in planned else None
+        if before is not None:
+            run["lengthens_from"] = before
+        started = before is not None and _started_since(run_dir, results / f"{key}.json")
+        if (results / f"{key}.json").exists() and before is None:
             run["state"] = "done"
         elif _failed_last(results / f"{key}.error.txt", run_dir):
             run["state"] = "failed"
             _rerun_reads_back(run, run_dir, recorded)
+        elif before is not None and not (started and runner is not None):
+            run["state"] = "to lengthen"  # its result stands until the lengthened run replaces it
+            if run_dir.is_dir():
+                _rerun_reads_back(run, run_dir, recorded)
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
@@ -869,6 +917,28 @@ def campaign_status(folder):
             "runner": runner, "runs": out}
 
 
+def _result_flow_shorter(path, recorded):
+    """The flow_time [s] of the result at `path` where the folder's command (campaign.json) asks a
+    checkpointed heap's longer one, so that its rerun lengthens the run; else None."""
+    setup = recorded.get("setup")
+    if recorded.get("kind") != "heap" or not isinstance(setup, dict) or not setup.get("checkpoint_interval"):
+        return None
+    result = _read_json(path)
+    try:
+        before, after = float(result["setup"]["flow_time"]), float(setup["flow_time"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return before if before < after else None
+
+
+def _started_since(run_dir, result_path):
+    """Whether the run folder's job.json was written after the result (a rerun has begun on it)."""
+    try:
+        return (run_dir / "job.json").stat().st_mtime > result_path.stat().st_mtime
+    except OSError:
+        return False
+
+
 def _rerun_reads_back(run, run_dir, recorded):
     """Add to a stopped or failed run's status what a rerun of the folder's command keeps of it: its
     finished_stages where its job resumes, and `same_job` (whether its job.json is the command's job, by
@@ -880,6 +950,12 @@ def _rerun_reads_back(run, run_dir, recorded):
     jobs = recorded.get("jobs")
     if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
+        setup, planned = job.get("setup"), recorded.get("setup")
+        if not run["same_job"] and isinstance(setup, dict) and isinstance(planned, dict) and "flow_time" in planned:
+            # A checkpointed heap's run of a shorter flow: the command's job once its flow is the command's.
+            longer = job | {"setup": setup | {"flow_time": planned["flow_time"]}}
+            if job_digest(longer) == jobs[run["key"]] and shorter_flow(job, longer) is not None:
+                run["same_job"], run["lengthens_from"] = True, float(setup["flow_time"])
 
 
 def _count(n, noun):
@@ -922,7 +998,7 @@ def status_text(status):
     counts = {}
     for run in status["runs"]:
         counts[run["state"]] = counts.get(run["state"], 0) + 1
-    order = ("done", "running", "stopped", "to run", "failed")
+    order = ("done", "running", "stopped", "to lengthen", "to run", "failed")
     summary = ", ".join(f"{counts[s]} {s}" for s in order if s in counts) or "no runs"
     runner = f"runner pid {status['runner']}" if status["runner"] is not None else "no runner"
     lines = [f"{status['folder']}: {status['kind']}, {len(status['runs'])} runs: {summary} ({runner})"]
@@ -930,6 +1006,11 @@ def status_text(status):
         if run["state"] == "done":
             continue
         text = f"  {run['key']}: {run['state']}"
+        if run["state"] == "to lengthen":
+            text += (f" (its result, which stands till then, has {run['lengthens_from']:g} s of flow; the "
+                     "command asks a longer one)")
+            if "finished_stages" not in run:
+                text += "; no segment of it is here: a rerun of its command runs it from the start"
         if "step" in run and run["steps"] > 0:
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
@@ -1154,9 +1235,20 @@ class Runner:
                                       f"{absent_setup_value(name, recorded)!r}), not {value!r}: use another "
                                       f"--out{hint}")
                 continue
-            if setup_differs(recorded[name], value):
+            if setup_differs(recorded[name], value) and not self._lengthens(name, recorded[name], value):
                 raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "
-                                  f"{value!r}: give the same value to resume it, or use another --out")
+                                  f"{value!r}: give the same value to resume it{self._change_hint(name)}, or use "
+                                  "another --out")
+
+    def _lengthens(self, name, recorded, value):
+        """Whether the set-up field `name`, `recorded` in the folder, may become `value` in it (a
+        checkpointed heap's flow_time may grow: :class:`HeapCampaign`)."""
+        return False
+
+    def _change_hint(self, name):
+        """What else than the same value the folder takes for the field `name` (text after the refusal's
+        "give the same value to resume it")."""
+        return ""
 
     def _check_folder(self, setup=True):
         """ConfigError if this folder was started with what its one table cannot mix: the engine, and
@@ -1226,7 +1318,14 @@ class Runner:
             log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
             for spec in todo:
                 run_dir = pathlib.Path(spec["run_dir"])
-                if resumable_job(spec):
+                done_before = read_result(pathlib.Path(spec["result_path"]), self.table.required)
+                before = shorter_flow(done_before, spec) if done_before is not None else None
+                if before is not None:
+                    n = _finished_stages(run_dir) if resumable_job(spec) else 0
+                    log(f"  {spec['key']}: its flow is lengthened from {before:g} s to {spec['setup']['flow_time']:g} s"
+                        + (f"; goes on after its {_count(n, 'finished stage')}" if n else
+                           "; no segment of it is here to go on from: it runs from the start"))
+                elif resumable_job(spec):
                     n = _finished_stages(run_dir)
                     log(f"  {spec['key']}: interrupted; goes on after its {_count(n, 'finished stage')}")
                 elif resumes(spec) and run_dir.is_dir() and (n := _finished_stages(run_dir)):
@@ -1436,6 +1535,32 @@ class HeapCampaign(Runner):
     def describe(self):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
                 "setup": self.setup.to_dict(), "pile_slope": self.pile_slope}
+
+    def _lengthens(self, name, recorded, value):
+        # A checkpointed heap's segments are the first ones of a longer flow: its runs are lengthened.
+        try:
+            return name == "flow_time" and bool(self.setup.checkpoint_interval) and float(value) > float(recorded)
+        except (TypeError, ValueError):
+            return False
+
+    def _change_hint(self, name):
+        if name != "flow_time":
+            return ""
+        if self.setup.checkpoint_interval:
+            return " or a longer one to lengthen its runs (a flow is lengthened, never shortened)"
+        return " or, with --checkpoint-interval, a longer one to lengthen its runs"
+
+    def pending(self, warn=None):
+        """As :meth:`Runner.pending`, and the runs whose result has a shorter flow than this campaign's
+        (a longer --flow-time of a checkpointed heap: :func:`shorter_flow`), which are lengthened; their
+        result stays until the lengthened one replaces it."""
+        waiting = {spec["key"] for spec in super().pending(warn)}
+        for spec in self.specs():
+            if spec["key"] not in waiting:
+                result = read_result(pathlib.Path(spec["result_path"]), self.table.required)
+                if result is not None and shorter_flow(result, spec) is not None:
+                    waiting.add(spec["key"])
+        return [spec for spec in self.specs() if spec["key"] in waiting]
 
     def reanalyse(self, log=say):
         """Analyse every finished run again from its dumps (after a change of the analysis); returns rows."""

@@ -277,7 +277,8 @@ def add_dem_parser(subparsers, parents=()):
     p.add_argument("--lengths", type=positive, nargs="+", default=[45.0], help="box lengths, in d [45]")
     p.add_argument("--rates", type=positive, nargs="+", required=True, help="refill rates Q, in grains/s")
     p.add_argument("--width", type=positive, default=5.0, help="periodic width, in d [%(default)s]")
-    p.add_argument("--flow-time", type=positive, default=4.0, help="simulated time after opening, s [%(default)s]")
+    p.add_argument("--flow-time", type=positive, default=4.0, help="simulated time after opening, s; a longer one into a folder of "
+                   "checkpointed heaps lengthens their runs [%(default)s]")
     p.add_argument("--feed-length", type=positive, default=10.0, help="refill region length, in d [%(default)s]")
     p.add_argument("--geometry", choices=("box", "wedge"), default="box",
                    help="box: the paper's filled box; wedge: an erodible bed over a glued wedge, whose cost "

@@ -221,14 +221,25 @@ class WedgeHeapRun(HeapRun):
     title = "granflow reduced heap"
     base_layer = False  # the wedge's and floor's glued grains are written by files()
 
-    def variables(self, setup, **context):
+    def variables(self, setup, segment=None, **context):
+        # A checkpointed heap's first segment gets its own steps, as every later one: no segment's
+        # deck depends on the flow's total length, so a longer flow_time extends a finished run.
         geometry = bed.geometry_of(setup)
         return setup.variables() | engine_seeds(setup.seed, ("seed", "seed_feed")) | bed.bed_variables(setup, geometry) | {
             "rate": setup.rate, "feed_every": setup.steps(setup.feed_every), "feed_velocity": -setup.feed_velocity,
             "settle_steps": setup.steps(setup.settle_time), "relax_steps": setup.steps(setup.relax_time),
-            "flow_steps": setup.steps(setup.flow_time),
+            "flow_steps": setup.steps(setup.flow_time) if segment is None else int(segment[1]),
             "dump_every": setup.steps(setup.dump_interval), "thermo_every": setup.steps(setup.thermo_interval),
         }
+
+    def planned_params(self, setup, profile=None, variables=None, segment=None, **context):
+        """As :meth:`DeckTemplate.planned_params`; a segment's set-up is recorded without flow_time: a
+        segment is the same engine run in a longer flow (its steps are in its params), so that a rerun
+        with a longer flow_time reads the finished segments back and runs only the new ones."""
+        planned = super().planned_params(setup, profile, variables=variables, segment=segment, **context)
+        if segment is not None:
+            planned["setup"] = {k: v for k, v in planned["setup"].items() if k != "flow_time"}
+        return planned
 
     def files(self, setup, engine="liggghts", segment=None, **context):
         """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
@@ -271,8 +282,8 @@ class WedgeHeapContinue(WedgeHeapRun):
 
     def variables(self, setup, *, segment=(0, 1), restart_in="checkpoint.restart", index=2, **context):
         # A seed of its own for each segment's refill (the restart keeps no insertion state).
-        return super().variables(setup) | {
-            "restart_in": str(restart_in), "flow_steps": int(segment[1]),
+        return super().variables(setup, segment=segment) | {
+            "restart_in": str(restart_in),
             "seed_feed": prime_seed(104729 * setup.seed + 1009 * int(index)),
         }
 
