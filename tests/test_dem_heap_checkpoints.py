@@ -21,7 +21,7 @@ import pytest
 
 from granflow.dem import bed
 from granflow.dem.campaign import absent_setup_value, resumable_job, resumes
-from granflow.dem.errors import ConfigError
+from granflow.dem.errors import ConfigError, OutputError
 from granflow.dem.files import write_json
 from granflow.dem.heap import WEDGE_HEAP, WEDGE_HEAP_CONTINUE, HeapSetup, run_heap, segment_folder
 from stand_in_engine import StandInEngine
@@ -281,9 +281,10 @@ def test_a_resumed_chain_reads_back_up_to_the_first_unfinished_segment_and_runs_
 
 
 def test_a_longer_flow_reads_the_finished_chain_back_and_runs_only_the_segments_after_it(tmp_path, fake_engine):
-    # A segment is the same engine run in a longer flow: its params record its own steps, not the
-    # flow's total, so 0.2 s lengthened to 0.3 s runs the third segment only, from the second's restart.
-    from granflow.dem.heap import run_segments
+    # A segment of a shorter flow is the same engine run as the longer flow's segment of the same steps:
+    # read back under the flow_time its params record, so 0.2 s lengthened to 0.3 s runs the third only,
+    # from the second's restart (every segment, the last too, writes one).
+    from granflow.dem.heap import heap_outputs, run_segments
 
     short = dataclasses.replace(TINY, flow_time=0.2, checkpoint_interval=0.1)
     run_segments(short, tmp_path)
@@ -293,14 +294,32 @@ def test_a_longer_flow_reads_the_finished_chain_back_and_runs_only_the_segments_
     assert fake_engine.runs == [segment_folder(tmp_path, 3)] and summary.resumed_segments == 2
     params = json.loads((segment_folder(tmp_path, 3) / "params.json").read_text())
     assert params["deck"]["restart_in"] == str((segment_folder(tmp_path, 2) / bed.CHECKPOINT_NAME).resolve())
-    assert "flow_time" not in params["setup"] and params["deck"]["flow_steps"] == 10000
-    assert json.loads((segment_folder(tmp_path, 1) / "params.json").read_text())["deck"]["flow_steps"] == 10000
-    # A last segment shorter than the interval is not the longer flow's: it runs again, from the one before.
+    assert params["setup"]["flow_time"] == 0.3
+    first = json.loads((segment_folder(tmp_path, 1) / "params.json").read_text())
+    assert first["setup"]["flow_time"] == 0.2 and first["deck"]["flow_steps"] == 20000  # as it ran
+    fake_engine.runs.clear()
+    assert run_segments(longer, tmp_path, resume=True).resumed_segments == 3 and fake_engine.runs == []
+    # The first two are still the 0.2 s flow's own segments.
+    fake_engine.runs.clear()
+    assert run_segments(short, tmp_path, resume=True).resumed_segments == 2 and fake_engine.runs == []
+    # A last segment shorter than the interval is not the longer flow's: it runs again, from the one
+    # before; the shorter flow's result can no longer be read from the folder, and says so.
     odd = dataclasses.replace(short, flow_time=0.25)
     run_segments(odd, tmp_path / "odd")
     fake_engine.runs.clear()
     assert run_segments(longer, tmp_path / "odd", resume=True).resumed_segments == 2
     assert fake_engine.runs == [segment_folder(tmp_path / "odd", 3)]
+    with pytest.raises(OutputError, match=r"segment 3 of 3 is not this flow's \(steps \[20000, 5000\]\)"):
+        heap_outputs(odd, tmp_path / "odd")
+    # A chain from before every segment wrote its restart: its last has none and runs again.
+    old = tmp_path / "old"
+    run_segments(short, old)
+    flow_in = segment_folder(old, 2) / "flow.in"
+    flow_in.write_text(flow_in.read_text().replace(f"write_restart {bed.CHECKPOINT_NAME}\n", ""))
+    (segment_folder(old, 2) / bed.CHECKPOINT_NAME).unlink()
+    fake_engine.runs.clear()
+    assert run_segments(longer, old, resume=True).resumed_segments == 1
+    assert fake_engine.runs == [segment_folder(old, 2), segment_folder(old, 3)]
     # Nothing else of the set-up may change: another rate reads nothing back.
     fake_engine.runs.clear()
     assert run_segments(dataclasses.replace(longer, rate=2000.0), tmp_path, resume=True).resumed_segments == 0
@@ -308,7 +327,8 @@ def test_a_longer_flow_reads_the_finished_chain_back_and_runs_only_the_segments_
 
 def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
     """A heap campaign folder as a finished run of TINY with `flow_time` leaves it (its command's
-    campaign.json, the run's job.json and result), without an engine."""
+    campaign.json, the run's job.json and result, a finished first segment where checkpointed),
+    without an engine."""
     import sys
 
     from granflow.dem.campaign import HeapCampaign, _job_record, job_digest
@@ -320,6 +340,8 @@ def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
                             profile=EngineProfile(binary=sys.executable))
     (spec,) = campaign.specs()
     write_json(pathlib.Path(spec["run_dir"]) / "job.json", _job_record(spec))
+    if checkpoint_interval:
+        write_json(pathlib.Path(spec["run_dir"]) / "segment-01" / "result.json", {"segment": 1})
     result = {"setup": spec["setup"], "length": 24.0, "width": 4.0, "rate": 1000.0, "seed": 1, "steady": True,
               "wall_time": 10.0, "engine_version": "x", "theta_heap": 22.0, "R": 3.0, "intermittent": False}
     write_json(pathlib.Path(spec["result_path"]), result)
@@ -328,13 +350,19 @@ def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
     return campaign, spec
 
 
+def _with_flow(campaign, flow_time, **change):
+    from granflow.dem.campaign import HeapCampaign
+
+    return HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,), profile=campaign.profile,
+                        setup=dataclasses.replace(campaign.setup, flow_time=flow_time, **change))
+
+
 def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_never_shortened(tmp_path):
-    from granflow.dem.campaign import HeapCampaign, campaign_status, job_digest, shorter_flow, status_text
+    from granflow.dem.campaign import campaign_status, shorter_flow, status_text
+    from test_dem_resume import _Holds
 
     campaign, spec = _heap_folder(tmp_path, 0.2)
-    write_json(pathlib.Path(spec["run_dir"]) / "segment-01" / "result.json", {"segment": 1})
-    longer = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
-                          setup=dataclasses.replace(campaign.setup, flow_time=0.3), profile=campaign.profile)
+    longer = _with_flow(campaign, 0.3)
     (long_spec,) = longer.specs()
     longer._check_same_setup()  # accepted: its runs are lengthened
     assert campaign.pending() == [] and [s["key"] for s in longer.pending()] == [spec["key"]]
@@ -344,43 +372,42 @@ def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_neve
     assert shorter_flow(job, spec) is None  # the same flow: resumed or done, not lengthened
     moved = long_spec | {"setup": long_spec["setup"] | {"rate": 2000.0}}
     assert shorter_flow(job, moved) is None and not resumable_job(moved)
-    # dem status, once the command asks the longer flow: the result stands, the run is to lengthen
-    recorded = json.loads((campaign.out_dir / "campaign.json").read_text())
-    write_json(campaign.out_dir / "campaign.json", recorded | longer.describe() | {
-        "jobs": {spec["key"]: job_digest(long_spec)}})
-    (run,) = campaign_status(campaign.out_dir)["runs"]
-    assert run["state"] == "to lengthen" and run["lengthens_from"] == 0.2
-    assert run["finished_stages"] == 1 and run["same_job"] is True
-    assert ("to lengthen (its result, which stands till then, has 0.2 s of flow; the command asks a longer one)"
-            "; a rerun of its command goes on after its 1 finished stage") in status_text(campaign_status(campaign.out_dir))
-    # the rerun says so before it runs; a lengthening that fails leaves the result as it was
-    from test_dem_resume import _Holds
-
+    # The rerun says so before it runs; a lengthening that fails leaves the result as it was.
     lines = []
     longer.run(executor=_Holds(), log=lines.append)
     assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 1 finished stage" in lines
     assert json.loads(pathlib.Path(spec["result_path"]).read_text())["setup"]["flow_time"] == 0.2
     assert campaign_status(campaign.out_dir)["runs"][0]["state"] == "failed"
-    # a shorter flow is refused, naming what the folder takes
-    shorter = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
-                           setup=dataclasses.replace(campaign.setup, flow_time=0.1))
+    # dem status: the folder's command asks the longer flow, the result stands, the run is to lengthen
+    (campaign.out_dir / "results" / f"{spec['key']}.error.txt").unlink()
+    (run,) = campaign_status(campaign.out_dir)["runs"]
+    assert run["state"] == "to lengthen" and run["lengthens_from"] == 0.2
+    assert run["finished_stages"] == 1 and run["same_job"] is True
+    assert ("to lengthen (its result, which stands till then, has 0.2 s of flow; the command asks a longer one)"
+            "; a rerun of its command goes on after its 1 finished stage") in status_text(campaign_status(campaign.out_dir))
+    # The lengthening that did not land may be taken back: the folder's results are all 0.2 s.
+    _with_flow(campaign, 0.2)._check_same_setup()
+    # A flow shorter than the results' is refused, naming what the folder takes.
     with pytest.raises(ConfigError, match=r"flow_time = 0.3, not 0.1: give the same value to resume it or a longer "
-                                          r"one to lengthen its runs \(a flow is lengthened, never shortened\)"):
-        shorter._check_same_setup()
+                                          r"one than its results' to lengthen its runs \(its results have 0.2 s of "
+                                          r"flow\): a flow is never shortened"):
+        _with_flow(campaign, 0.1)._check_same_setup()
 
 
-def test_a_longer_flow_time_of_heaps_without_checkpoints_is_refused():
-    import tempfile
+def test_a_one_run_heap_is_lengthened_from_the_start_and_only_by_a_checkpointed_command(tmp_path):
+    from test_dem_resume import _Holds
 
-    with tempfile.TemporaryDirectory() as root:
-        campaign, _ = _heap_folder(pathlib.Path(root), 0.2, checkpoint_interval=0.0)
-        from granflow.dem.campaign import HeapCampaign
-
-        longer = HeapCampaign(campaign.out_dir, lengths=(24.0,), rates=(1000.0,),
-                              setup=dataclasses.replace(campaign.setup, flow_time=0.3))
-        with pytest.raises(ConfigError, match="with --checkpoint-interval, a longer one to lengthen its runs"):
-            longer._check_same_setup()
-        assert longer.pending() == []  # a result of a one-run heap is never lengthened
+    campaign, spec = _heap_folder(tmp_path, 0.2, checkpoint_interval=0.0)
+    with pytest.raises(ConfigError, match="with --checkpoint-interval, a longer one than its results' to lengthen"):
+        _with_flow(campaign, 0.3)._check_same_setup()
+    checkpointed = _with_flow(campaign, 0.3, checkpoint_interval=0.1)
+    checkpointed._check_same_setup()
+    assert [s["key"] for s in checkpointed.pending()] == [spec["key"]]  # its result has the shorter flow
+    assert not resumable_job(checkpointed.specs()[0])  # a one-run heap: nothing to go on from
+    lines = []
+    checkpointed.run(executor=_Holds(), log=lines.append)
+    assert (f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; no segment of it is here to go on "
+            "from: it runs from the start") in lines
 
 
 def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another_set_up(tmp_path, capsys):

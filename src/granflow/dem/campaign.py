@@ -41,7 +41,7 @@ import traceback
 import warnings
 
 from granflow.dem.engine import ENGINES, EngineProfile, end_all_engines
-from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted
+from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted, OutputError
 from granflow.dem.files import read_result, remove_stale_tmp, write_atomic, write_json
 from granflow.dem.plane import (LONGEST_DWELL, PROTOCOLS, PlaneSetup, check_bisection, check_convergence,
                                  check_protocol, check_rate, measure)
@@ -227,10 +227,12 @@ def resumable_job(spec):
 
 
 def shorter_flow(recorded, spec):
-    """The flow_time [s] of `recorded` (a job.json, or a result's set-up under "setup") where it is the
-    checkpointed heap job `spec` but for a shorter flow, else None. Such a run is lengthened, not
-    redone: its segments are the first ones of the longer flow (:func:`granflow.dem.heap.run_segments`
-    reads them back), so a rerun with a longer --flow-time runs only the segments after them."""
+    """The flow_time [s] of `recorded` where `spec` is a checkpointed heap job of a longer flow, else
+    None: `recorded` a job.json, which must be `spec`'s job but for the flow (then the run folder is
+    kept and its segments, the first ones of the longer flow, are read back by
+    :func:`granflow.dem.heap.run_segments`: the run is lengthened), or a result (no "kind"), of which
+    only the flow counts (the folder's set-up check compared the rest; a one-run heap's result is
+    lengthened by a run from the start)."""
     wanted = _job_record(spec)
     if wanted.get("kind") != "heap" or not isinstance(recorded, dict):
         return None
@@ -248,8 +250,8 @@ def shorter_flow(recorded, spec):
         return {k: v for k, v in record.items() if k != "setup"} | {
             "setup": {k: v for k, v in record["setup"].items() if k != "flow_time"}}
 
-    if "kind" not in recorded:  # a result: its set-up only
-        return before if rest({"setup": old}) == rest({"setup": new}) else None
+    if "kind" not in recorded:  # a result
+        return before
     return before if rest(recorded) == rest(wanted) else None
 
 
@@ -1321,10 +1323,17 @@ class Runner:
                 done_before = read_result(pathlib.Path(spec["result_path"]), self.table.required)
                 before = shorter_flow(done_before, spec) if done_before is not None else None
                 if before is not None:
-                    n = _finished_stages(run_dir) if resumable_job(spec) else 0
-                    log(f"  {spec['key']}: its flow is lengthened from {before:g} s to {spec['setup']['flow_time']:g} s"
-                        + (f"; goes on after its {_count(n, 'finished stage')}" if n else
-                           "; no segment of it is here to go on from: it runs from the start"))
+                    text = f"  {spec['key']}: its flow is lengthened from {before:g} s to {spec['setup']['flow_time']:g} s"
+                    n = _finished_stages(run_dir) if run_dir.is_dir() else 0
+                    if resumable_job(spec):
+                        text += f"; goes on after its {_count(n, 'finished stage')}"
+                    elif n and resumes(spec):
+                        changed = [c for c in (job_differences(spec) or []) if c != "setup.flow_time"]
+                        why = f"ran with other {', '.join(changed)}" if changed else "has no job.json that reads"
+                        text += f"; its run folder {why}: it runs from the start ({_count(n, 'finished stage')} not read back)"
+                    else:
+                        text += "; no segment of it is here to go on from: it runs from the start"
+                    log(text)
                 elif resumable_job(spec):
                     n = _finished_stages(run_dir)
                     log(f"  {spec['key']}: interrupted; goes on after its {_count(n, 'finished stage')}")
@@ -1536,19 +1545,41 @@ class HeapCampaign(Runner):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
                 "setup": self.setup.to_dict(), "pile_slope": self.pile_slope}
 
+    def _result_flows(self):
+        """The flow_time [s] of every readable result in the folder."""
+        flows = []
+        for path in sorted((self.out_dir / "results").glob("*.json")):
+            result = read_result(path, ("setup",))
+            try:
+                flows.append(float(result["setup"]["flow_time"]))
+            except (TypeError, KeyError, ValueError):
+                continue
+        return flows
+
     def _lengthens(self, name, recorded, value):
-        # A checkpointed heap's segments are the first ones of a longer flow: its runs are lengthened.
+        """flow_time may differ from campaign.json's where the command lengthens a checkpointed heap's
+        runs (longer than every result's flow), or where it is every result's (a lengthening that has
+        not landed, taken back): a flow is lengthened, never shortened."""
+        if name != "flow_time":
+            return False
         try:
-            return name == "flow_time" and bool(self.setup.checkpoint_interval) and float(value) > float(recorded)
+            value, recorded = float(value), float(recorded)
         except (TypeError, ValueError):
             return False
+        flows = self._result_flows()
+        if flows and all(not setup_differs(flow, value) for flow in flows):
+            return True
+        longer = all(value > flow or not setup_differs(flow, value) for flow in flows) and (flows or value > recorded)
+        return bool(self.setup.checkpoint_interval) and bool(longer)
 
     def _change_hint(self, name):
         if name != "flow_time":
             return ""
+        flows = self._result_flows()
+        held = f" (its results have {', '.join(sorted({f'{f:g} s' for f in flows}))} of flow)" if flows else ""
         if self.setup.checkpoint_interval:
-            return " or a longer one to lengthen its runs (a flow is lengthened, never shortened)"
-        return " or, with --checkpoint-interval, a longer one to lengthen its runs"
+            return f" or a longer one than its results' to lengthen its runs{held}: a flow is never shortened"
+        return f" or, with --checkpoint-interval, a longer one than its results' to lengthen its runs{held}"
 
     def pending(self, warn=None):
         """As :meth:`Runner.pending`, and the runs whose result has a shorter flow than this campaign's
@@ -1581,7 +1612,11 @@ class HeapCampaign(Runner):
                     continue
                 # The run's engine's log, not this command line's (a LAMMPS run reanalysed without --engine).
                 engine = old.get("engine", "liggghts")
-                new = analyse_heap(setup, run_dir, log_name=ENGINES[engine].log_name)
+                try:
+                    new = analyse_heap(setup, run_dir, log_name=ENGINES[engine].log_name)
+                except OutputError as exc:  # its folder changed since its result (a lengthening under way)
+                    log(f"{key}: not reanalysed, its result kept: {_one_line(exc)}")
+                    continue
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]
                 for name in ("segments", "resumed_segments"):  # how the run went, not what its dumps say

@@ -11,6 +11,7 @@ pass x = length removed by the engine (non-periodic x) and counted.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import pathlib
 import shutil
@@ -20,7 +21,7 @@ import numpy as np
 from granflow.dem import analysis, bed
 from granflow.dem.engine import LOG_NAME
 from granflow.dem.errors import ConfigError, OutputError
-from granflow.dem.files import write_json
+from granflow.dem.files import read_result, write_json
 from granflow.dem.material import GrainMaterial, check_coverage, check_seed, prime_seed, require_positive
 from granflow.dem.parsers import parse_dump
 from granflow.dem.templates import DeckTemplate, engine_seeds
@@ -221,25 +222,14 @@ class WedgeHeapRun(HeapRun):
     title = "granflow reduced heap"
     base_layer = False  # the wedge's and floor's glued grains are written by files()
 
-    def variables(self, setup, segment=None, **context):
-        # A checkpointed heap's first segment gets its own steps, as every later one: no segment's
-        # deck depends on the flow's total length, so a longer flow_time extends a finished run.
+    def variables(self, setup, **context):
         geometry = bed.geometry_of(setup)
         return setup.variables() | engine_seeds(setup.seed, ("seed", "seed_feed")) | bed.bed_variables(setup, geometry) | {
             "rate": setup.rate, "feed_every": setup.steps(setup.feed_every), "feed_velocity": -setup.feed_velocity,
             "settle_steps": setup.steps(setup.settle_time), "relax_steps": setup.steps(setup.relax_time),
-            "flow_steps": setup.steps(setup.flow_time) if segment is None else int(segment[1]),
+            "flow_steps": setup.steps(setup.flow_time),
             "dump_every": setup.steps(setup.dump_interval), "thermo_every": setup.steps(setup.thermo_interval),
         }
-
-    def planned_params(self, setup, profile=None, variables=None, segment=None, **context):
-        """As :meth:`DeckTemplate.planned_params`; a segment's set-up is recorded without flow_time: a
-        segment is the same engine run in a longer flow (its steps are in its params), so that a rerun
-        with a longer flow_time reads the finished segments back and runs only the new ones."""
-        planned = super().planned_params(setup, profile, variables=variables, segment=segment, **context)
-        if segment is not None:
-            planned["setup"] = {k: v for k, v in planned["setup"].items() if k != "flow_time"}
-        return planned
 
     def files(self, setup, engine="liggghts", segment=None, **context):
         """base.in (the glued grains), fill.in (the pour) and flow.in (the flow stage, with or without
@@ -282,8 +272,8 @@ class WedgeHeapContinue(WedgeHeapRun):
 
     def variables(self, setup, *, segment=(0, 1), restart_in="checkpoint.restart", index=2, **context):
         # A seed of its own for each segment's refill (the restart keeps no insertion state).
-        return super().variables(setup, segment=segment) | {
-            "restart_in": str(restart_in),
+        return super().variables(setup) | {
+            "restart_in": str(restart_in), "flow_steps": int(segment[1]),
             "seed_feed": prime_seed(104729 * setup.seed + 1009 * int(index)),
         }
 
@@ -380,7 +370,9 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
         template = WEDGE_HEAP if index == 1 else WEDGE_HEAP_CONTINUE
         context = {"segment": tuple(segment)} | ({} if index == 1 else {"restart_in": restart, "index": index})
         last = index == len(segments)
-        recorded = template.finished(setup, folder, profile, required=SEGMENT_KEYS, **context) if read_back else None
+        recorded = None
+        if read_back:
+            recorded = template.finished(_as_run(setup, folder), folder, profile, required=SEGMENT_KEYS, **context)
         needed = [profile.log_name, "frames.dump"] + ([] if last else [bed.CHECKPOINT_NAME])
         if recorded is not None and not all((folder / name).is_file() for name in needed):
             recorded = None  # the analysis reads its log and dump, the next segment starts from its restart
@@ -409,6 +401,26 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
                 + ("read back from the interrupted run" if was_read else f"ran in {walls[-1]:.0f} s"))
     return HeapRunSummary(version=", ".join(dict.fromkeys(versions)), wall_time=sum(walls), segments=len(segments),
                           resumed_segments=reused)
+
+
+def _as_run(setup, folder):
+    """The set-up a segment in `folder` ran under, where it ran as a segment of a shorter flow of this
+    one (its params.json's flow_time, below setup's): `setup` with that flow_time; else `setup`.
+
+    A segment of a shorter flow is the same engine run as the longer flow's segment of the same steps
+    (its deck records the flow's total only as the first segment's refill's cap on insertions, which
+    the segment's end removes), so a rerun with a longer flow_time reads it back: the run is lengthened.
+    The last segment of a flow from before every segment wrote its restart has none, and runs again."""
+    try:
+        recorded = float(json.loads((folder / "params.json").read_text())["setup"]["flow_time"])
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return setup
+    if 0.0 < recorded < setup.flow_time:
+        try:
+            return dataclasses.replace(setup, flow_time=recorded)
+        except ConfigError:
+            return setup
+    return setup
 
 
 def segment_folders(run_dir):
@@ -448,12 +460,19 @@ def heap_outputs(setup, run_dir, log_name=LOG_NAME):
     if not getattr(setup, "checkpoint_interval", 0.0):
         return (run_dir / log_name).read_text(errors="replace"), parse_dump(run_dir / "frames.dump")
     texts, frames = [], []
-    for index in range(1, len(setup.segments) + 1):
+    for index, segment in enumerate(setup.segments, 1):
         folder = segment_folder(run_dir, index)
         for name in (log_name, "frames.dump"):
             if not (folder / name).is_file():
                 raise OutputError(f"segment {index} of {len(setup.segments)} has no {name}: the run is not "
                                   "complete (rerun its command to resume it)", folder)
+        record = read_result(folder / "result.json", ("steps",))
+        if record is None or list(record["steps"]) != list(segment):
+            # A segment that did not finish, or one of another flow: a lengthening of this run that was
+            # stopped, or that ran again its last segment, changed the folder after this set-up's result.
+            raise OutputError(f"segment {index} of {len(setup.segments)} is not this flow's (steps "
+                              f"{list(segment)}) or has not finished: the run folder holds another flow now "
+                              "(rerun the folder's command to finish it)", folder)
         texts.append((folder / log_name).read_text(errors="replace"))
         last = frames[-1]["step"] if frames else -1
         frames += [frame for frame in parse_dump(folder / "frames.dump") if frame["step"] > last]
