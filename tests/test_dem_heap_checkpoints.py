@@ -325,9 +325,9 @@ def test_a_longer_flow_reads_the_finished_chain_back_and_runs_only_the_segments_
     assert run_segments(dataclasses.replace(longer, rate=2000.0), tmp_path, resume=True).resumed_segments == 0
 
 
-def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
+def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1, chain=False):
     """A heap campaign folder as a finished run of TINY with `flow_time` leaves it (its command's
-    campaign.json, the run's job.json and result, a finished first segment where checkpointed),
+    campaign.json, the run's job.json and result; with `chain`, its segments, run by the fake engine),
     without an engine."""
     import sys
 
@@ -340,8 +340,10 @@ def _heap_folder(tmp_path, flow_time, checkpoint_interval=0.1):
                             profile=EngineProfile(binary=sys.executable))
     (spec,) = campaign.specs()
     write_json(pathlib.Path(spec["run_dir"]) / "job.json", _job_record(spec))
-    if checkpoint_interval:
-        write_json(pathlib.Path(spec["run_dir"]) / "segment-01" / "result.json", {"segment": 1})
+    if chain:
+        from granflow.dem.heap import run_segments
+
+        run_segments(campaign.setups[spec["key"]], spec["run_dir"], campaign.profile)
     result = {"setup": spec["setup"], "length": 24.0, "width": 4.0, "rate": 1000.0, "seed": 1, "steady": True,
               "wall_time": 10.0, "engine_version": "x", "theta_heap": 22.0, "R": 3.0, "intermittent": False}
     write_json(pathlib.Path(spec["result_path"]), result)
@@ -357,34 +359,35 @@ def _with_flow(campaign, flow_time, **change):
                         setup=dataclasses.replace(campaign.setup, flow_time=flow_time, **change))
 
 
-def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_never_shortened(tmp_path):
-    from granflow.dem.campaign import campaign_status, shorter_flow, status_text
+def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_never_shortened(tmp_path, fake_engine):
+    from granflow.dem.campaign import campaign_status, other_flow, shorter_flow, status_text
     from test_dem_resume import _Holds
 
-    campaign, spec = _heap_folder(tmp_path, 0.2)
+    campaign, spec = _heap_folder(tmp_path, 0.2, chain=True)
     longer = _with_flow(campaign, 0.3)
     (long_spec,) = longer.specs()
     longer._check_same_setup()  # accepted: its runs are lengthened
     assert campaign.pending() == [] and [s["key"] for s in longer.pending()] == [spec["key"]]
     job = json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text())
-    assert shorter_flow(job, long_spec) == 0.2 and resumable_job(long_spec)
+    assert other_flow(job, long_spec) == 0.2 and resumable_job(long_spec)
     assert shorter_flow(json.loads(pathlib.Path(spec["result_path"]).read_text()), long_spec) == 0.2
-    assert shorter_flow(job, spec) is None  # the same flow: resumed or done, not lengthened
+    assert other_flow(job, spec) is None and resumable_job(spec)  # the same job: resumed or done
+    assert shorter_flow(json.loads(pathlib.Path(spec["result_path"]).read_text()), spec) is None
     moved = long_spec | {"setup": long_spec["setup"] | {"rate": 2000.0}}
-    assert shorter_flow(job, moved) is None and not resumable_job(moved)
+    assert other_flow(job, moved) is None and not resumable_job(moved)
     # The rerun says so before it runs; a lengthening that fails leaves the result as it was.
     lines = []
     longer.run(executor=_Holds(), log=lines.append)
-    assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 1 finished stage" in lines
+    assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 2 finished stages" in lines
     assert json.loads(pathlib.Path(spec["result_path"]).read_text())["setup"]["flow_time"] == 0.2
     assert campaign_status(campaign.out_dir)["runs"][0]["state"] == "failed"
     # dem status: the folder's command asks the longer flow, the result stands, the run is to lengthen
     (campaign.out_dir / "results" / f"{spec['key']}.error.txt").unlink()
     (run,) = campaign_status(campaign.out_dir)["runs"]
     assert run["state"] == "to lengthen" and run["lengthens_from"] == 0.2
-    assert run["finished_stages"] == 1 and run["same_job"] is True
+    assert run["finished_stages"] == 2 and run["same_job"] is True
     assert ("to lengthen (its result, which stands till then, has 0.2 s of flow; the command asks a longer one)"
-            "; a rerun of its command goes on after its 1 finished stage") in status_text(campaign_status(campaign.out_dir))
+            "; a rerun of its command goes on after its 2 finished stages") in status_text(campaign_status(campaign.out_dir))
     # The lengthening that did not land may be taken back: the folder's results are all 0.2 s.
     _with_flow(campaign, 0.2)._check_same_setup()
     # A flow shorter than the results' is refused, naming what the folder takes.
@@ -408,6 +411,46 @@ def test_a_one_run_heap_is_lengthened_from_the_start_and_only_by_a_checkpointed_
     checkpointed.run(executor=_Holds(), log=lines.append)
     assert (f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; no segment of it is here to go on "
             "from: it runs from the start") in lines
+
+
+def test_a_stopped_lengthening_taken_back_to_a_shorter_one_keeps_its_run_folder(tmp_path, fake_engine):
+    # Results at 0.2 s; a lengthening to 0.4 s stopped after its third segment (job.json says 0.4);
+    # the rerun at 0.3 s keeps the folder and reads three segments back, two of them the 0.2 s flow's
+    # and one the 0.4 s flow's (the same engine runs), and the runner says so with that count.
+    from granflow.dem.campaign import _job_record
+    from granflow.dem.heap import readable_segments, run_segments
+    from test_dem_resume import _Holds
+
+    campaign, spec = _heap_folder(tmp_path, 0.2, chain=True)
+    run_dir = pathlib.Path(spec["run_dir"])
+    four = _with_flow(campaign, 0.4)
+    run_segments(four.setups[spec["key"]], run_dir, campaign.profile, resume=True)
+    (segment_folder(run_dir, 4) / "result.json").unlink()  # stopped in its fourth segment
+    write_json(run_dir / "job.json", _job_record(four.specs()[0]))
+    three = _with_flow(campaign, 0.3)
+    three._check_same_setup()  # at least every result's flow
+    (three_spec,) = three.specs()
+    assert resumable_job(three_spec) and readable_segments(three.setups[spec["key"]], run_dir, three.profile) == 3
+    lines = []
+    three.run(executor=_Holds(), log=lines.append)
+    assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 3 finished stages" in lines
+    fake_engine.runs.clear()
+    assert run_segments(three.setups[spec["key"]], run_dir, three.profile, resume=True).resumed_segments == 3
+    assert fake_engine.runs == []
+
+
+def test_the_count_a_lengthening_goes_on_after_leaves_out_a_short_last_segment_and_reanalyse_keeps_a_changed_run(
+        tmp_path, fake_engine):
+    from granflow.dem.heap import chain_mismatch, readable_segments, run_segments
+
+    odd = dataclasses.replace(TINY, flow_time=0.25, checkpoint_interval=0.1)
+    run_segments(odd, tmp_path)
+    longer = dataclasses.replace(odd, flow_time=0.3)
+    assert readable_segments(odd, tmp_path) == 3 and readable_segments(longer, tmp_path) == 2
+    assert chain_mismatch(odd, tmp_path) is None
+    run_segments(longer, tmp_path, resume=True)  # its third segment ran again, 0.1 s long
+    assert "segment 3 of 3 is not this flow's (steps [20000, 5000])" in chain_mismatch(odd, tmp_path)
+    assert chain_mismatch(longer, tmp_path) is None and chain_mismatch(TINY, tmp_path) is None  # one run: no chain
 
 
 def test_a_folder_of_one_run_heaps_resumes_with_checkpoints_but_not_with_another_set_up(tmp_path, capsys):

@@ -41,7 +41,7 @@ import traceback
 import warnings
 
 from granflow.dem.engine import ENGINES, EngineProfile, end_all_engines
-from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted, OutputError
+from granflow.dem.errors import CampaignBusy, ConfigError, DEMError, Interrupted
 from granflow.dem.files import read_result, remove_stale_tmp, write_atomic, write_json
 from granflow.dem.plane import (LONGEST_DWELL, PROTOCOLS, PlaneSetup, check_bisection, check_convergence,
                                  check_protocol, check_rate, measure)
@@ -215,7 +215,7 @@ def resumes(record):
 
 def resumable_job(spec):
     """True when the run directory holds an interrupted run of this very job (its job.json equals the
-    spec), or a checkpointed heap's run of it with a shorter flow (:func:`shorter_flow`), of a kind that
+    spec), or a checkpointed heap's run of it with a flow of another length (:func:`other_flow`), of a kind that
     resumes (:func:`resumes`): then :func:`run_job` keeps it."""
     if not resumes(spec):
         return False
@@ -223,16 +223,29 @@ def resumable_job(spec):
         recorded = json.loads((pathlib.Path(spec["run_dir"]) / "job.json").read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return False
-    return recorded == _job_record(spec) or shorter_flow(recorded, spec) is not None
+    return recorded == _job_record(spec) or other_flow(recorded, spec) is not None
 
 
-def shorter_flow(recorded, spec):
-    """The flow_time [s] of `recorded` where `spec` is a checkpointed heap job of a longer flow, else
-    None: `recorded` a job.json, which must be `spec`'s job but for the flow (then the run folder is
-    kept and its segments, the first ones of the longer flow, are read back by
-    :func:`granflow.dem.heap.run_segments`: the run is lengthened), or a result (no "kind"), of which
-    only the flow counts (the folder's set-up check compared the rest; a one-run heap's result is
-    lengthened by a run from the start)."""
+def shorter_flow(result, spec):
+    """The flow_time [s] of a finished `result` where `spec` is a checkpointed heap job of a longer flow,
+    else None: such a run is lengthened (:meth:`HeapCampaign.pending`). Only the flow counts, the
+    folder's set-up check compared the rest; a one-run heap's result is lengthened by a run from the
+    start, a checkpointed one's by the segments after its own (:func:`other_flow`)."""
+    wanted = spec.get("setup")
+    if spec.get("kind") != "heap" or not isinstance(wanted, dict) or not wanted.get("checkpoint_interval"):
+        return None
+    try:
+        before, after = float(result["setup"]["flow_time"]), float(wanted["flow_time"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return before if before < after else None
+
+
+def other_flow(recorded, spec):
+    """The flow_time [s] of `recorded`, a run folder's job.json, where it is the checkpointed heap job
+    `spec` but for the flow's length, else None. Its run folder is then kept: its segments of the
+    same steps are the same engine runs whatever the flow (:func:`granflow.dem.heap.run_segments`
+    reads them back), so a longer flow goes on after them and a shorter one reads back its own."""
     wanted = _job_record(spec)
     if wanted.get("kind") != "heap" or not isinstance(recorded, dict):
         return None
@@ -243,15 +256,13 @@ def shorter_flow(recorded, spec):
         before, after = float(old["flow_time"]), float(new["flow_time"])
     except (KeyError, TypeError, ValueError):
         return None
-    if not before < after:
+    if before == after:
         return None
 
     def rest(record):
         return {k: v for k, v in record.items() if k != "setup"} | {
             "setup": {k: v for k, v in record["setup"].items() if k != "flow_time"}}
 
-    if "kind" not in recorded:  # a result
-        return before
     return before if rest(recorded) == rest(wanted) else None
 
 
@@ -298,14 +309,14 @@ def run_job(spec):
     the measurement reads back the stages that finished there (a plane run's prepare and probes: their
     inputs are compared stage by stage, see :meth:`granflow.dem.templates.DeckTemplate.finished`) and
     goes on from the first that did not (a checkpointed heap's run of a shorter flow, after its last
-    segment: :func:`shorter_flow`); any other run directory is emptied first and the run starts from
+    segment: :func:`other_flow`); any other run directory is emptied first and the run starts from
     scratch. The result is written atomically.
     """
     profile = EngineProfile(**spec["profile"])
     key = spec["key"]
     run_dir = pathlib.Path(spec["run_dir"])
     resume = resumable_job(spec)
-    before = shorter_flow(_read_json(run_dir / "job.json"), spec) if resume else None
+    before = other_flow(_read_json(run_dir / "job.json"), spec) if resume else None
     if run_dir.exists() and not resume:
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -319,7 +330,8 @@ def run_job(spec):
 
     if resume:
         log(f"{RESUMING}: its finished stages are read back" + (
-            "" if before is None else f" (its flow lengthened from {before:g} s to {spec['setup']['flow_time']:g} s)"))
+            "" if before is None else f" (its run folder's flow was {before:g} s, this run's is "
+                                      f"{spec['setup']['flow_time']:g} s)"))
     result = MEASUREMENTS[spec["kind"]](spec, run_dir, profile, log, resume=resume)
     result["key"] = key
     result["ranks"] = profile.ranks
@@ -954,10 +966,10 @@ def _rerun_reads_back(run, run_dir, recorded):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
         setup, planned = job.get("setup"), recorded.get("setup")
         if not run["same_job"] and isinstance(setup, dict) and isinstance(planned, dict) and "flow_time" in planned:
-            # A checkpointed heap's run of a shorter flow: the command's job once its flow is the command's.
-            longer = job | {"setup": setup | {"flow_time": planned["flow_time"]}}
-            if job_digest(longer) == jobs[run["key"]] and shorter_flow(job, longer) is not None:
-                run["same_job"], run["lengthens_from"] = True, float(setup["flow_time"])
+            # A checkpointed heap's run of another flow: the command's job but for it, which it goes on in.
+            other = job | {"setup": setup | {"flow_time": planned["flow_time"]}}
+            if job_digest(other) == jobs[run["key"]] and other_flow(job, other) is not None:
+                run["same_job"] = True
 
 
 def _count(n, noun):
@@ -1247,6 +1259,10 @@ class Runner:
         checkpointed heap's flow_time may grow: :class:`HeapCampaign`)."""
         return False
 
+    def _readable_stages(self, spec):
+        """How many finished stages a resumed run of `spec` goes on after (its stage folders' records)."""
+        return _finished_stages(pathlib.Path(spec["run_dir"]))
+
     def _change_hint(self, name):
         """What else than the same value the folder takes for the field `name` (text after the refusal's
         "give the same value to resume it")."""
@@ -1326,7 +1342,9 @@ class Runner:
                     text = f"  {spec['key']}: its flow is lengthened from {before:g} s to {spec['setup']['flow_time']:g} s"
                     n = _finished_stages(run_dir) if run_dir.is_dir() else 0
                     if resumable_job(spec):
-                        text += f"; goes on after its {_count(n, 'finished stage')}"
+                        kept = self._readable_stages(spec)
+                        text += (f"; goes on after its {_count(kept, 'finished stage')}" if kept else
+                                 "; none of its segments is this flow's: it runs from the start")
                     elif n and resumes(spec):
                         changed = [c for c in (job_differences(spec) or []) if c != "setup.flow_time"]
                         why = f"ran with other {', '.join(changed)}" if changed else "has no job.json that reads"
@@ -1335,7 +1353,7 @@ class Runner:
                         text += "; no segment of it is here to go on from: it runs from the start"
                     log(text)
                 elif resumable_job(spec):
-                    n = _finished_stages(run_dir)
+                    n = self._readable_stages(spec)
                     log(f"  {spec['key']}: interrupted; goes on after its {_count(n, 'finished stage')}")
                 elif resumes(spec) and run_dir.is_dir() and (n := _finished_stages(run_dir)):
                     # Say so before its finished stages go: a changed --ranks, say, starts it anew.
@@ -1545,6 +1563,16 @@ class HeapCampaign(Runner):
         return {"lengths": list(self.lengths), "rates": list(self.rates), "seeds": list(self.seeds),
                 "setup": self.setup.to_dict(), "pile_slope": self.pile_slope}
 
+    def _readable_stages(self, spec):
+        # The segments a resumed chain reads back: a short or restart-less last one of a shorter flow
+        # runs again, though its record is there.
+        from granflow.dem.heap import readable_segments
+
+        setup = self.setups[spec["key"]]
+        if not setup.checkpoint_interval:
+            return super()._readable_stages(spec)
+        return readable_segments(setup, spec["run_dir"], self.profile)
+
     def _result_flows(self):
         """The flow_time [s] of every readable result in the folder."""
         flows = []
@@ -1595,7 +1623,7 @@ class HeapCampaign(Runner):
 
     def reanalyse(self, log=say):
         """Analyse every finished run again from its dumps (after a change of the analysis); returns rows."""
-        from granflow.dem.heap import analyse_heap
+        from granflow.dem.heap import analyse_heap, chain_mismatch
 
         with CampaignLock(self.out_dir):
             for key, setup in self.setups.items():
@@ -1612,11 +1640,11 @@ class HeapCampaign(Runner):
                     continue
                 # The run's engine's log, not this command line's (a LAMMPS run reanalysed without --engine).
                 engine = old.get("engine", "liggghts")
-                try:
-                    new = analyse_heap(setup, run_dir, log_name=ENGINES[engine].log_name)
-                except OutputError as exc:  # its folder changed since its result (a lengthening under way)
-                    log(f"{key}: not reanalysed, its result kept: {_one_line(exc)}")
+                changed = chain_mismatch(setup, run_dir)
+                if changed is not None:  # its folder changed since its result (a lengthening under way)
+                    log(f"{key}: not reanalysed, its result kept: {changed}")
                     continue
+                new = analyse_heap(setup, run_dir, log_name=ENGINES[engine].log_name)
                 for name in ("wall_time", "engine_version", "setup", "simulated_time", "key", "ranks"):
                     new[name] = old[name]
                 for name in ("segments", "resumed_segments"):  # how the run went, not what its dumps say

@@ -368,14 +368,8 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
     for index, segment in enumerate(segments, 1):
         folder = segment_folder(run_dir, index)
         template = WEDGE_HEAP if index == 1 else WEDGE_HEAP_CONTINUE
-        context = {"segment": tuple(segment)} | ({} if index == 1 else {"restart_in": restart, "index": index})
-        last = index == len(segments)
-        recorded = None
-        if read_back:
-            recorded = template.finished(_as_run(setup, folder), folder, profile, required=SEGMENT_KEYS, **context)
-        needed = [profile.log_name, "frames.dump"] + ([] if last else [bed.CHECKPOINT_NAME])
-        if recorded is not None and not all((folder / name).is_file() for name in needed):
-            recorded = None  # the analysis reads its log and dump, the next segment starts from its restart
+        context = _segment_context(index, segment, restart)
+        recorded = _finished_segment(setup, run_dir, index, segment, restart, profile) if read_back else None
         if recorded is None:
             if read_back or index == 1:
                 # From here every segment runs anew: no later one of an earlier chain may be read back,
@@ -403,19 +397,54 @@ def run_segments(setup, run_dir, profile=None, resume=False, log=None):
                           resumed_segments=reused)
 
 
-def _as_run(setup, folder):
-    """The set-up a segment in `folder` ran under, where it ran as a segment of a shorter flow of this
-    one (its params.json's flow_time, below setup's): `setup` with that flow_time; else `setup`.
+def _segment_context(index, segment, restart):
+    return {"segment": tuple(segment)} | ({} if index == 1 else {"restart_in": restart, "index": index})
 
-    A segment of a shorter flow is the same engine run as the longer flow's segment of the same steps
-    (its deck records the flow's total only as the first segment's refill's cap on insertions, which
-    the segment's end removes), so a rerun with a longer flow_time reads it back: the run is lengthened.
-    The last segment of a flow from before every segment wrote its restart has none, and runs again."""
+
+def _finished_segment(setup, run_dir, index, segment, restart, profile):
+    """What segment `index` recorded in run_dir if it finished with the inputs it would have now,
+    starting from `restart` (the one before's), and still has what the analysis and the next segment
+    read (its log and dump; its restart, unless it is the set-up's last); else None."""
+    folder = segment_folder(run_dir, index)
+    template = WEDGE_HEAP if index == 1 else WEDGE_HEAP_CONTINUE
+    recorded = template.finished(_as_run(setup, folder), folder, profile, required=SEGMENT_KEYS,
+                                 **_segment_context(index, segment, restart))
+    last = index == len(setup.segments)
+    needed = [profile.log_name, "frames.dump"] + ([] if last else [bed.CHECKPOINT_NAME])
+    if recorded is not None and not all((folder / name).is_file() for name in needed):
+        return None
+    return recorded
+
+
+def readable_segments(setup, run_dir, profile=None):
+    """How many segments a resumed :func:`run_segments` of `setup` would read back from run_dir (the
+    finished ones up to the first that would run again); nothing is run or written."""
+    from granflow.dem.engine import EngineProfile
+
+    profile = profile or EngineProfile()
+    restart, count = None, 0
+    for index, segment in enumerate(setup.segments, 1):
+        if _finished_segment(setup, pathlib.Path(run_dir), index, segment, restart, profile) is None:
+            break
+        count += 1
+        restart = str((segment_folder(run_dir, index) / bed.CHECKPOINT_NAME).resolve())
+    return count
+
+
+def _as_run(setup, folder):
+    """The set-up a segment in `folder` ran under, where it ran as a segment of a flow of another length
+    (its params.json's flow_time): `setup` with that flow_time; else `setup`.
+
+    A segment of a shorter or longer flow is the same engine run as this flow's segment of the same
+    steps (its deck records the flow's total only as the first segment's cap on LAMMPS insertions,
+    which the segment's end removes), so a rerun with a longer flow_time reads it back (the run is
+    lengthened), and so does one that takes a stopped lengthening back to a shorter one. The last
+    segment of a flow from before every segment wrote its restart has none, and runs again."""
     try:
         recorded = float(json.loads((folder / "params.json").read_text())["setup"]["flow_time"])
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
         return setup
-    if 0.0 < recorded < setup.flow_time:
+    if recorded > 0.0 and recorded != setup.flow_time:
         try:
             return dataclasses.replace(setup, flow_time=recorded)
         except ConfigError:
@@ -446,6 +475,25 @@ def _forget_segments(run_dir, first):
             shutil.rmtree(path)
 
 
+def _segment_is_the_flows(setup, run_dir, index):
+    record = read_result(segment_folder(run_dir, index) / "result.json", ("steps",))
+    return record is not None and list(record["steps"]) == list(setup.segments[index - 1])
+
+
+def chain_mismatch(setup, run_dir):
+    """Why run_dir no longer holds the flow of `setup` (a checkpointed heap): the first of its segments
+    that did not finish or is another flow's (a lengthening of the run, stopped, or one that ran its last
+    segment again, changed the folder after the set-up's result); None where every segment is the flow's."""
+    if not getattr(setup, "checkpoint_interval", 0.0):
+        return None
+    for index, segment in enumerate(setup.segments, 1):
+        if not _segment_is_the_flows(setup, run_dir, index):
+            return (f"segment {index} of {len(setup.segments)} is not this flow's (steps {list(segment)}) or "
+                    "has not finished: the run folder holds another flow now (rerun the folder's command to "
+                    "finish it)")
+    return None
+
+
 def insertions(log_text, fix_id="feeder"):
     """(step, grains inserted) for every insertion event of one insert fix, from the log."""
     return analysis.insertions(log_text, fix_id)
@@ -466,13 +514,8 @@ def heap_outputs(setup, run_dir, log_name=LOG_NAME):
             if not (folder / name).is_file():
                 raise OutputError(f"segment {index} of {len(setup.segments)} has no {name}: the run is not "
                                   "complete (rerun its command to resume it)", folder)
-        record = read_result(folder / "result.json", ("steps",))
-        if record is None or list(record["steps"]) != list(segment):
-            # A segment that did not finish, or one of another flow: a lengthening of this run that was
-            # stopped, or that ran again its last segment, changed the folder after this set-up's result.
-            raise OutputError(f"segment {index} of {len(setup.segments)} is not this flow's (steps "
-                              f"{list(segment)}) or has not finished: the run folder holds another flow now "
-                              "(rerun the folder's command to finish it)", folder)
+        if not _segment_is_the_flows(setup, run_dir, index):
+            raise OutputError(chain_mismatch(setup, run_dir), folder)
         texts.append((folder / log_name).read_text(errors="replace"))
         last = frames[-1]["step"] if frames else -1
         frames += [frame for frame in parse_dump(folder / "frames.dump") if frame["step"] > last]
