@@ -934,15 +934,7 @@ def campaign_status(folder):
 def _result_flow_shorter(path, recorded):
     """The flow_time [s] of the result at `path` where the folder's command (campaign.json) asks a
     checkpointed heap's longer one, so that its rerun lengthens the run; else None."""
-    setup = recorded.get("setup")
-    if recorded.get("kind") != "heap" or not isinstance(setup, dict) or not setup.get("checkpoint_interval"):
-        return None
-    result = _read_json(path)
-    try:
-        before, after = float(result["setup"]["flow_time"]), float(setup["flow_time"])
-    except (KeyError, TypeError, ValueError):
-        return None
-    return before if before < after else None
+    return shorter_flow(_read_json(path), {"kind": recorded.get("kind"), "setup": recorded.get("setup")})
 
 
 def _started_since(run_dir, result_path):
