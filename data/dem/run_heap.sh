@@ -75,9 +75,11 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 --rates 2000 --see
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths --workers 1
 # L = 360 d again with the freeze line straight between the bins' centres (the default since), seeds 1
-# and 2, one per session (about 100 min each on 2 ranks); the same set-up otherwise, so Fig. S2 and the
-# saturation test take it beside the folder above (seed 1, 2026-12-16: 90 min, usable, steady only from
-# 6.55 s of the 8 s of flow; seed 2 to run):
+# and 2, one per session; the same set-up otherwise, so Fig. S2 and the saturation test take it beside
+# the folder above (seed 1, 2026-12-16: 90 min, usable, steady only from 6.55 s of the 8 s of flow;
+# seed 2, 2026-12-22: 135 min on a slower machine, steady from 3.8 s). The surface breathes with a
+# period near 3 s at this length: a next run wants 12-16 s of flow (--flow-time; a checkpointed run
+# made since 2026-12-22 is lengthened by rerunning its command with the longer time, on its machine):
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
 # (seed 2 with --checkpoint-interval 1 added, so that it spans sessions on the machine that holds it; the
