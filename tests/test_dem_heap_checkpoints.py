@@ -62,6 +62,9 @@ def test_the_segments_flow_commands_are_the_one_runs_cut_at_its_renewals(engine,
         assert text.rstrip().endswith(f"unfix feeder\nwrite_restart {bed.CHECKPOINT_NAME}")
         assert text.count("unfix feeder") == 1  # the restart carries no insertion state
         assert ("thermo_style" in text) == (engine == "lammps")  # LAMMPS: a thermo without f_feeder first
+        # ... which resets thermo_modify: lost grains ignored again, or write_restart refuses one dropped
+        # past the exit (seen on LAMMPS, 2026-12-22: "Atom count is inconsistent: 994 vs 996")
+        assert ("thermo_modify lost ignore" in text) == (engine == "lammps")
         if freeze:
             # renewed at each segment's start, as the one run renews it there; after the first, from the
             # group the restart kept

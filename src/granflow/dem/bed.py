@@ -417,8 +417,10 @@ def flow_commands(setup, geometry, engine="liggghts", segment=None):
     end = ""
     if segment is not None:
         # LAMMPS's thermo reads the refill's count (f_feeder): a thermo without it first, or the
-        # restart's set-up refuses the missing fix.
-        end = "thermo_style custom step atoms v_nflow c_kef v_kpg\n" if engine == "lammps" else ""
+        # restart's set-up refuses the missing fix. thermo_style resets thermo_modify, and with `lost
+        # error` write_restart refuses a grain its exchange drops past the exit (the open x boundary).
+        end = ("thermo_style custom step atoms v_nflow c_kef v_kpg\nthermo_modify lost ignore norm no\n"
+               if engine == "lammps" else "")
         end += f"unfix feeder\nwrite_restart {CHECKPOINT_NAME}\n"
     if not setup.freeze_depth:
         return f"run {steps_here}\n" + end
