@@ -391,6 +391,16 @@ def test_a_longer_flow_time_lengthens_a_folder_of_checkpointed_heaps_and_is_neve
     assert run["finished_stages"] == 2 and run["same_job"] is True
     assert ("to lengthen (its result, which stands till then, has 0.2 s of flow; the command asks a longer one)"
             "; a rerun of its command goes on after its 2 finished stages") in status_text(campaign_status(campaign.out_dir))
+    # A chain from before every segment wrote its restart: its restart-less last segment runs again, and
+    # the status counts what the rerun really reads back, as the runner's line does.
+    (segment_folder(spec["run_dir"], 2) / bed.CHECKPOINT_NAME).unlink()
+    (run,) = campaign_status(campaign.out_dir)["runs"]
+    assert run["state"] == "to lengthen" and run["finished_stages"] == 1
+    lines = []
+    longer.run(executor=_Holds(), log=lines.append)
+    assert f"  {spec['key']}: its flow is lengthened from 0.2 s to 0.3 s; goes on after its 1 finished stage" in lines
+    (campaign.out_dir / "results" / f"{spec['key']}.error.txt").unlink()
+    (segment_folder(spec["run_dir"], 2) / bed.CHECKPOINT_NAME).write_bytes(b"state")
     # The lengthening that did not land may be taken back: the folder's results are all 0.2 s.
     _with_flow(campaign, 0.2)._check_same_setup()
     # A flow shorter than the results' is refused, naming what the folder takes.
@@ -501,14 +511,34 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
         "   272500    58100   56900  0.1  0.7\n   272500    58100   56900  0.1  0.7\n"
         "   277500    58032   56824  0.1  0.7\n")
     write_json(run_dir / "result.json", {"theta_heap": 22.0})  # the run's own, before results/: not a stage
+    # Stopped: these hand-made segments are not the job's (their decks are not its), so a rerun reads
+    # none of them back, and the status says so rather than counting their records.
     (run,) = campaign_status(folder)["runs"]
-    assert run["state"] == "stopped" and run["finished_stages"] == 2
-    assert "a rerun of its command goes on after its 2 finished stages" in status_text(campaign_status(folder))
+    assert run["state"] == "stopped" and run["finished_stages"] == 0
+    assert "stopped; a rerun starts it again (no finished stage of it is one the rerun reads back)" in status_text(
+        campaign_status(folder))
     with CampaignLock(folder):
         (run,) = campaign_status(folder)["runs"]
         assert run["state"] == "running" and (run["step"], run["steps"]) == (277500, 422500)
         assert run["pace"] == pytest.approx(12500 / 150) and run["grains"] == 56824
         assert "step 277500 of 422500 (66%), about 29 min left at its last pace" in status_text(campaign_status(folder))
+
+
+def test_status_of_a_stopped_checkpointed_heap_says_how_many_segments_a_rerun_goes_on_after(tmp_path, fake_engine):
+    # A chain of four segments stopped in its third: the rerun reads two back, and the status says two.
+    from granflow.dem.campaign import campaign_status, status_text
+    from granflow.dem.heap import run_segments
+
+    campaign, spec = _heap_folder(tmp_path, 0.4)
+    pathlib.Path(spec["result_path"]).unlink()
+    run_dir = pathlib.Path(spec["run_dir"])
+    run_segments(campaign.setups[spec["key"]], run_dir, campaign.profile)
+    (segment_folder(run_dir, 3) / "result.json").unlink()
+    (run,) = campaign_status(campaign.out_dir)["runs"]
+    assert run["state"] == "stopped" and run["finished_stages"] == 2 and run["same_job"] is True
+    assert "a rerun of its command goes on after its 2 finished stages" in status_text(campaign_status(campaign.out_dir))
+    fake_engine.runs.clear()
+    assert run_segments(campaign.setups[spec["key"]], run_dir, campaign.profile, resume=True).resumed_segments == 2
 
 
 def test_a_chain_stopped_right_after_a_redone_segment_reads_back_no_segment_of_the_chain_before(tmp_path,

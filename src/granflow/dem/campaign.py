@@ -952,7 +952,9 @@ def _rerun_reads_back(run, run_dir, recorded):
     job = _read_json(run_dir / "job.json")
     if not (isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job)):
         return
-    run["finished_stages"] = _finished_stages(run_dir)
+    run["finished_stages"] = _readable_heap_segments(job, run_dir, recorded)
+    if run["finished_stages"] is None:
+        run["finished_stages"] = _finished_stages(run_dir)
     jobs = recorded.get("jobs")
     if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
@@ -962,6 +964,25 @@ def _rerun_reads_back(run, run_dir, recorded):
             other = job | {"setup": setup | {"flow_time": planned["flow_time"]}}
             if job_digest(other) == jobs[run["key"]] and other_flow(job, other) is not None:
                 run["same_job"] = True
+
+
+def _readable_heap_segments(job, run_dir, recorded):
+    """How many segments a rerun of the folder's command reads back from a checkpointed heap's run
+    folder (:func:`granflow.dem.heap.readable_segments`, under campaign.json's flow_time: a lengthened
+    run's restart-less last segment of its shorter flow runs again); None for another kind of run, or
+    where the job's set-up or engine does not read."""
+    from granflow.dem.heap import HeapSetup, readable_segments
+
+    setup, planned = job.get("setup"), recorded.get("setup")
+    if job.get("kind") != "heap" or not isinstance(setup, dict) or not setup.get("checkpoint_interval"):
+        return None
+    if isinstance(planned, dict) and "flow_time" in planned:
+        setup = setup | {"flow_time": planned["flow_time"]}
+    try:
+        profile = EngineProfile(**job["profile"]) if isinstance(job.get("profile"), dict) else None
+        return readable_segments(HeapSetup(**setup), run_dir, profile)
+    except (ConfigError, TypeError, ValueError, KeyError):
+        return None
 
 
 def _count(n, noun):
@@ -1030,7 +1051,7 @@ def status_text(status):
         elif "finished_stages" in run:
             n = run["finished_stages"]
             if not n:
-                text += "; a rerun starts it again (no stage had finished)"
+                text += "; a rerun starts it again (no finished stage of it is one the rerun reads back)"
             elif run.get("same_job") is False:
                 text += (f"; a rerun of its command starts it anew: it ran with another job than the command's "
                          f"(its {_count(n, 'finished stage')} would not be read back; the rerun's log names "
