@@ -426,6 +426,22 @@ def test_a_one_run_heap_is_lengthened_from_the_start_and_only_by_a_checkpointed_
             "from: it runs from the start") in lines
 
 
+def test_a_folder_whose_campaign_json_has_no_set_up_is_checked_against_its_results_set_up(tmp_path):
+    # Round 1's campaign.json recorded no set-up: the gate reads the set-up from the folder's result, so
+    # another dt, or a longer flow without checkpoints, is refused there too, and the same set-up resumes.
+    campaign, spec = _heap_folder(tmp_path, 0.2, checkpoint_interval=0.0)
+    recorded = json.loads((campaign.out_dir / "campaign.json").read_text())
+    del recorded["setup"]
+    (campaign.out_dir / "campaign.json").write_text(json.dumps(recorded))
+    _with_flow(campaign, 0.2)._check_same_setup()
+    with pytest.raises(ConfigError, match=r"was run with dt = 1e-05, not 2e-05: give the same value"):
+        _with_flow(campaign, 0.2, dt=2e-5)._check_same_setup()
+    with pytest.raises(ConfigError, match="with --checkpoint-interval, a longer one than its results' to lengthen"):
+        _with_flow(campaign, 0.3)._check_same_setup()
+    pathlib.Path(spec["result_path"]).unlink()  # nothing recorded at all: nothing to compare with
+    _with_flow(campaign, 0.2, dt=2e-5)._check_same_setup()
+
+
 def test_a_stopped_lengthening_taken_back_to_a_shorter_one_keeps_its_run_folder(tmp_path, fake_engine):
     # Results at 0.2 s; a lengthening to 0.4 s stopped after its third segment (job.json says 0.4);
     # the rerun at 0.3 s keeps the folder and reads three segments back, two of them the 0.2 s flow's

@@ -1246,8 +1246,11 @@ class Runner:
         by run (:data:`PER_RUN`), run control (:data:`RUN_CONTROL`) and those the folder does not record
         (older folders) are not compared,
         except those of :data:`ABSENT_MEANS_DEFAULT`, which the folder ran at their default; the plane's
-        stop_energy has its own check, with its default for older folders."""
+        stop_energy has its own check, with its default for older folders. A folder whose campaign.json
+        records no set-up (round 1's) is compared with the set-up its first readable result records."""
         recorded = self._recorded().get("setup")
+        if not isinstance(recorded, dict):
+            recorded = self._result_setup()
         if not isinstance(recorded, dict):
             return
         for name, value in self.setup.to_dict().items():
@@ -1266,6 +1269,14 @@ class Runner:
                 raise ConfigError(f"campaign folder {self.out_dir} was run with {name} = {recorded[name]!r}, not "
                                   f"{value!r}: give the same value to resume it{self._change_hint(name)}, or use "
                                   "another --out")
+
+    def _result_setup(self):
+        """The set-up the folder's first readable result (results/*.json, by name) records, or None."""
+        for path in sorted((self.out_dir / "results").glob("*.json")):
+            result = read_result(path, ("setup",))
+            if result is not None and isinstance(result["setup"], dict):
+                return result["setup"]
+        return None
 
     def _lengthens(self, name, recorded, value):
         """Whether the set-up field `name`, `recorded` in the folder, may become `value` in it (a
