@@ -162,6 +162,40 @@ def test_box_length_study_plots_interface_and_surface_means_of_each_length(resul
         assert f"L = {point['length']:g} d: theta {point['theta']:.1f}°" in notes
 
 
+def test_box_length_study_draws_the_longest_boxs_runs_over_time_beside_it(results, tmp_path):
+    # The second panel: each run at the longest reduced heap, its surface angle per frame as its result
+    # file holds it, and its steady window's mean from the table, so a window's length can be judged
+    # against how the heap moves.
+    from granflow.reproduce import _length_study_rows, length_study_series
+
+    series = results.length_series
+    longest = max(r["length"] for r in results.heap_lengths if r.get("geometry") == "wedge" and r["steady"] is True)
+    tabled = sorted(r["seed"] for r in results.heap_lengths
+                    if r.get("geometry") == "wedge" and r["length"] == longest and r["steady"] is True)
+    assert series and [r["seed"] for r in series] == tabled and {r["length"] for r in series} == {longest}
+    ax = build_box_length_study(results)["figS2_heap_box_length.png"].axes[1]
+    lines = ax.get_lines()
+    for run in series:
+        t, a = np.asarray(run["times"]), np.asarray(run["angles"])
+        window = t >= run["steady_start"]
+        solid = [line for line in lines if line.get_label().startswith(f"seed {run['seed']}:")]
+        assert len(solid) == 1 and np.array_equal(solid[0].get_ydata(), a[window])
+        assert f"{run['theta_surface']:.2f}° over {t[window][-1] - t[window][0]:.1f} s" in solid[0].get_label()
+        assert any(list(line.get_ydata()) == [run["theta_surface"]] * 2 for line in lines)  # the window's mean
+    # A run whose result file is gone is left out; with no steady reduced heap there is no series.
+    rows = _length_study_rows(DATA_DIR)
+    seed = series[0]["seed"]
+    copy = tmp_path / series[0]["campaign"]
+    copy.mkdir(parents=True)
+    assert [r["seed"] for r in length_study_series(tmp_path, rows)] == []
+    for path in (DATA_DIR / series[0]["campaign"] / "results").glob("*.json"):
+        (copy / "results").mkdir(exist_ok=True)
+        if json.loads(path.read_text())["seed"] != seed:
+            (copy / "results" / path.name).write_text(path.read_text())
+    assert seed not in [r["seed"] for r in length_study_series(tmp_path, rows)]
+    assert length_study_series(DATA_DIR, [r | {"steady": False} for r in rows]) == ()
+
+
 def test_reproduce_writes_what_the_results_hold(results, tmp_path):
     written = reproduce(tmp_path, results, log=lambda line: None)
     manifest = json.loads((tmp_path / "manifest.json").read_text())

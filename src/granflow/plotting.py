@@ -536,6 +536,39 @@ def plot_box_length_study(points, *, fits=(), ax=None):
     return ax
 
 
+def plot_heap_angle_series(runs, *, ax=None):
+    """Heap runs' surface angle over time, each run's steady window solid (its start dotted) with its
+    mean over that window as a short horizontal line, to judge a window's length against how the heap
+    moves.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Per run: seed, times [s], angles [deg] (the surface angle per frame), steady_start [s],
+        theta_surface [deg] (its steady window's mean), usable, and optionally flow_time [s]
+        (:func:`granflow.reproduce.length_study_series`).
+    """
+    ax = _axes(ax)
+    colours = ["#1b7837", "#2166ac", "#b2182b", "#762a83", "#e08214", "0.3"]
+    for k, run in enumerate(runs):
+        t, a = np.asarray(run["times"], dtype=float), np.asarray(run["angles"], dtype=float)
+        start = run["steady_start"] if math.isfinite(run["steady_start"]) else np.inf
+        colour = colours[k % len(colours)]
+        window = t[t >= start]
+        ax.plot(t[t <= start], a[t <= start], ":", color=colour, lw=0.8)
+        label = (f"seed {run['seed']}: {run['theta_surface']:.2f}° over {window[-1] - window[0]:.1f} s"
+                 if len(window) > 1 else f"seed {run['seed']}")
+        if not run.get("usable", True):
+            label += " (not usable)"
+        ax.plot(window, a[t >= start], "-", color=colour, lw=1.0, label=label)
+        if len(window) > 1:
+            ax.plot([window[0], window[-1]], [run["theta_surface"]] * 2, "--", color=colour, lw=1.6, alpha=0.8)
+    ax.set_xlabel("time since the exit opened [s]")
+    ax.set_ylabel("surface angle [deg]")
+    ax.legend(loc="best", fontsize="x-small", title="window mean (dashed)", title_fontsize="xx-small")
+    return ax
+
+
 def plot_hysteresis_approach(runs, point=None, *, ax=None):
     """The hysteresis test run by run: the heap's surface angle over time from a steep and a shallow start.
 

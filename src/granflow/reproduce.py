@@ -93,6 +93,9 @@ class PaperResults:
         below, and the opened box's transients (None where collect was told to leave it out).
     hysteresis_runs : tuple of dict
         The hysteresis test's runs, each with its surface angle over time (:func:`hysteresis_runs`).
+    length_series : tuple of dict
+        The box-length study's runs at its longest reduced heap, each with its surface angle over time
+        (:func:`length_study_series`).
     """
 
     params: object
@@ -106,6 +109,7 @@ class PaperResults:
     confrontation: object
     continuum: object = None
     hysteresis_runs: tuple = ()
+    length_series: tuple = ()
 
 
 def _read_table(path):
@@ -157,6 +161,49 @@ def box_length_points(rows):
             point[f"{key}_err"] = math.sqrt(spread ** 2 / len(v) + float(np.sum(e ** 2)) / len(v) ** 2)
         points.append(point)
     return points
+
+
+def length_study_series(data_dir, rows):
+    """The surface angle over time of the box-length study's runs at its longest reduced heap with a
+    steady run: how long each was watched against how the heap moves (a long heap breathes).
+
+    Parameters
+    ----------
+    data_dir : path-like
+        The data folder the rows' campaigns (their ``campaign`` entry) lie under.
+    rows : list of dict
+        :func:`_length_study_rows`.
+
+    Returns
+    -------
+    tuple of dict
+        Per run, by seed: campaign, length [d], seed, flow_time [s], times [s], angles [deg] (the surface
+        angle per frame), steady_start [s], theta_surface [deg] (its steady window's), usable. A run whose
+        result file is gone or holds no series is left out.
+    """
+    from granflow import report
+
+    steady = [r for r in rows if (r.get("geometry") or "box") == "wedge" and r["steady"] is True]
+    if not steady:
+        return ()
+    longest = max(float(r["length"]) for r in steady)
+    usable = {id(r) for r in report.usable_heap_rows(steady)}
+    out = []
+    for row in sorted((r for r in steady if float(r["length"]) == longest), key=lambda r: int(r["seed"])):
+        wanted = ("wedge", longest, float(row["width"]), float(row["rate"]))
+        for path in sorted((pathlib.Path(data_dir) / row["campaign"] / "results").glob("*.json")):
+            try:
+                r = json.loads(path.read_text())
+                if _point_of(r) != wanted or int(r["seed"]) != int(row["seed"]) or not r.get("times"):
+                    continue
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+            out.append({"campaign": row["campaign"], "length": longest, "seed": int(row["seed"]),
+                        "flow_time": float(r.get("setup", {}).get("flow_time", math.nan)), "times": r["times"],
+                        "angles": r["surface_angles"], "steady_start": float(row["steady_start"]),
+                        "theta_surface": float(row["theta_surface"]), "usable": id(row) in usable})
+            break
+    return tuple(out)
 
 
 def datasets(plane_summary, heap_rows, plane_source=PLANE_CAMPAIGN, heap_source=HEAP_RATES):
@@ -354,7 +401,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
                         plane_frame=_last_frame(data_dir / PLANE_SNAPSHOT),
                         heap_frame=_last_frame(data_dir / HEAP_SNAPSHOT), confrontation=confrontation,
                         continuum=_continuum(data_dir, params, log) if continuum else None,
-                        hysteresis_runs=hysteresis_runs(data_dir))
+                        hysteresis_runs=hysteresis_runs(data_dir),
+                        length_series=length_study_series(data_dir, heap_lengths))
 
 
 def _continuum(data_dir, params, log):
@@ -430,9 +478,15 @@ def build_box_length_study(results):
     from granflow.report import box_length_extrapolation
 
     fits = [f for f in (box_length_extrapolation(points, key=k) for k in ("theta", "surface")) if f is not None]
-    fig = Figure(figsize=(5.6, 4.0), layout="constrained")
-    ax = plotting.plot_box_length_study(points, fits=fits, ax=fig.add_subplot())
+    series = results.length_series
+    fig = Figure(figsize=(10.4 if series else 5.6, 4.0), layout="constrained")
+    ax = plotting.plot_box_length_study(points, fits=fits, ax=fig.add_subplot(1, 2 if series else 1, 1))
     ax.set_title(f"Q = {HEAP_STUDY_RATE:g} grains/s, width 5 d (Fig. S2); crosses: runs not usable", fontsize="small")
+    if series:
+        # Beside it, how the longest box's runs were watched: its surface angle moves on the scale of
+        # seconds, and a point's error is only as good as its steady window is long against that.
+        side = plotting.plot_heap_angle_series(series, ax=fig.add_subplot(1, 2, 2))
+        side.set_title(f"L = {series[0]['length']:g} d: surface angle over time, steady window solid", fontsize="small")
     return {"figS2_heap_box_length.png": fig}
 
 
