@@ -531,7 +531,7 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
     # none of them back, and the status says so rather than counting their records.
     (run,) = campaign_status(folder)["runs"]
     assert run["state"] == "stopped" and run["finished_stages"] == 0
-    assert "stopped; a rerun starts it again (no finished stage of it is one the rerun reads back)" in status_text(
+    assert "stopped; a rerun starts it again (none of its 2 finished stages is one the rerun reads back)" in status_text(
         campaign_status(folder))
     with CampaignLock(folder):
         (run,) = campaign_status(folder)["runs"]

@@ -182,18 +182,39 @@ def test_box_length_study_draws_the_longest_boxs_runs_over_time_beside_it(result
         assert len(solid) == 1 and np.array_equal(solid[0].get_ydata(), a[window])
         assert f"{run['theta_surface']:.2f}° over {t[window][-1] - t[window][0]:.1f} s" in solid[0].get_label()
         assert any(list(line.get_ydata()) == [run["theta_surface"]] * 2 for line in lines)  # the window's mean
-    # A run whose result file is gone is left out; with no steady reduced heap there is no series.
+    # A run whose result file is gone, or holds no series it can draw, is left out; with no steady
+    # reduced heap there is no series.
     rows = _length_study_rows(DATA_DIR)
-    seed = series[0]["seed"]
-    copy = tmp_path / series[0]["campaign"]
-    copy.mkdir(parents=True)
-    assert [r["seed"] for r in length_study_series(tmp_path, rows)] == []
-    for path in (DATA_DIR / series[0]["campaign"] / "results").glob("*.json"):
-        (copy / "results").mkdir(exist_ok=True)
-        if json.loads(path.read_text())["seed"] != seed:
-            (copy / "results" / path.name).write_text(path.read_text())
-    assert seed not in [r["seed"] for r in length_study_series(tmp_path, rows)]
+    (results_dir := tmp_path / series[0]["campaign"] / "results").mkdir(parents=True)
+    assert length_study_series(tmp_path, rows) == ()
+    shipped = sorted((DATA_DIR / series[0]["campaign"] / "results").glob("*.json"))
+    for path in shipped:
+        (results_dir / path.name).write_text(path.read_text())
+    assert [r["seed"] for r in length_study_series(tmp_path, rows)] == [r["seed"] for r in series]
+    first = json.loads(shipped[0].read_text())
+    broken = [first | {"surface_angles": None}, first | {"surface_angles": first["surface_angles"][:-1]},
+              first | {"setup": None}, {"seed": first["seed"]}]
+    for bad in broken:
+        (results_dir / shipped[0].name).write_text(json.dumps(bad))
+        assert [r["seed"] for r in length_study_series(tmp_path, rows)] == [r["seed"] for r in series
+                                                                            if r["seed"] != first["seed"]]
+    (results_dir / shipped[0].name).write_text("{truncated")
+    assert first["seed"] not in [r["seed"] for r in length_study_series(tmp_path, rows)]
     assert length_study_series(DATA_DIR, [r | {"steady": False} for r in rows]) == ()
+    assert length_study_series(DATA_DIR, [{k: v for k, v in r.items() if k != "campaign"} for r in rows]) == ()
+
+
+def test_heap_angle_series_draws_a_run_never_steady_dotted_and_refuses_a_broken_series():
+    from granflow.plotting import plot_heap_angle_series
+
+    run = {"seed": 3, "times": [0.0, 1.0, 2.0], "angles": [22.0, 21.5, 21.8], "steady_start": float("nan"),
+           "theta_surface": float("nan"), "usable": False}
+    ax = plot_heap_angle_series([run])
+    (line,) = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
+    assert line.get_label() == "seed 3 (never steady) (not usable)" and line.get_linestyle() == ":"
+    assert list(line.get_ydata()) == run["angles"]
+    with pytest.raises(ValueError, match="seed 3: 3 times but 2 surface angles"):
+        plot_heap_angle_series([run | {"angles": [22.0, 21.5]}])
 
 
 def test_reproduce_writes_what_the_results_hold(results, tmp_path):

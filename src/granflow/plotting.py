@@ -544,23 +544,34 @@ def plot_heap_angle_series(runs, *, ax=None):
     Parameters
     ----------
     runs : list of dict
-        Per run: seed, times [s], angles [deg] (the surface angle per frame), steady_start [s],
-        theta_surface [deg] (its steady window's mean), usable, and optionally flow_time [s]
-        (:func:`granflow.reproduce.length_study_series`).
+        Per run: seed, times [s], angles [deg] (the surface angle per frame, as many as times),
+        steady_start [s] (NaN or None where never steady: drawn dotted throughout), theta_surface [deg]
+        (its steady window's mean), usable (:func:`granflow.reproduce.length_study_series`).
+
+    Raises
+    ------
+    ValueError
+        A run's times and angles differ in length.
     """
     ax = _axes(ax)
     colours = ["#1b7837", "#2166ac", "#b2182b", "#762a83", "#e08214", "0.3"]
     for k, run in enumerate(runs):
         t, a = np.asarray(run["times"], dtype=float), np.asarray(run["angles"], dtype=float)
-        start = run["steady_start"] if math.isfinite(run["steady_start"]) else np.inf
+        if t.shape != a.shape:
+            raise ValueError(f"seed {run['seed']}: {t.size} times but {a.size} surface angles")
+        start = run.get("steady_start")
+        start = float(start) if start is not None and math.isfinite(float(start)) else np.inf
         colour = colours[k % len(colours)]
-        window = t[t >= start]
-        ax.plot(t[t <= start], a[t <= start], ":", color=colour, lw=0.8)
-        label = (f"seed {run['seed']}: {run['theta_surface']:.2f}° over {window[-1] - window[0]:.1f} s"
-                 if len(window) > 1 else f"seed {run['seed']}")
+        steady = t >= start
+        window = t[steady]
+        label = f"seed {run['seed']}" + (" (never steady)" if not steady.any() else "")
+        if len(window) > 1:
+            label += f": {run['theta_surface']:.2f}° over {window[-1] - window[0]:.1f} s"
         if not run.get("usable", True):
             label += " (not usable)"
-        ax.plot(window, a[t >= start], "-", color=colour, lw=1.0, label=label)
+        ax.plot(t[t <= start], a[t <= start], ":", color=colour, lw=0.8, label=None if steady.any() else label)
+        if steady.any():
+            ax.plot(window, a[steady], "-", color=colour, lw=1.0, label=label)
         if len(window) > 1:
             ax.plot([window[0], window[-1]], [run["theta_surface"]] * 2, "--", color=colour, lw=1.6, alpha=0.8)
     ax.set_xlabel("time since the exit opened [s]")

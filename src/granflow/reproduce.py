@@ -177,33 +177,54 @@ def length_study_series(data_dir, rows):
     Returns
     -------
     tuple of dict
-        Per run, by seed: campaign, length [d], seed, flow_time [s], times [s], angles [deg] (the surface
-        angle per frame), steady_start [s], theta_surface [deg] (its steady window's), usable. A run whose
-        result file is gone or holds no series is left out.
+        Per run, by seed: campaign, length [d], seed, flow_time [s] (None where its result does not
+        say), times [s], angles [deg] (the surface angle per frame), steady_start [s], theta_surface
+        [deg] (its steady window's), usable. A row without a campaign or a finite steady window, and a
+        run whose result file is gone or holds no series, are left out.
     """
     from granflow import report
 
-    steady = [r for r in rows if (r.get("geometry") or "box") == "wedge" and r["steady"] is True]
+    steady = [r for r in rows if (r.get("geometry") or "box") == "wedge" and r.get("steady") is True
+              and r.get("campaign") and all(_finite(r.get(k)) for k in ("length", "steady_start", "theta_surface"))]
     if not steady:
         return ()
     longest = max(float(r["length"]) for r in steady)
     usable = {id(r) for r in report.usable_heap_rows(steady)}
     out = []
     for row in sorted((r for r in steady if float(r["length"]) == longest), key=lambda r: int(r["seed"])):
-        wanted = ("wedge", longest, float(row["width"]), float(row["rate"]))
-        for path in sorted((pathlib.Path(data_dir) / row["campaign"] / "results").glob("*.json")):
-            try:
-                r = json.loads(path.read_text())
-                if _point_of(r) != wanted or int(r["seed"]) != int(row["seed"]) or not r.get("times"):
-                    continue
-            except (OSError, ValueError, KeyError, TypeError):
-                continue
-            out.append({"campaign": row["campaign"], "length": longest, "seed": int(row["seed"]),
-                        "flow_time": float(r.get("setup", {}).get("flow_time", math.nan)), "times": r["times"],
-                        "angles": r["surface_angles"], "steady_start": float(row["steady_start"]),
-                        "theta_surface": float(row["theta_surface"]), "usable": id(row) in usable})
-            break
+        wanted = ("wedge", longest, float(row["width"]), float(row["rate"]), int(row["seed"]))
+        for r, point in _series_results(pathlib.Path(data_dir) / row["campaign"]):
+            if point == wanted:
+                flow = (r.get("setup") or {}).get("flow_time")
+                out.append({"campaign": row["campaign"], "length": longest, "seed": int(row["seed"]),
+                            "flow_time": float(flow) if _finite(flow) else None, "times": r["times"],
+                            "angles": r["surface_angles"], "steady_start": float(row["steady_start"]),
+                            "theta_surface": float(row["theta_surface"]), "usable": id(row) in usable})
+                break
     return tuple(out)
+
+
+def _finite(value):
+    """Whether `value` reads as a finite number (a table's empty cell is None)."""
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _series_results(folder):
+    """Each heap result in folder/results (by name) that holds a surface-angle series, times and
+    surface_angles of one length, with its point and seed ((geometry, length, width, rate, seed):
+    :func:`_point_of`); a file that does not read, or has no such series, is left out."""
+    for path in sorted((pathlib.Path(folder) / "results").glob("*.json")):
+        try:
+            r = json.loads(path.read_text())
+            point = (*_point_of(r), int(r["seed"]))
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+        times, angles = r.get("times"), r.get("surface_angles")
+        if isinstance(times, list) and isinstance(angles, list) and times and len(times) == len(angles):
+            yield r, point
 
 
 def datasets(plane_summary, heap_rows, plane_source=PLANE_CAMPAIGN, heap_source=HEAP_RATES):
@@ -312,7 +333,7 @@ def hysteresis_test(data_dir, params, log=print):
 
 def _point_of(result):
     """A heap result's point, as the hysteresis test keys it: (geometry, length, width, rate)."""
-    return (result.get("setup", {}).get("geometry", "box"), float(result["length"]), float(result["width"]),
+    return ((result.get("setup") or {}).get("geometry", "box"), float(result["length"]), float(result["width"]),
             float(result["rate"]))
 
 
@@ -333,12 +354,11 @@ def hysteresis_runs(data_dir):
             tabled = {(r.get("geometry") or "box", float(r["length"]), float(r["width"]), float(r["rate"]), int(r["seed"]))
                       for r in _read_table(data_dir / folder / HEAP_CSV_NAME)}
             sides[side] = []
-            for path in sorted((data_dir / folder / "results").glob("*.json")):
-                r = json.loads(path.read_text())
-                if not r.get("times") or not r.get("surface_angles") or (*_point_of(r), int(r["seed"])) not in tabled:
+            for r, point in _series_results(data_dir / folder):
+                if point not in tabled:
                     continue
                 sides[side].append({
-                    "side": side, "source": folder, "point": _point_of(r), "length": float(r["length"]),
+                    "side": side, "source": folder, "point": point[:4], "length": float(r["length"]),
                     "rate": float(r["rate"]), "seed": int(r["seed"]), "times": r["times"], "angles": r["surface_angles"],
                     "steady_start": r.get("steady_start") if r.get("steady") is True else None,
                     "usable": r.get("usable") is True})

@@ -856,8 +856,10 @@ def campaign_status(folder):
         started but no runner holds the folder now, "to lengthen" for a checkpointed heap whose result
         has a shorter flow than the command's, with lengthens_from its flow_time [s], "to run"), for a
         stopped run that resumes
-        (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged;
-        a stopped run without it is redone from scratch) and same_job (False where its job.json is
+        (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged:
+        for a checkpointed heap the segments :func:`granflow.dem.heap.readable_segments` counts; a
+        stopped run without it is redone from scratch), unread_stages where stages finished but the
+        rerun reads none of them back, and same_job (False where its job.json is
         not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
         absent where campaign.json does not say), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
@@ -950,11 +952,16 @@ def _rerun_reads_back(run, run_dir, recorded):
     finished_stages where its job resumes, and `same_job` (whether its job.json is the command's job, by
     campaign.json's `jobs`; absent where the folder does not say: older folders, another command's runs)."""
     job = _read_json(run_dir / "job.json")
-    if not (isinstance(job, dict) and resumes({"kind": recorded.get("kind", "plane")} | job)):
+    if not isinstance(job, dict):
         return
-    run["finished_stages"] = _readable_heap_segments(job, run_dir, recorded)
-    if run["finished_stages"] is None:
-        run["finished_stages"] = _finished_stages(run_dir)
+    job = {"kind": recorded.get("kind", "plane")} | job
+    if not resumes(job):
+        return
+    records = _finished_stages(run_dir)
+    readable = _readable_heap_segments(job, run_dir, recorded)
+    run["finished_stages"] = records if readable is None else readable
+    if records and not run["finished_stages"]:
+        run["unread_stages"] = records  # finished, but none is one the rerun reads back
     jobs = recorded.get("jobs")
     if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
@@ -1050,8 +1057,11 @@ def status_text(status):
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
         elif "finished_stages" in run:
             n = run["finished_stages"]
-            if not n:
-                text += "; a rerun starts it again (no finished stage of it is one the rerun reads back)"
+            if not n and run.get("unread_stages"):
+                text += (f"; a rerun starts it again (none of its {_count(run['unread_stages'], 'finished stage')} "
+                         "is one the rerun reads back)")
+            elif not n:
+                text += "; a rerun starts it again (no stage had finished)"
             elif run.get("same_job") is False:
                 text += (f"; a rerun of its command starts it anew: it ran with another job than the command's "
                          f"(its {_count(n, 'finished stage')} would not be read back; the rerun's log names "
@@ -1270,13 +1280,18 @@ class Runner:
                                   f"{value!r}: give the same value to resume it{self._change_hint(name)}, or use "
                                   "another --out")
 
-    def _result_setup(self):
-        """The set-up the folder's first readable result (results/*.json, by name) records, or None."""
+    def _result_setups(self):
+        """The set-up every readable result of the folder records (results/*.json, by name)."""
+        found = []
         for path in sorted((self.out_dir / "results").glob("*.json")):
             result = read_result(path, ("setup",))
             if result is not None and isinstance(result["setup"], dict):
-                return result["setup"]
-        return None
+                found.append(result["setup"])
+        return found
+
+    def _result_setup(self):
+        """The set-up the folder's first readable result records, or None."""
+        return next(iter(self._result_setups()), None)
 
     def _lengthens(self, name, recorded, value):
         """Whether the set-up field `name`, `recorded` in the folder, may become `value` in it (a
@@ -1600,10 +1615,9 @@ class HeapCampaign(Runner):
     def _result_flows(self):
         """The flow_time [s] of every readable result in the folder."""
         flows = []
-        for path in sorted((self.out_dir / "results").glob("*.json")):
-            result = read_result(path, ("setup",))
+        for setup in self._result_setups():
             try:
-                flows.append(float(result["setup"]["flow_time"]))
+                flows.append(float(setup["flow_time"]))
             except (TypeError, KeyError, ValueError):
                 continue
         return flows
