@@ -84,6 +84,17 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --out data/dem/heap-wedge-lengths-linear --workers 1
 # (seed 2 with --checkpoint-interval 1 added, so that it spans sessions on the machine that holds it; the
 # interval is run control, the folder takes it)
+# Seed 2 lengthened to 12 s of flow on the machine that held its run folder (2026-12-22, 72 min on 2
+# ranks: its segment 8, from before the last segment wrote a restart, again, then 9-12); seed 1's 8 s
+# result stands beside it:
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 2 --flow-time 12 \
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+    --out data/dem/heap-wedge-lengths-linear --workers 1
+# Next: seed 1 at 12 s too (its one-run result cannot be lengthened: this runs it from the start, about
+# 3.2 h on 2 ranks, more than a session; checkpointed, it goes on in the next session on the same machine):
+#   $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 --flow-time 12 \
+#       --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+#       --out data/dem/heap-wedge-lengths-linear --workers 1
 # The sealed glued base (--base sealed: the wedge's glued grains, overlapping, hold the bed by
 # themselves, so the wedge has no mesh wall, which is most of the fixes' cost): L = 60 d, seeds 1 and 2, the set-up of
 # heap-wedge-lengths's L = 60 d runs otherwise (so `dem compare ... --any-setup` sets them side by side):
