@@ -185,7 +185,8 @@ def length_study_series(data_dir, rows):
     from granflow import report
 
     steady = [r for r in rows if (r.get("geometry") or "box") == "wedge" and r.get("steady") is True
-              and r.get("campaign") and all(_finite(r.get(k)) for k in ("length", "steady_start", "theta_surface"))]
+              and r.get("campaign")
+              and all(math.isfinite(report._number(r.get(k))) for k in ("length", "steady_start", "theta_surface"))]
     if not steady:
         return ()
     longest = max(float(r["length"]) for r in steady)
@@ -195,21 +196,13 @@ def length_study_series(data_dir, rows):
         wanted = ("wedge", longest, float(row["width"]), float(row["rate"]), int(row["seed"]))
         for r, point in _series_results(pathlib.Path(data_dir) / row["campaign"]):
             if point == wanted:
-                flow = (r.get("setup") or {}).get("flow_time")
+                flow = report._number((r.get("setup") or {}).get("flow_time"))
                 out.append({"campaign": row["campaign"], "length": longest, "seed": int(row["seed"]),
-                            "flow_time": float(flow) if _finite(flow) else None, "times": r["times"],
+                            "flow_time": flow if math.isfinite(flow) else None, "times": r["times"],
                             "angles": r["surface_angles"], "steady_start": float(row["steady_start"]),
                             "theta_surface": float(row["theta_surface"]), "usable": id(row) in usable})
                 break
     return tuple(out)
-
-
-def _finite(value):
-    """Whether `value` reads as a finite number (a table's empty cell is None)."""
-    try:
-        return math.isfinite(float(value))
-    except (TypeError, ValueError):
-        return False
 
 
 def _series_results(folder):

@@ -965,12 +965,21 @@ def _rerun_reads_back(run, run_dir, recorded):
     jobs = recorded.get("jobs")
     if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
-        setup, planned = job.get("setup"), recorded.get("setup")
-        if not run["same_job"] and isinstance(setup, dict) and isinstance(planned, dict) and "flow_time" in planned:
+        planned = _under_planned_flow(job.get("setup"), recorded)
+        if not run["same_job"] and planned is not job.get("setup"):
             # A checkpointed heap's run of another flow: the command's job but for it, which it goes on in.
-            other = job | {"setup": setup | {"flow_time": planned["flow_time"]}}
+            other = job | {"setup": planned}
             if job_digest(other) == jobs[run["key"]] and other_flow(job, other) is not None:
                 run["same_job"] = True
+
+
+def _under_planned_flow(setup, recorded):
+    """A job's set-up dict with the flow_time of the folder's command (campaign.json's set-up), where
+    both are there; else `setup` itself."""
+    planned = recorded.get("setup")
+    if isinstance(setup, dict) and isinstance(planned, dict) and "flow_time" in planned:
+        return setup | {"flow_time": planned["flow_time"]}
+    return setup
 
 
 def _readable_heap_segments(job, run_dir, recorded):
@@ -980,11 +989,9 @@ def _readable_heap_segments(job, run_dir, recorded):
     where the job's set-up or engine does not read."""
     from granflow.dem.heap import HeapSetup, readable_segments
 
-    setup, planned = job.get("setup"), recorded.get("setup")
+    setup = _under_planned_flow(job.get("setup"), recorded)
     if job.get("kind") != "heap" or not isinstance(setup, dict) or not setup.get("checkpoint_interval"):
         return None
-    if isinstance(planned, dict) and "flow_time" in planned:
-        setup = setup | {"flow_time": planned["flow_time"]}
     try:
         profile = EngineProfile(**job["profile"]) if isinstance(job.get("profile"), dict) else None
         return readable_segments(HeapSetup(**setup), run_dir, profile)
@@ -1260,7 +1267,7 @@ class Runner:
         records no set-up (round 1's) is compared with the set-up its first readable result records."""
         recorded = self._recorded().get("setup")
         if not isinstance(recorded, dict):
-            recorded = self._result_setup()
+            recorded = next(iter(self._result_setups()), None)
         if not isinstance(recorded, dict):
             return
         for name, value in self.setup.to_dict().items():
@@ -1288,10 +1295,6 @@ class Runner:
             if result is not None and isinstance(result["setup"], dict):
                 found.append(result["setup"])
         return found
-
-    def _result_setup(self):
-        """The set-up the folder's first readable result records, or None."""
-        return next(iter(self._result_setups()), None)
 
     def _lengthens(self, name, recorded, value):
         """Whether the set-up field `name`, `recorded` in the folder, may become `value` in it (a
