@@ -301,7 +301,7 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
             "Step Atoms KinEng\n  211250    14800  1.4e-05\n")
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["pace"] == pytest.approx(12500 / 150)
-        assert "step 211250 of 422500 (50%), about 42 min left at its last pace" in status_text(campaign_status(folder))
+        assert "step 211250 of 422500 (50%), about 42 min left at its recent pace" in status_text(campaign_status(folder))
         assert "grains" not in run  # the deck's dt unknown: no balance
         # A long run's thermo lines push the last loop line back past the first 64 KiB read (LAMMPS's
         # wording, 1 rank): it is still found. Past the last step the time left is 0, not negative.
@@ -311,7 +311,7 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert (running / "log.liggghts").stat().st_size > 65536
         assert run["step"] == 429950 and run["pace"] == pytest.approx(50.0)
-        assert "about 0 min left at its last pace" in status_text(campaign_status(folder))
+        assert "about 0 min left at its recent pace" in status_text(campaign_status(folder))
         # The heap deck's thermo lines (step, atoms, flowing grains, KE, KE per grain) during the flow, at
         # dt = 2e-5 s: 57025 grains at step 205000, 56824 at 211250 (0.125 s later) but the window is
         # 0.1 s = 5000 steps back: from step 206000 (56900 grains), -76 grains in 0.105 s.
@@ -346,6 +346,32 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
     assert "1 failed" in out
     err = err.strip().splitlines()
     assert len(err) == 1 and "nowhere: not a campaign folder" in err[0] and "nor-here: not a campaign folder" in err[0]
+
+
+def test_status_pace_averages_the_latest_ten_minutes_of_engine_runs_so_one_slowed_interval_weighs_little(tmp_path):
+    # A frozen heap's flow intervals (12500 steps each, LIGGGHTS 3.8's wording) in two segments' logs,
+    # latest output first. Segment 3: 200 s, then one interval slowed to 400 s by work beside it, then
+    # 190 s. The latest loops are taken whole until they add up to 600 s: 190 + 400 + 200 s, so the pace
+    # is 3 x 12500 steps / 790 s (47.5 steps/s). The last interval alone would give 65.8 steps/s, the
+    # slowed one alone 31.3.
+    from granflow.dem.campaign import PACE_WINDOW, _recent_pace
+
+    def loops(*seconds):
+        return "".join(f"Loop time of {t} on 2 procs for 12500 steps with 50000 atoms\n   100    50000\n"
+                       for t in seconds)
+
+    older, latest = tmp_path / "older.txt", tmp_path / "latest.txt"
+    older.write_text(loops(180, 180))
+    latest.write_text(loops(200, 400, 190) + "Loop time of 1.2 on 2 procs for 1 steps with 50000 atoms\n")
+    assert PACE_WINDOW == 600.0
+    assert _recent_pace([latest, older]) == pytest.approx(3 * 12500 / 790)
+    # Less than the window in the latest output: the earlier segment's runs fill it up.
+    latest.write_text(loops(400))
+    assert _recent_pace([latest, older]) == pytest.approx(3 * 12500 / 760)
+    # All there is, if less than the window; None before any run of at least PACE_MIN_STEPS finished.
+    assert _recent_pace([latest]) == pytest.approx(12500 / 400)
+    latest.write_text("Loop time of 1.2 on 2 procs for 1 steps with 50000 atoms\n")
+    assert _recent_pace([latest, tmp_path / "missing.txt"]) is None
 
 
 def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_last_line(tmp_path):

@@ -537,7 +537,7 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
         (run,) = campaign_status(folder)["runs"]
         assert run["state"] == "running" and (run["step"], run["steps"]) == (277500, 422500)
         assert run["pace"] == pytest.approx(12500 / 150) and run["grains"] == 56824
-        assert "step 277500 of 422500 (66%), about 29 min left at its last pace" in status_text(campaign_status(folder))
+        assert "step 277500 of 422500 (66%), about 29 min left at its recent pace" in status_text(campaign_status(folder))
 
 
 def test_status_of_a_stopped_checkpointed_heap_says_how_many_segments_a_rerun_goes_on_after(tmp_path, fake_engine):

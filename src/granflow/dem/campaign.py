@@ -696,8 +696,11 @@ def _planned_keys(recorded):
     return [job_key(float(r), seed) for r in recorded.get("thicknesses") or [] for seed in seeds]
 
 
-#: The shortest engine run whose loop time :func:`_last_loop_rate` takes as the pace of what follows. [steps]
+#: The shortest engine run whose loop time :func:`_recent_pace` takes into the pace of what follows. [steps]
 PACE_MIN_STEPS = 1000
+#: The wall time of the latest engine runs :func:`_recent_pace` averages over, at least: a frozen heap's
+#: flow interval takes minutes, so one slowed by other work beside it (a test suite) weighs little. [s]
+PACE_WINDOW = 600.0
 
 
 def _tail(path, size=65536):
@@ -748,29 +751,43 @@ def _grains_balance(lines, dt, window=BALANCE_WINDOW):
     return grains, (grains - first[1]) / ((step - first[0]) * dt)
 
 
-#: The most of an engine's output :func:`_last_loop_rate` reads back, from its end. [bytes]
+#: The most of an engine's output :func:`_loop_runs` reads back, from its end. [bytes]
 PACE_MAX_READ = 1 << 24
 
 
-def _last_loop_rate(path):
-    """Steps per wall second of the last engine run of at least PACE_MIN_STEPS steps that an engine's
-    output reports ("Loop time of T on P procs for N steps", both engines), or None. The output is read
-    back from its end in growing pieces, up to PACE_MAX_READ (a long run's thermo lines push the last
-    loop line far back)."""
+def _loop_runs(path, wanted=PACE_WINDOW):
+    """(steps, loop time [s]) of the engine runs of at least PACE_MIN_STEPS steps that an engine's output
+    reports ("Loop time of T on P procs for N steps", both engines), latest first: the latest ones whose
+    loop times add up to `wanted`, or all the output holds. The output is read back from its end in
+    growing pieces, up to PACE_MAX_READ (a long run's thermo lines push the last loop line far back)."""
     from granflow.dem.parsers import parse_timing
 
     size = 65536
     while True:
-        for run in reversed(parse_timing("\n".join(_tail(path, size)) + "\n")):
-            if run["steps"] >= PACE_MIN_STEPS and run["loop"] > 0.0:
-                return run["steps"] / run["loop"]
+        runs = [(run["steps"], run["loop"]) for run in reversed(parse_timing("\n".join(_tail(path, size)) + "\n"))
+                if run["steps"] >= PACE_MIN_STEPS and run["loop"] > 0.0]
+        if sum(loop for _, loop in runs) >= wanted:
+            return runs
         try:
             whole = size >= path.stat().st_size
         except OSError:
-            return None
+            return runs
         if whole or size >= PACE_MAX_READ:
-            return None
+            return runs
         size *= 8
+
+
+def _recent_pace(paths, window=PACE_WINDOW):
+    """Steps per wall second of the latest finished engine runs in the outputs at `paths` (latest output
+    first), over the latest of them whose loop times add up to `window` [s] (all there are if less);
+    None before one has finished."""
+    steps = loop = 0.0
+    for path in paths:
+        for n, seconds in _loop_runs(path, window - loop):
+            steps, loop = steps + n, loop + seconds
+            if loop >= window:
+                return steps / loop
+    return steps / loop if loop > 0.0 else None
 
 
 def _engine_progress(run_dir):
@@ -780,9 +797,10 @@ def _engine_progress(run_dir):
     restart keeps the step count) in its latest segment's logs.
 
     Reads the engine's log and its captured stdout and takes the more advanced: with several MPI ranks
-    the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the last finished
-    engine run's (a frozen heap's flow runs in intervals, each one reported), None before one: the
-    settling of a full pour is slower per step than the flow, so the average since the start misleads.
+    the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the latest finished
+    engine runs' over PACE_WINDOW of their wall time (:func:`_recent_pace`; a frozen heap's flow runs in
+    intervals, each one reported), None before one: the settling of a full pour is slower per step than
+    the flow, so the average since the start misleads.
     The balance, during the flow only, is :func:`_grains_balance` (None before the flow or unknown).
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
@@ -816,7 +834,7 @@ def _engine_progress(run_dir):
         balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - flow else None
     except (KeyError, TypeError, ValueError):
         balance = None
-    pace = next((rate for rate in (_last_loop_rate(f / n) for f, n, _ in logged) if rate is not None), None)
+    pace = _recent_pace([f / n for f, n, _ in logged])
     return step, total, pace, balance
 
 
@@ -862,8 +880,8 @@ def campaign_status(folder):
         rerun reads none of them back, and same_job (False where its job.json is
         not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
         absent where campaign.json does not say), and for a running
-        heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the last
-        finished engine run's, or None] where its engine log says, and during the flow grains (in the
+        heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the latest
+        finished engine runs', or None: :func:`_recent_pace`] where its engine log says, and during the flow grains (in the
         box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
         running run that has logged progress, last (its progress log's last line), probes (a plane
         run's so far) and a plane run's elapsed [s].
@@ -1056,7 +1074,7 @@ def status_text(status):
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
             if run.get("pace"):
-                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its last pace"
+                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its recent pace"
             elif share > 0.02 and "elapsed" in run:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
             if "grains" in run:
