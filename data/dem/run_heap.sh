@@ -90,11 +90,12 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 2 --flow-time 12 \
     --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
     --out data/dem/heap-wedge-lengths-linear --workers 1
-# Next: seed 1 at 12 s too (its one-run result cannot be lengthened: this runs it from the start, about
-# 3.2 h on 2 ranks, more than a session; checkpointed, it goes on in the next session on the same machine):
-#   $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 --flow-time 12 \
-#       --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
-#       --out data/dem/heap-wedge-lengths-linear --workers 1
+# Seed 1 at 12 s too (its one-run 8 s result could not be lengthened: this ran it from the start,
+# checkpointed, across two sessions on the same machine, 2026-12-22: 179 min on 2 ranks; it replaces the
+# 8 s result):
+$gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --seeds 1 --flow-time 12 \
+    --bed-depth 18 --freeze-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+    --out data/dem/heap-wedge-lengths-linear --workers 1
 # The sealed glued base (--base sealed: the wedge's glued grains, overlapping, hold the bed by
 # themselves, so the wedge has no mesh wall, which is most of the fixes' cost): L = 60 d, seeds 1 and 2, the set-up of
 # heap-wedge-lengths's L = 60 d runs otherwise (so `dem compare ... --any-setup` sets them side by side):
