@@ -110,11 +110,12 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 #   $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --width 15 --rates 6000 --seeds 1 2 --flow-time 8 \
 #       --bed-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 --out data/dem/heap-width-15 --workers 1
 #   $gf dem compare data/dem/heap-hysteresis-above data/dem/heap-width-15 --across-width --out data/dem/heap-width
-# theta_heap(R) at the saturated length (set L below once the box-length study gives it): >= 4 rates
+# theta_heap(R) at the saturated length: the box-length study (both L = 360 d seeds at 12 s, 2026-12-22)
+# gives 240 -> 360 d -0.21 +- 0.26 deg, under the 0.3 deg criterion, so L = 240 d; >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there. The rates
 # come from R ~ Q^0.64, measured at L = 120 d (R = 6.6 d at 2000 grains/s, 10.3 d at 4000): 600, 1200,
 # 2500 and 5000 grains/s for R of about 3, 4.6, 7.6 and 12 d.
-#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths L_SAT --rates 600 1200 2500 5000 \
+#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 600 1200 2500 5000 \
 #       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-saturated-rates --workers 1
 # (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.
