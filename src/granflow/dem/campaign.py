@@ -984,7 +984,7 @@ def _rerun_reads_back(run, run_dir, recorded):
     if isinstance(jobs, dict) and isinstance(jobs.get(run["key"]), str):
         run["same_job"] = job_digest(job) == jobs[run["key"]]
         planned = _under_planned_flow(job.get("setup"), recorded)
-        if not run["same_job"] and planned is not job.get("setup"):
+        if not run["same_job"] and planned != job.get("setup"):
             # A checkpointed heap's run of another flow: the command's job but for it, which it goes on in.
             other = job | {"setup": planned}
             if job_digest(other) == jobs[run["key"]] and other_flow(job, other) is not None:
