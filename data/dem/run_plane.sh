@@ -54,6 +54,8 @@ if [[ "${1:-}" == "--issue11" ]]; then
     # one core (13 s simulated: it converged at 2 s); R = 14 on 2 ranks, 11.6 ms a step while settling,
     # so 2.4-3.7 h a run there (half on the earlier machine). Run R = 14 at a session's start, alone on
     # its 2 ranks, and commit each result as it lands. Done: R = 2 (seeds 1 and 2), R = 6 seed 1.
+    # 2026-12-24, on a machine that settled R = 14 at 3.1 ms a step on 2 ranks (3.3 ms probing): R = 14
+    # seed 1 in 42 min on 2 ranks (14.8 s simulated).
     $gf dem plane "${dt[@]}" --R 14 2 6 --seeds 1 2 --workers 1 --ranks 2 --flow-angle 30 --precision 0.5 \
         --length 100 --width 20 --out data/dem/issue11/converged-100x20
     $gf dem sweep data/dem/issue11/converged-20x10 data/dem/issue11/converged-100x20 --out data/dem/issue11/footprint
