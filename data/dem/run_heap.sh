@@ -103,13 +103,15 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-sealed --workers 2
 #   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-wedge-sealed --any-setup --out data/dem/heap-base-sealed
 # (its 240 d and 360 d rows are "missing": only L = 60 d ran over the sealed base)
-# Width: W = 15 d against the 5 d above, at the same rate per width (Q = 6000 grains/s, 400 grains/(s d)).
-# A 15 d heap holds three times the grains: at L = 240 d about 2.5 h a run on 2 ranks, more than a run may
-# take in one session; at L = 120 d about 1 h on 2 ranks, against heap-hysteresis-above's W = 5 d runs
-# (started at 28 deg, no freezing: the same start here, so the pair differs in width alone).
-#   $gf dem heap --geometry wedge --initial-angle 28 --lengths 120 --width 15 --rates 6000 --seeds 1 2 --flow-time 8 \
-#       --bed-depth 18 --dt 2e-5 --ranks 2 --checkpoint-interval 1 --out data/dem/heap-width-15 --workers 1
-#   $gf dem compare data/dem/heap-hysteresis-above data/dem/heap-width-15 --across-width --out data/dem/heap-width
+# Width: W = 15 d against W = 5 d at the saturated length, 240 d, at one rate per width: the theta_heap(R)
+# campaign below (heap-saturated-rates) at Q = 2500 grains/s (500 grains/(s d)) against the same heap
+# 15 d wide at Q = 7500, so the pair differs in width alone. A 15 d heap holds three times the grains:
+# about 2.5 h a run on 2 ranks (3 x a 5 d run's 50 min), so run it alone from a session's start.
+#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
+#       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+#       --out data/dem/heap-width-15 --workers 1
+#   $gf dem compare data/dem/heap-saturated-rates data/dem/heap-width-15 --across-width --out data/dem/heap-width
+# (its rows at 120, 240 and 1000 grains/(s d) are "missing": only Q = 2500 has a 15 d pair)
 # theta_heap(R) at the saturated length: the box-length study (both L = 360 d seeds at 12 s, 2026-12-22)
 # gives 240 -> 360 d -0.21 +- 0.26 deg, under the 0.3 deg criterion, so L = 240 d; >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there. The rates
