@@ -374,6 +374,43 @@ def test_status_pace_averages_the_latest_ten_minutes_of_engine_runs_so_one_slowe
     assert _recent_pace([latest, tmp_path / "missing.txt"]) is None
 
 
+def test_status_tells_a_run_the_runner_has_not_reached_yet_from_the_one_it_runs(tmp_path):
+    # A heap campaign of two runs, one worker. The first runner stopped during the first run (its
+    # job.json, written at its start, an hour ago); a new runner took the folder 10 min ago and runs the
+    # second first (as a command that lists it first does). Only the second is running: the first
+    # waits for the runner, which goes on after its finished segment when it reaches it.
+    from granflow.dem.campaign import CampaignLock, campaign_status, status_text
+
+    folder = tmp_path / "heap"
+    (folder / "results").mkdir(parents=True)
+    (folder / "campaign.json").write_text(json.dumps({"kind": "heap", "lengths": [240.0], "rates": [600.0, 5000.0],
+                                                      "seeds": [1], "command": "granflow dem heap ..."}))
+    now = time.time()
+    stopped, current = folder / "runs" / "L240-Q5000-s1", folder / "runs" / "L240-Q600-s1"
+    for run_dir, started in ((stopped, now - 3600.0), (current, now - 590.0)):
+        run_dir.mkdir(parents=True)
+        (run_dir / "job.json").write_text("{}")
+        os.utime(run_dir / "job.json", (started, started))
+        (run_dir / "params.json").write_text(json.dumps({"deck": {"settle_steps": 20000, "relax_steps": 2500,
+                                                                  "flow_steps": 400000}}))
+        (run_dir / "log.liggghts").write_text("Step Atoms KinEng\n  21000    14797  1.5e-05\n")
+    with CampaignLock(folder):
+        os.utime(folder / "campaign.lock", (now - 600.0, now - 600.0))
+        got = {r["key"]: r for r in campaign_status(folder)["runs"]}
+        assert got["L240-Q600-s1"]["state"] == "running" and got["L240-Q600-s1"]["step"] == 21000
+        assert got["L240-Q5000-s1"]["state"] == "waiting" and "step" not in got["L240-Q5000-s1"]
+        text = status_text(campaign_status(folder))
+        assert text.splitlines()[0].endswith(f"2 runs: 1 running, 1 waiting (runner pid {os.getpid()})")
+        assert ("L240-Q5000-s1: waiting (stopped before this runner took the folder; it has not reached it yet)"
+                in text)
+        # When the runner reaches it, the run's start rewrites its job.json: running.
+        os.utime(stopped / "job.json", (now, now))
+        got = {r["key"]: r for r in campaign_status(folder)["runs"]}
+        assert got["L240-Q5000-s1"]["state"] == "running"
+    # With no runner both are stopped.
+    assert {r["state"] for r in campaign_status(folder)["runs"]} == {"stopped"}
+
+
 def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_last_line(tmp_path):
     # A plane run logs each step of its measurement to progress.log (run_job); the status reads it back.
     from granflow.dem.campaign import CampaignLock, campaign_status, status_text
@@ -403,6 +440,7 @@ def test_status_of_a_running_plane_run_says_how_long_how_many_probes_and_its_las
         (run_dir / "job.json").write_text("{}")
         rerun = time.time() - 120.0
         os.utime(run_dir / "job.json", (rerun, rerun))
+        os.utime(folder / "campaign.lock", (rerun - 5.0, rerun - 5.0))  # the runner took the folder just before
         with open(run_dir / "progress.log", "a") as fh:
             fh.write("resuming the interrupted run: its finished stages are read back\n"
                      "prepared R=13.49 d (32289 grains), KE/grain at 30 deg = 0.0123 m g d; read back from the "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import pathlib
 import re
 
@@ -534,6 +535,7 @@ def test_status_of_a_checkpointed_heap_counts_its_steps_across_segments_and_says
     assert "stopped; a rerun starts it again (none of its 2 finished stages is one the rerun reads back)" in status_text(
         campaign_status(folder))
     with CampaignLock(folder):
+        os.utime(run_dir / "job.json")  # the runner that took the folder (re)started the run: its job.json
         (run,) = campaign_status(folder)["runs"]
         assert run["state"] == "running" and (run["step"], run["steps"]) == (277500, 422500)
         assert run["pace"] == pytest.approx(12500 / 150) and run["grains"] == 56824

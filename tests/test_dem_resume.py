@@ -194,6 +194,7 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     (resumes / "prepare").mkdir()
     (resumes / "prepare" / "result.json").write_text('{"n_gra')  # killed while writing: not counted
     (resumes / "job.json").write_text("{}")
+    os.utime(resumes / "job.json", (1.0e9, 1.0e9))  # written by an earlier runner, long ago
     old = folder / "runs" / "R2-s2"
     (old / "prepare").mkdir(parents=True)  # from before job.json: a rerun starts it again
     got = {r["key"]: r for r in campaign_status(folder)["runs"]}
@@ -212,6 +213,11 @@ def test_status_says_what_a_rerun_of_a_stopped_plane_run_reads_back(tmp_path):
     from granflow.dem.campaign import CampaignLock
 
     with CampaignLock(folder):
+        got = {r["key"]: r["state"] for r in campaign_status(folder)["runs"]}
+        # R2-s1's job.json predates the runner's lock: the runner has not reached it yet. R2-s2 has none
+        # (a folder from before job.json): running, as such folders always counted.
+        assert got == {"R2-s1": "waiting", "R2-s2": "running", "R2-s3": "to run", "R4-s1": "stopped"}
+        (resumes / "job.json").write_text("{}")  # the runner reached it: its start rewrote job.json
         got = {r["key"]: r["state"] for r in campaign_status(folder)["runs"]}
     assert got == {"R2-s1": "running", "R2-s2": "running", "R2-s3": "to run", "R4-s1": "stopped"}
 
@@ -427,7 +433,8 @@ def test_status_of_a_run_that_failed_while_the_runner_works_on_others_is_failed(
         assert got["R2-s2"]["state"] == "failed" and got["R2-s2"]["finished_stages"] == 1
         assert "  R2-s2: failed; a rerun of its command goes on after its 1 finished stage" in \
             status_text(campaign_status(folder)).splitlines()
-        with open(run_dir / "progress.log", "a") as fh:  # the rerun's first line
+        (run_dir / "job.json").write_text("{}")  # the rerun's start rewrites its job.json, then logs its first line
+        with open(run_dir / "progress.log", "a") as fh:
             fh.write("resuming the interrupted run: its finished stages are read back\n")
         os.utime(error, (past - 60.0, past - 60.0))
         assert {r["key"]: r for r in campaign_status(folder)["runs"]}["R2-s2"]["state"] == "running"

@@ -870,10 +870,12 @@ def campaign_status(folder):
         folder, kind, command, runner (the pid holding the folder, or None), and runs: one dict per run
         campaign.json asks for (and any other the folder holds: a result, a failure or a run folder of an
         earlier command, marked earlier_command), in order, with key, state ("done",
-        "failed", "running" when a runner holds the folder and the run has started, "stopped" when it
-        started but no runner holds the folder now, "to lengthen" for a checkpointed heap whose result
+        "failed", "running" when a runner holds the folder and the run has started, "waiting" when a
+        runner holds the folder but the run was stopped before it took it (its job.json is older than
+        the lock: the runner has not reached it yet), "stopped" when it started but no runner holds the
+        folder now, "to lengthen" for a checkpointed heap whose result
         has a shorter flow than the command's, with lengthens_from its flow_time [s], "to run"), for a
-        stopped run that resumes
+        stopped or waiting run that resumes
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged:
         for a checkpointed heap the segments :func:`granflow.dem.heap.readable_segments` counts; a
         stopped run without it is redone from scratch), unread_stages where stages finished but the
@@ -930,10 +932,14 @@ def campaign_status(folder):
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
-            run["state"] = "running" if active else "stopped"
+            if active and _stopped_before_runner(run_dir, folder):
+                run["state"] = "waiting"  # its runner has not reached it yet, and goes on with it in turn
+                _rerun_reads_back(run, run_dir, recorded)
+            else:
+                run["state"] = "running" if active else "stopped"
             if not active:
                 _rerun_reads_back(run, run_dir, recorded)
-            if active:
+            if run["state"] == "running":
                 progress = _engine_progress(run_dir)
                 if progress is not None:
                     run["step"], run["steps"], run["pace"], balance = progress
@@ -955,6 +961,17 @@ def _result_flow_shorter(path, recorded):
     """The flow_time [s] of the result at `path` where the folder's command (campaign.json) asks a
     checkpointed heap's longer one, so that its rerun lengthens the run; else None."""
     return shorter_flow(_read_json(path), {"kind": recorded.get("kind"), "setup": recorded.get("setup")})
+
+
+def _stopped_before_runner(run_dir, folder):
+    """Whether a started run was last (re)started before the runner now holding the folder took it: its
+    job.json, which every start writes (:func:`run_job`), is older than the lock the runner wrote its
+    pid into. Such a run was stopped, and the runner has not reached it yet. False where either file is
+    missing (folders from before job.json: the run counts as running, as it did)."""
+    try:
+        return (run_dir / "job.json").stat().st_mtime < (pathlib.Path(folder) / LOCK_NAME).stat().st_mtime
+    except OSError:
+        return False
 
 
 def _started_since(run_dir, result_path):
@@ -1057,7 +1074,7 @@ def status_text(status):
     counts = {}
     for run in status["runs"]:
         counts[run["state"]] = counts.get(run["state"], 0) + 1
-    order = ("done", "running", "stopped", "to lengthen", "to run", "failed")
+    order = ("done", "running", "waiting", "stopped", "to lengthen", "to run", "failed")
     summary = ", ".join(f"{counts[s]} {s}" for s in order if s in counts) or "no runs"
     runner = f"runner pid {status['runner']}" if status["runner"] is not None else "no runner"
     lines = [f"{status['folder']}: {status['kind']}, {len(status['runs'])} runs: {summary} ({runner})"]
@@ -1080,6 +1097,13 @@ def status_text(status):
             if "grains" in run:
                 text += (f"; {run['grains']:.0f} grains in the box, {run['grains_rate']:+.0f} per simulated s "
                          f"over the last {BALANCE_WINDOW:g} s (near 0 once steady)")
+        elif run["state"] == "waiting":
+            n = run.get("finished_stages", 0)
+            text += " (stopped before this runner took the folder; it has not reached it yet)"
+            if run.get("same_job") is False or not n:
+                text += ": it starts it again in turn"
+            else:
+                text += f": in turn it goes on after its {_count(n, 'finished stage')}"
         elif "finished_stages" in run:
             n = run["finished_stages"]
             if not n and run.get("unread_stages"):
