@@ -120,6 +120,9 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 600 1200 2500 5000 \
 #       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-saturated-rates --workers 1
+# Seed 1 at Q = 600 ran first (2026-12-24, 40 min on 2 ranks, rates listed 600 5000 2500 1200 --seeds 1):
+# intermittent (outflow CV 1.32, stalled 55 % of the time), so not usable; R = 3.73 d vertical, guard 16 d.
+# A continuous flow at W = 5 d needs a higher rate than 600: try 900-1000 for the lowest point.
 # (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.
 # The sealed base, a new folder's: the same heap as rsa at L = 60 d (heap-base-sealed.md), 0.79 of the
 # cost at 180 d. Estimated on 2 ranks: about 40 min a run at L = 240 d, 65 min at 360 d.)
