@@ -932,12 +932,10 @@ def campaign_status(folder):
         elif run_dir.is_dir() and any(run_dir.iterdir()):
             # The runner runs what campaign.json asks for: another command's run folder is not its own.
             active = runner is not None and (key in planned or not planned)
-            if active and _stopped_before_runner(run_dir, folder):
-                run["state"] = "waiting"  # its runner has not reached it yet, and goes on with it in turn
-                _rerun_reads_back(run, run_dir, recorded)
-            else:
-                run["state"] = "running" if active else "stopped"
-            if not active:
+            # "waiting": the runner has not reached it yet, and goes on with it in turn
+            run["state"] = ("stopped" if not active else "waiting" if _stopped_before_runner(run_dir, folder)
+                            else "running")
+            if run["state"] != "running":
                 _rerun_reads_back(run, run_dir, recorded)
             if run["state"] == "running":
                 progress = _engine_progress(run_dir)
