@@ -265,7 +265,8 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
     (folder / "results").mkdir(parents=True)
     (folder / "campaign.json").write_text(json.dumps({"kind": "heap", "lengths": [120.0], "rates": [2000.0, 4000.0],
                                                       "seeds": [1, 2], "command": "granflow dem heap ..."}))
-    (folder / "results" / "L120-Q2000-s1.json").write_text("{}")
+    (folder / "results" / "L120-Q2000-s1.json").write_text(
+        (DATA / "heap-hysteresis-above" / "results" / "L120-Q2000-s1.json").read_text())
     (folder / "results" / "L120-Q4000-s1.error.txt").write_text("ERROR: it failed\n")
     running = folder / "runs" / "L120-Q2000-s2"
     running.mkdir(parents=True)
@@ -329,7 +330,7 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
                                               "   10000    58233          58025  0.1     0.7\n")
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["step"] == 10000 and "grains" not in run
-    assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
+    assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 of them usable, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
     # The probe left the lock free: a runner can take it at once.
     with CampaignLock(folder):
@@ -617,7 +618,9 @@ def test_status_says_which_finished_heap_runs_give_no_point_and_why(tmp_path, ca
                 "L45-Q2000-s1": DATA / "heap-rates" / "results" / "L45-Q2000-s1.json"}
     for key, path in recorded.items():
         (folder / "results" / f"{key}.json").write_text(path.read_text())
-    (folder / "results" / "L45-Q4000-s1.json").write_text("{}")  # does not read as a heap result: not judged
+    # A result that does not read as the runner reads it (as {} or one missing a required column) is not
+    # done: the runner sets it aside and runs it again.
+    (folder / "results" / "L45-Q4000-s1.json").write_text("{}")
     (folder / "campaign.json").write_text(json.dumps({"kind": "heap", "lengths": [120.0], "rates": [2000.0],
                                                       "seeds": [1, 2], "command": "granflow dem heap ..."}))
     got = {r["key"]: r for r in campaign_status(folder)["runs"]}
@@ -628,11 +631,14 @@ def test_status_says_which_finished_heap_runs_give_no_point_and_why(tmp_path, ca
     assert got["L360-Q2000-s1"]["not_usable"] == ["the flow came 1.3 d from the glued or frozen bed (under 2 d)"]
     assert got["L45-Q1000-s1"]["not_usable"] == ["interface 28.10 ± 0.82° not parallel to the surface 24.61°"]
     assert "usable" not in got["L120-Q2000-s2"] and "usable" not in got["L45-Q4000-s1"]
+    assert got["L45-Q4000-s1"]["state"] == "to run" and got["L45-Q4000-s1"]["unreadable_result"] is True
     lines = status_text(campaign_status(folder)).splitlines()
-    assert lines[0].endswith("7 runs: 6 done, 2 of them usable, 1 to run (no runner)")
+    assert lines[0].endswith("7 runs: 5 done, 2 of them usable, 2 to run (no runner)")
+    assert ("  L45-Q4000-s1: to run (its result file is empty, truncated or incomplete: a rerun of the command "
+            "sets it aside and runs it again)") in lines
     assert "  L240-Q600-s1: done, not usable: intermittent (surface-speed CV 1.32, above 0.5; stalled 55 % of " \
            "the time, over 20 %)" in lines
-    assert not any(line.startswith(("  L120-Q2000-s1", "  L45-Q2000-s1", "  L45-Q4000-s1")) for line in lines)
+    assert not any(line.startswith(("  L120-Q2000-s1", "  L45-Q2000-s1")) for line in lines)
     assert main(["dem", "status", "--format", "json", str(folder)]) == 0
     (shown,) = json.loads(capsys.readouterr().out)
     assert {r["key"]: r.get("usable") for r in shown["runs"]} == {

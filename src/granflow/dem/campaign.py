@@ -880,7 +880,8 @@ def campaign_status(folder):
         (:func:`resumable_job`) finished_stages (what a rerun reads back, if its inputs are unchanged:
         for a checkpointed heap the segments :func:`granflow.dem.heap.readable_segments` counts; a
         stopped run without it is redone from scratch), unread_stages where stages finished but the
-        rerun reads none of them back, and same_job (False where its job.json is
+        rerun reads none of them back, unreadable_result (True where its result file does not read as
+        a result: it is not done, and a rerun sets the file aside), and same_job (False where its job.json is
         not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
         absent where campaign.json does not say), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the latest
@@ -917,11 +918,16 @@ def campaign_status(folder):
         if planned and key not in planned:
             run["earlier_command"] = True  # a run folder or result of another command into the folder
         run_dir = runs / key
-        before = _result_flow_shorter(results / f"{key}.json", recorded) if key in planned else None
+        result_here = (results / f"{key}.json").exists()
+        if result_here and not _reads_as_result(results / f"{key}.json", recorded):
+            run["unreadable_result"] = True  # the runner sets it aside and runs the run again (pending)
+            result_here = False
+        before = (_result_flow_shorter(results / f"{key}.json", recorded)
+                  if key in planned and result_here else None)
         if before is not None:
             run["lengthens_from"] = before
         started = before is not None and _started_since(run_dir, results / f"{key}.json")
-        if (results / f"{key}.json").exists() and before is None:
+        if result_here and before is None:
             run["state"] = "done"
             if recorded.get("kind") == "heap":
                 _add_usability(run, results / f"{key}.json")
@@ -958,15 +964,19 @@ def campaign_status(folder):
             "runner": runner, "runs": out}
 
 
+def _reads_as_result(path, recorded):
+    """Whether the result file at `path` reads as its campaign's runner reads it (with the columns its
+    kind requires); one that does not is set aside and redone by the next run of the command."""
+    table = TABLES.get(recorded.get("kind", "plane"))
+    return table is None or read_result(path, table.required) is not None
+
+
 def _add_usability(run, path):
     """Add to a finished heap run's status whether its result is a point (usable) and, where it is not,
     why (not_usable: :func:`granflow.report.heap_unusable_reasons`, as Fig. 3 and the tables judge it)."""
     from granflow.report import heap_unusable_reasons
 
-    result = _read_json(path)
-    if not isinstance(result, dict) or not ("usable" in result or "steady" in result):
-        return  # not a heap result that says: the runner redoes what does not read
-    reasons = heap_unusable_reasons(result)
+    reasons = heap_unusable_reasons(_read_json(path))  # it reads as a heap result: _reads_as_result
     run["usable"] = not reasons
     if reasons:
         run["not_usable"] = reasons
@@ -1104,6 +1114,9 @@ def status_text(status):
                 lines.append(f"  {run['key']}: done, not usable: {'; '.join(run['not_usable'])}")
             continue
         text = f"  {run['key']}: {run['state']}"
+        if run.get("unreadable_result"):
+            text += (" (its result file is empty, truncated or incomplete: a rerun of the command sets it "
+                     "aside and runs it again)")
         if run["state"] == "to lengthen":
             text += (f" (its result, which stands till then, has {run['lengthens_from']:g} s of flow; the "
                      "command asks a longer one)")
