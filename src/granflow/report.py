@@ -127,16 +127,15 @@ def heap_unusable_reasons(row):
     if flag("steady") is not True:
         return ["never steady"]
     reasons = []
-    if flag("intermittent") is not False:
+    if flag("intermittent") is None:
+        reasons.append("intermittency not judged")
+    elif flag("intermittent"):
         stats = row.get("intermittency") if isinstance(row.get("intermittency"), dict) else {}
         cv, stalled = _number(stats.get("cv")), _number(stats.get("stalled_fraction"))
         tripped = ([f"surface-speed CV {cv:.2f}, above {INTERMITTENT_CV:g}"] if cv > INTERMITTENT_CV else []) + (
             [f"stalled {100.0 * stalled:.0f} % of the time, over {100.0 * INTERMITTENT_STALLED:.0f} %"]
             if stalled > INTERMITTENT_STALLED else [])
-        if flag("intermittent") is None:
-            reasons.append("intermittency not judged")
-        else:
-            reasons.append(f"intermittent ({'; '.join(tripped)})" if tripped else "intermittent")
+        reasons.append(f"intermittent ({'; '.join(tripped)})" if tripped else "intermittent")
     if flag("guard_ok") is False:
         guard = _number(row.get("guard_distance"))
         reasons.append(f"the flow came {guard:.1f} d from the glued or frozen bed (under {GUARD_MIN:g} d)"
