@@ -440,3 +440,41 @@ def test_status_of_a_run_that_failed_while_the_runner_works_on_others_is_failed(
         assert {r["key"]: r for r in campaign_status(folder)["runs"]}["R2-s2"]["state"] == "running"
     error.unlink()
     assert {r["key"]: r for r in campaign_status(folder)["runs"]}["R2-s2"]["state"] == "stopped"
+
+
+class _InTurn:
+    """An executor whose jobs run in this process when the runner asks for their result, one after the
+    other, so that a test sees what the folder holds between two finished runs."""
+
+    def __init__(self, before_each):
+        self.before_each = before_each
+
+    def submit(self, fn, spec):
+        executor = self
+
+        class Later:
+            def done(self):
+                return True
+
+            def result(self):
+                executor.before_each(spec)
+                return fn(spec)
+
+        return Later()
+
+
+def test_the_table_follows_each_finished_run_so_it_can_be_plotted_while_the_rest_run(tmp_path, fake_engine):
+    from granflow.dem.campaign import CSV_NAME, read_table
+
+    seen = {}
+
+    def before_each(spec):  # the table as the runner leaves it when this run starts
+        table = tmp_path / CSV_NAME
+        seen[spec["key"]] = [row["R_nominal"] for row in read_table(table)] if table.exists() else None
+
+    campaign = Campaign(tmp_path, (2.0, 4.0), (1,), TINY, profile=EngineProfile(binary=sys.executable),
+                        precision=4.0)
+    rows = campaign.run(executor=_InTurn(before_each), log=lambda line: None)
+    assert not campaign.failed
+    assert seen == {"R2-s1": None, "R4-s1": [2.0]}  # the first result is in the table before the second ends
+    assert [row["R_nominal"] for row in rows] == [2.0, 4.0]

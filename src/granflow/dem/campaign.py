@@ -4,7 +4,7 @@ one typed CSV table.
 A campaign folder holds `campaign.json` (what was asked), `campaign.lock` (held by the one runner at
 work, with its pid), `runs/<key>/` (engine run directories), `results/<key>.json` (written atomically
 when a run finishes; a result that reads back whole is what "done" means) and the table
-(`stop_angles.csv` or `heap.csv`, gathered from the results). Restarting a campaign skips every key
+(`stop_angles.csv` or `heap.csv`, gathered from the results as each run finishes). Restarting a campaign skips every key
 with a readable result, runs the others (an interrupted plane run of the same job goes on after its
 finished stages, :func:`run_job`; any other run starts from scratch), and warns about (and redoes) a
 result file that is empty or truncated. Failed runs leave `results/<key>.error.txt`, never a result.
@@ -1505,6 +1505,8 @@ class Runner:
                         continue
                     log(f"[{done + finished}/{total}] {spec['key']}: {self.headline(result)}; "
                         f"about {left:.0f} s left")
+                    if finished < len(todo):  # the table follows each result: plot it while the rest run
+                        gather(self.out_dir, self.kind, warn)
             except BaseException:
                 if own:
                     _end_pool(executor)
