@@ -478,3 +478,23 @@ def test_the_table_follows_each_finished_run_so_it_can_be_plotted_while_the_rest
     assert not campaign.failed
     assert seen == {"R2-s1": None, "R4-s1": [2.0]}  # the first result is in the table before the second ends
     assert [row["R_nominal"] for row in rows] == [2.0, 4.0]
+
+
+def test_a_table_that_cannot_be_rewritten_mid_campaign_stops_no_run(tmp_path, fake_engine, monkeypatch):
+    import granflow.dem.campaign as campaign_module
+
+    real, calls = campaign_module.gather, []
+
+    def gather(*args, **kwargs):  # the first rewrite fails, as on a full disk; the end's succeeds
+        calls.append(args)
+        if len(calls) == 1:
+            raise OSError("No space left on device")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(campaign_module, "gather", gather)
+    lines = []
+    campaign = Campaign(tmp_path, (2.0, 4.0), (1,), TINY, profile=EngineProfile(binary=sys.executable),
+                        precision=4.0)
+    rows = campaign.run(executor=_InTurn(lambda spec: None), log=lines.append)
+    assert "warning: the table was not rewritten after R2-s1: OSError: No space left on device" in lines
+    assert not campaign.failed and [row["R_nominal"] for row in rows] == [2.0, 4.0] and len(calls) == 2

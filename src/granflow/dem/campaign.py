@@ -1506,7 +1506,10 @@ class Runner:
                     log(f"[{done + finished}/{total}] {spec['key']}: {self.headline(result)}; "
                         f"about {left:.0f} s left")
                     if finished < len(todo):  # the table follows each result: plot it while the rest run
-                        gather(self.out_dir, self.kind, warn)
+                        try:
+                            gather(self.out_dir, self.kind, warn)
+                        except Exception as exc:  # the runs go on; the end gathers again, and says so there
+                            log(f"warning: the table was not rewritten after {spec['key']}: {_one_line(exc)}")
             except BaseException:
                 if own:
                     _end_pool(executor)
