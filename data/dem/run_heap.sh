@@ -133,7 +133,9 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # the guard still leaves some 5 d, for R of about 6.7, 8.4, 10.4 and 12.4 d by R ~ Q^0.64 (from
 # L = 240 d's 7.1-7.2 d vertical at 2000 grains/s). Seed 1 at 5000 ran first (--rates 5000 1800 --seeds 1,
 # 2026-12-24, 58 min on 2 ranks: usable, R = 13.79 d vertical, guard 4.1 d; 1800 was stopped at the
-# session's end), then the rest:
+# session's end). Then seed 1 at the other rates (--rates 1800 2500 3500 --seeds 1, 2026-12-24: 1800 resumed
+# from its 5 finished segments on the same machine, 68 min in all, usable, R = 7.38 d vertical; 2500 in
+# 52 min, usable, R = 8.32 d), then seed 2 at all four by the whole command:
 $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 5000 1800 2500 3500 \
     --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
     --out data/dem/heap-saturated-rates --workers 1
