@@ -330,7 +330,8 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
                                               "   10000    58233          58025  0.1     0.7\n")
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["step"] == 10000 and "grains" not in run
-    assert text.splitlines()[0].endswith(f"4 runs: 1 done, 1 of them usable, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
+    assert text.splitlines()[0].endswith(
+        f"4 runs: 1 done, 1 of them usable, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
     # The probe left the lock free: a runner can take it at once.
     with CampaignLock(folder):

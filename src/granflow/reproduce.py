@@ -49,8 +49,8 @@ HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-be
                     ("dem/heap-hysteresis-above", "dem/heap-hysteresis-below"))
 #: Heap campaigns whose usable runs can be Fig. 3's and the report's DEM heap points, in order of
 #: preference: theta_heap(R) at a saturated box length (issue 10; in progress, used since its seed 1
-#: runs at 1800, 2500 and 5000 grains/s; its two lowest rates intermittent), the hysteresis test's heaps approached from above at L = 120 d (the longest so far),
-#: the round-1 boxes at L = 45 d. The first with usable runs at two rates or more is used.
+#: runs at 1800, 2500, 3500 and 5000 grains/s; its two lowest rates intermittent), the hysteresis
+#: test's heaps approached from above at L = 120 d, the round-1 boxes at L = 45 d. The first with usable runs at two rates or more is used.
 HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0

@@ -4,8 +4,8 @@ one typed CSV table.
 A campaign folder holds `campaign.json` (what was asked), `campaign.lock` (held by the one runner at
 work, with its pid), `runs/<key>/` (engine run directories), `results/<key>.json` (written atomically
 when a run finishes; a result that reads back whole is what "done" means) and the table
-(`stop_angles.csv` or `heap.csv`, gathered from the results as each run finishes). Restarting a campaign skips every key
-with a readable result, runs the others (an interrupted plane run of the same job goes on after its
+(`stop_angles.csv` or `heap.csv`, gathered from the results as each run finishes). Restarting a
+campaign skips every key with a readable result, runs the others (an interrupted plane run of the same job goes on after its
 finished stages, :func:`run_job`; any other run starts from scratch), and warns about (and redoes) a
 result file that is empty or truncated. Failed runs leave `results/<key>.error.txt`, never a result.
 
@@ -881,9 +881,9 @@ def campaign_status(folder):
         for a checkpointed heap the segments :func:`granflow.dem.heap.readable_segments` counts; a
         stopped run without it is redone from scratch), unread_stages where stages finished but the
         rerun reads none of them back, unreadable_result (True where its result file does not read as
-        a result: it is not done, and a rerun sets the file aside), and same_job (False where its job.json is
-        not the job campaign.json's command asks for, so that a rerun of that command starts it anew;
-        absent where campaign.json does not say), and for a running
+        a result: it is not done, and a rerun sets the file aside), and same_job (False where its
+        job.json is not the job campaign.json's command asks for, so that a rerun of that command
+        starts it anew; absent where campaign.json does not say), and for a running
         heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the latest
         finished engine runs', or None: :func:`_recent_pace`] where its engine log says, and during the flow grains (in the
         box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
