@@ -306,3 +306,32 @@ def test_box_length_extrapolation_fits_theta_inf_plus_a_over_l():
     text = confront(model_made(p), p, bootstrap=0, box_length=form).markdown()
     assert "| θ_heap (interface) | 20.50 ± " in text and "| 300 ± " in text
     assert "at each length: 60 d +5.0 ± 0.4°, 120 d +2.5 ± 0.2°, 240 d +1.3 ± 0.1°." in text
+
+
+def test_the_width_test_is_a_section_with_its_verdict_and_its_seeds():
+    from granflow.dem.compare import compare_rows
+
+    p = ModelParameters()
+
+    def side(width, thetas, r=8.3):
+        return [heap_row(240, 500.0 * width, seed, t, r) | {"geometry": "wedge", "width": width,
+                                                           "rate_per_width": 500.0, "usable": True}
+                for seed, t in enumerate(thetas, 1)]
+
+    # Two seeds a side, 0.1 deg apart against errors of 0.2 deg a run: they agree.
+    same = compare_rows(side(5.0, [21.8, 21.9]), side(15.0, [21.9, 22.0]), across_width=True)
+    result = confront(model_made(p), p, bootstrap=0, width=[r | {"source": "narrow + wide"} for r in same])
+    text = result.markdown()
+    assert "## Box width" in text and "| wedge, 240, 500 |" in text and "W = 5 d" in text and "W = 15 d" in text
+    assert "agree between the widths at all 1 point(s)" in text and "Provisional" not in text
+    assert "Campaigns (narrow + wide): narrow + wide." in text
+    # The wide heap 2 deg steeper, ten of its sigma: said so, naming the point; one seed a side: provisional.
+    apart = compare_rows(side(5.0, [21.8]), side(15.0, [23.8]), across_width=True)
+    text = confront(model_made(p), p, bootstrap=0, width=apart).markdown()
+    assert "depends on the width here, by more than 2σ: θ_heap at L = 240 d, Q/W = 500 grains/(s d)" in text
+    assert "Provisional: fewer than 2 seeds a side at L = 240 d, Q/W = 500 grains/(s d) (1 and 1)." in text
+    # A point only one width has is no test: no rows, no section.
+    lone = compare_rows(side(5.0, [21.8]), [r | {"rate_per_width": 300.0} for r in side(15.0, [21.9])],
+                        across_width=True)
+    bare = confront(model_made(p), p, bootstrap=0, width=lone)
+    assert bare.width == () and "Box width" not in bare.markdown()

@@ -347,6 +347,32 @@ def test_a_hysteresis_pair_the_test_refuses_is_left_out_with_a_line_not_an_error
     assert len(hysteresis_test(DATA_DIR, DEFAULT_PARAMETERS, log=lines.append)) >= 1 and len(lines) == 1
 
 
+def test_the_width_test_pairs_the_narrow_and_wide_heaps_by_rate_per_width_and_logs_a_refused_pair(tmp_path):
+    # the shipped theta_heap(R) table as the narrow side, and its Q = 2500 runs as if 15 d wide at three
+    # times the rate as the wide side: one point compared (500 grains/(s d)), the other rates only narrow
+    from granflow.dem.campaign import HEAP_COLUMNS, TABLES, read_table
+    from granflow.reproduce import WIDTH_PAIRS, width_test
+
+    narrow, wide = WIDTH_PAIRS[0]
+    shipped = read_table(DATA_DIR / narrow / "heap.csv")
+    pair = [r | {"width": 15.0, "rate": 3 * r["rate"]} for r in shipped if r["rate"] == 2500.0]
+    assert pair and all(r["rate_per_width"] == 500.0 for r in pair)
+
+    def place(folder, rows):
+        TABLES["heap"].write(tmp_path / folder / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
+
+    place(narrow, shipped)
+    lines = []
+    assert width_test(tmp_path, log=lines.append) == []  # no wide side yet: no test, no line
+    place(wide, pair)
+    (row,) = width_test(tmp_path, log=lines.append)
+    assert (row["length"], row["rate_per_width"], row["width_a"], row["width_b"]) == (240.0, 500.0, "5", "15")
+    assert row["delta"] == pytest.approx(0.0) and row["agree"] is True and row["source"] == f"{narrow} + {wide}"
+    place(wide, [r | {"bed_depth": 18.0} for r in pair])  # another bed: not a test of the width alone
+    assert width_test(tmp_path, log=lines.append) == []
+    assert len(lines) == 1 and "[width]" in lines[0] and "left out" in lines[0] and "bed_depth" in lines[0]
+
+
 def test_the_heap_points_come_from_the_first_campaign_with_usable_runs_at_two_rates(tmp_path):
     # Fig. 3's and the report's DEM heap points: theta_heap(R) at saturation once it exists, else the
     # hysteresis heaps from above (L = 120 d) once two rates are usable there, else the round-1 boxes.

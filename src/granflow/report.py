@@ -290,6 +290,10 @@ class Confrontation:
     box_length : tuple of dict
         Fig. S2's points, per geometry and box length (:func:`granflow.reproduce.box_length_points`);
         empty where none was given.
+    width : tuple of dict
+        The width test, one row per heap point (geometry, length, refill rate per unit width) that both
+        widths have (:func:`granflow.dem.compare.compare_rows` across widths, with a ``source`` naming the
+        two campaigns); empty where none was given.
     """
 
     params: object
@@ -307,6 +311,7 @@ class Confrontation:
     bootstrap: int
     hysteresis: tuple = ()
     box_length: tuple = ()
+    width: tuple = ()
 
     @property
     def uses_paper_parameters(self):
@@ -346,7 +351,7 @@ def _fit_plans(datasets):
     return plans
 
 
-def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), box_length=()):
+def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), box_length=(), width=()):
     """Confront the model with `datasets`: the model at `params`, fits, model comparisons and claims.
 
     Parameters
@@ -364,6 +369,9 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
     box_length : sequence of dict
         Fig. S2's points (:func:`granflow.reproduce.box_length_points`): the report's box-length section
         and its saturation test (:func:`box_length_saturation`).
+    width : sequence of dict
+        Rows of the width test (:func:`granflow.dem.compare.compare_rows` across widths): the report's
+        width section; rows missing a side are left out.
 
     Returns
     -------
@@ -394,7 +402,8 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
                             fit_free=fit_free, ansatz=forms, ansatz_error=forms_error, bcre=one, two_constants=two,
                             comparison_label=label, claims=[], bootstrap=bootstrap,
                             hysteresis=tuple(r for r in hysteresis if r.get("two_angles") is not None),
-                            box_length=tuple(box_length))
+                            box_length=tuple(box_length),
+                            width=tuple(r for r in width if r.get("agree") is not None))
     return dataclasses.replace(partial, claims=claims(partial))
 
 
@@ -753,11 +762,45 @@ def _box_length_section(result):
     return lines
 
 
+def width_verdict(rows):
+    """The width test's verdict, as a sentence: whether theta_heap (the interface), its surface angle and R
+    agree between the two widths at every point compared (within 2 sigma, no floor:
+    :func:`granflow.dem.compare.compare_rows`), and where a side has fewer than
+    SATURATION_MIN_SEEDS seeds, that the verdict is provisional."""
+    def where(row):
+        return f"L = {row['length']:g} d, Q/W = {row['rate_per_width']:g} grains/(s d)"
+
+    checks = (("θ_heap", "agree"), ("the surface angle", "agree_surface"), ("R", "agree_R"))
+    apart = [f"{name} at {where(r)}" for name, key in checks for r in rows if r.get(key) is False]
+    if apart:
+        text = f"The heap depends on the width here, by more than 2σ: {', '.join(apart)}."
+    else:
+        text = (f"θ_heap, the surface angle and R agree between the widths at all {len(rows)} point(s) "
+                "compared (within 2σ): the narrow box stands for the wide one.")
+    few = [f"{where(r)} ({r['n_seeds_a']} and {r['n_seeds_b']})" for r in rows
+           if min(r["n_seeds_a"], r["n_seeds_b"]) < SATURATION_MIN_SEEDS]
+    if few:
+        text += (f" Provisional: fewer than {SATURATION_MIN_SEEDS} seeds a side at " + ", ".join(few) + ".")
+    return text
+
+
+def _width_section(result):
+    if not result.width:
+        return []
+    from granflow.dem.compare import to_markdown
+
+    sources = sorted({r.get("source", "") for r in result.width} - {""})
+    return ["## Box width: a narrow heap against a wide one at the same refill rate per unit width", "",
+            to_markdown(list(result.width)).rstrip("\n"), "", width_verdict(result.width), "",
+            *([f"Campaigns (narrow + wide): {', '.join(sources)}.", ""] if sources else [])]
+
+
 def render_markdown(result):
     """The report of a :class:`Confrontation`, as Markdown (data, the model at the parameters used,
-    fits, residuals, model comparisons, the hysteresis test, claims)."""
+    fits, residuals, model comparisons, box length and width, the hysteresis test, claims)."""
     lines = ["# granflow: the model against the data", ""]
     for section in (_parameters_section, _data_section, _at_params_section, _fits_section, _residuals_section,
-                    _comparisons_section, _box_length_section, _hysteresis_section, _claims_section):
+                    _comparisons_section, _box_length_section, _width_section, _hysteresis_section,
+                    _claims_section):
         lines += section(result)
     return "\n".join(lines) + "\n"

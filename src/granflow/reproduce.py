@@ -51,6 +51,9 @@ HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-be
 #: preference: theta_heap(R) at a saturated box length (issue 10; in progress, used since its seed 1
 #: runs at 1800, 2500, 3500 and 5000 grains/s; its two lowest rates intermittent), the hysteresis
 #: test's heaps approached from above at L = 120 d, the round-1 boxes at L = 45 d. The first with usable runs at two rates or more is used.
+#: The width test's campaign pairs (narrow, wide): the heap at the saturated length W = 5 d against W = 15 d,
+#: matched by refill rate per unit width (issue 10). Absent pairs are skipped.
+WIDTH_PAIRS = (("dem/heap-saturated-rates", "dem/heap-width-15"),)
 HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
@@ -324,6 +327,29 @@ def hysteresis_test(data_dir, params, log=print):
     return out
 
 
+def width_test(data_dir, log=print):
+    """Rows of the width test over :data:`WIDTH_PAIRS` present under `data_dir`
+    (:func:`granflow.dem.compare.compare_rows` across widths), each with a ``source`` ("narrow + wide");
+    points lacking a side are left out. A pair whose set-ups differ in more than the width is skipped
+    with a line to `log`."""
+    from granflow.dem.campaign import HEAP_CSV_NAME
+    from granflow.dem.compare import compare_rows
+
+    out = []
+    for narrow, wide in WIDTH_PAIRS:
+        rows_narrow = _read_table(data_dir / narrow / HEAP_CSV_NAME)
+        rows_wide = _read_table(data_dir / wide / HEAP_CSV_NAME)
+        if not (rows_narrow and rows_wide):
+            continue
+        try:
+            rows = compare_rows(rows_narrow, rows_wide, names=(narrow, wide), across_width=True)
+        except ValueError as exc:
+            log(f"[width] {narrow} + {wide} left out: {exc}")
+            continue
+        out += [r | {"source": f"{narrow} + {wide}"} for r in rows if r["agree"] is not None]
+    return out
+
+
 def _point_of(result):
     """A heap result's point, as the hysteresis test keys it: (geometry, length, width, rate)."""
     return ((result.get("setup") or {}).get("geometry", "box"), float(result["length"]), float(result["width"]),
@@ -406,7 +432,8 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     data = datasets(plane_summary, heap_rates, plane_source=plane_folder, heap_source=heap_folder)
     confrontation = report.confront(data, params, bootstrap=bootstrap,
                                     hysteresis=hysteresis_test(data_dir, params, log=log),
-                                    box_length=box_length_points(heap_lengths))
+                                    box_length=box_length_points(heap_lengths),
+                                    width=width_test(data_dir, log=log))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
