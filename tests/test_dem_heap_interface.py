@@ -75,7 +75,9 @@ def test_interface_angle_and_guard_of_a_known_layer(setup, k):
     assert block["theta_interface"] == pytest.approx(expected, abs=0.3)
     assert abs(block["theta_interface"] - expected) <= 3.0 * block["theta_interface_err"] + 0.05
     if k:
-        assert block["theta_interface"] - THETA_S > 1.0  # a layer thickening downhill: not parallel
+        assert block["theta_interface"] - THETA_S > 1.0  # a layer thickening downhill: not parallel,
+        # and the analysis's flag says so (a run flagged so is not usable: heap_analysis)
+        assert not analysis.is_parallel(block["theta_interface"], block["theta_interface_err"], block["theta_surface"])
     # Guard: base depth below the surface minus the deepest moving depth, per window. The deepest bin
     # centre moving faster than GUARD_SPEED lies up to GUARD_SPEED / SHEAR d (0.2 d) plus a bin (0.5 d)
     # above R, hence 0.8 d.
@@ -97,3 +99,14 @@ def test_guard_falls_below_its_minimum_when_the_flow_reaches_the_base(setup):
     x_range = (setup.feed_length + 0.15 * setup.length, 0.85 * setup.length)
     block = analysis.profile_block(frames, range(len(frames)), [line] * len(frames), setup, x_range)
     assert block["guard_distance"] < analysis.GUARD_MIN
+
+
+def test_parallel_means_within_two_combined_standard_errors():
+    # 0.5 deg apart against errors 0.3 and 0.1 (2 sigma = 0.63): parallel; 1.0 deg against 0.3 and 0.2
+    # (2 sigma = 0.72): not; an unknown surface error counts as none, an unknown angle or interface
+    # error is never parallel
+    assert analysis.is_parallel(22.0, 0.3, 21.5, 0.1)
+    assert not analysis.is_parallel(22.5, 0.3, 21.5, 0.2)
+    assert analysis.is_parallel(22.0, 0.3, 21.5) and not analysis.is_parallel(22.0, 0.2, 21.5)
+    assert not analysis.is_parallel(math.nan, 0.3, 21.5, 0.1)
+    assert not analysis.is_parallel(22.0, math.nan, 22.0, 0.1)

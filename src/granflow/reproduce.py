@@ -51,10 +51,10 @@ HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-be
 #: preference: theta_heap(R) at a saturated box length (issue 10; in progress, used since its seed 1
 #: runs at 1800, 2500, 3500 and 5000 grains/s; its two lowest rates intermittent), the hysteresis
 #: test's heaps approached from above at L = 120 d, the round-1 boxes at L = 45 d. The first with usable runs at two rates or more is used.
+HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 #: The width test's campaign pairs (narrow, wide): the heap at the saturated length W = 5 d against W = 15 d,
 #: matched by refill rate per unit width (issue 10). Absent pairs are skipped.
 WIDTH_PAIRS = (("dem/heap-saturated-rates", "dem/heap-width-15"),)
-HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"

@@ -412,9 +412,8 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
     # regression's standard error with the spread over time blocks. The surface angle is its check:
     # a steady heap's interface runs parallel to its surface.
     interface_err = float(np.sqrt(np.nansum([all_frames["theta_interface_err"] ** 2, spread["theta_interface"] ** 2])))
-    gap = abs(all_frames["theta_interface"] - all_frames["theta_surface"])
-    combined = math.hypot(interface_err, spread["theta_surface"] if math.isfinite(spread["theta_surface"]) else 0.0)
-    parallel = bool(math.isfinite(gap) and gap <= PARALLEL_SIGMAS * combined)
+    parallel = is_parallel(all_frames["theta_interface"], interface_err, all_frames["theta_surface"],
+                           spread["theta_surface"])
     guard = min((p["guard_distance"] for p in per_block if math.isfinite(p["guard_distance"])), default=math.nan)
     guard_ok = bool(math.isfinite(guard) and guard >= GUARD_MIN)
     theta_s = all_frames["theta_surface"]
@@ -438,6 +437,17 @@ def heap_analysis(setup, log_text, frames, *, x_margins=(0.15, 0.15), block_coun
 #: A run is taken as steady and long enough only if its interface and surface angles agree within
 #: this many combined standard errors.
 PARALLEL_SIGMAS = 2.0
+
+
+def is_parallel(theta_interface, interface_err, theta_surface, surface_err=math.nan):
+    """Whether a heap's solid-fluid interface runs parallel to its free surface, as a steady heap's
+    does: the two angles within PARALLEL_SIGMAS of their combined standard error (a surface error that
+    is not finite counts as 0). False where an angle or the interface's error is not finite. [deg]
+    """
+    gap = abs(theta_interface - theta_surface)
+    surface = surface_err if math.isfinite(surface_err) else 0.0
+    return bool(math.isfinite(gap) and math.isfinite(interface_err)
+                and gap <= PARALLEL_SIGMAS * math.hypot(interface_err, surface))
 #: Mean downslope speed above which a depth counts as flowing for the guard (about 0.1 sqrt(g d)). [m/s]
 GUARD_SPEED = 0.01
 #: The guard: the flowing region must stay this far above the glued base (the wedge, or the floor) and
