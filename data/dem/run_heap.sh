@@ -121,7 +121,7 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 #       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-saturated-rates --workers 1
 # Seed 1 at Q = 600 ran first (2026-12-24, 40 min on 2 ranks, rates listed 600 5000 2500 1200 --seeds 1):
-# intermittent (surface-speed CV 1.32, stalled 55 % of the time), so not usable; R = 3.73 d vertical, guard 16 d.
+# intermittent (surface-speed CV 1.32, stalled 55 % of the time), so not usable; R = 3.72 d vertical, guard 16 d.
 # A continuous flow at W = 5 d needs a higher rate than 600: try 900-1000 for the lowest point.
 # Seed 1 at Q = 1000 next (2026-12-24, 45 min on 2 ranks, rates listed 1000 5000 3000 1800 --seeds 1 2):
 # intermittent too (surface-speed CV 0.79, stalled 20 %), so not usable; R = 3.39 d vertical, guard 13.6 d.
