@@ -190,6 +190,12 @@ def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, c
     assert "| 45, 5, 2000 |" in out and "within 2σ" in out
     (back,) = read_table(tmp_path / "eq.csv")
     assert back["delta"] == pytest.approx(0.4) and back["geometry_b"] == "wedge"
+    # A length only the box has comes first and is missing on the wedge's side: the sides are still
+    # named by the geometries of a point both have, not "-".
+    longer = [r | {"length": 30.0} for r in box]
+    text = compare.to_markdown(compare.compare_rows(longer + box, wedge, across_geometry=True))
+    assert text.index("| 30, 5, 2000 |") < text.index("| 45, 5, 2000 |")
+    assert "θ_heap wedge [deg]" in text and "θ_heap - [deg]" not in text
 
 
 def test_cli_prints_markdown_and_writes_csv_and_md_that_read_back(tmp_path, capsys):

@@ -428,7 +428,9 @@ def to_markdown(rows):
     kind = "plane" if "R_nominal" in rows[0] else "heap"
     across = kind == "heap" and "geometry_a" in rows[0]
     widths = kind == "heap" and "width_a" in rows[0]
-    a, b = _sides(rows[0], kind)
+    # The sides' names from a point both tables have: a point missing on one side has no geometry or
+    # width there ("-").
+    a, b = _sides(next((r for r in rows if r["agree"] is not None), rows[0]), kind)
     floor = "2σ" if across or widths else f"max({TOLERANCE_FLOOR:g}°, {SIGMAS:g}σ)"
     angle = "θ_stop" if kind == "plane" else "θ_heap"
     point = ("R [d]" if kind == "plane" else "L [d], W [d], Q [grains/s]" if across
