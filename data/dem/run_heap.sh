@@ -19,6 +19,9 @@ $gf dem heap --geometry box --lengths 45 60 --rates 2000 --seeds 1 2 --out data/
 $gf dem heap --geometry wedge --lengths 45 60 --rates 2000 --seeds 1 2 --out data/dem/heap-wedge-equivalence --workers 1
 # The equivalence table (filled box A against reduced heap B at equal L, W, Q):
 #   $gf dem compare data/dem/heap-fullbox data/dem/heap-wedge-equivalence --across-geometry --out data/dem/heap-equivalence
+# and the campaigns' later reduced heap (heap-wedge-sealed below: sealed base, frozen bed, 25 deg start, dt 2e-5 s,
+# 8 s of flow; L = 60 d only) against the same filled box (they differ in dt and flow time too, hence --any-setup):
+#   $gf dem compare data/dem/heap-fullbox data/dem/heap-wedge-sealed --across-geometry --any-setup --out data/dem/heap-equivalence-sealed
 # Cross-engine heap point (issue 12): the filled box at L = 45 d on LAMMPS against the LIGGGHTS runs above.
 $gf dem heap --engine lammps --geometry box --lengths 45 --rates 2000 --seeds 1 --out data/dem/heap-fullbox-lammps --workers 1
 #   $gf dem compare data/dem/heap-fullbox data/dem/heap-fullbox-lammps --out data/dem/cross-engine-heap
