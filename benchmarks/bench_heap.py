@@ -6,6 +6,7 @@
     python benchmarks/bench_heap.py --initial-angle 25 --bed-depth 18 --dt 2e-5   # the L = 240 d campaign's set-up
     python benchmarks/bench_heap.py --variants frozen parallel    # the wedge at 20 deg against one parallel to the surface
     python benchmarks/bench_heap.py --variants frozen sealed      # the wedge's mesh against a sealed base without it
+    python benchmarks/bench_heap.py --variants sealed wide --lengths 90   # 5 d against 15 d wide (--wide-width)
 
 For each (variant, L) the real heap deck runs with a short settle, then --flow-time of flow after the
 front wall is opened. The cost is the engine's own loop time per simulated second over the flow after
@@ -19,7 +20,9 @@ default 20 deg, below the surface, so the bed thickens uphill as (tan theta - ta
 grains grow faster than L; the variant "parallel" lays the wedge parallel to the initial surface (22 deg
 by default, near the long heaps' steady angle), a bed of one depth at the start, to tell that geometry
 from the engine's own cost per grain; the variant "sealed" lays the wedge's glued grains so densely that they
-hold the bed without the wedge's mesh wall (dem/bed.py), which is most of the fixes' time. The filled box
+hold the bed without the wedge's mesh wall (dem/bed.py), which is most of the fixes' time; the variant "wide"
+is the sealed one --wide-width wide (15 d by default against the set-up's 5 d) at the same refill rate per
+unit width, to say what a width test's heap costs against the narrow one's. The filled box
 runs its flow as one run,
 so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
 (target for the reduced heap: <= 1.2; the filled box is near 2). A second table says where the counted
@@ -48,11 +51,14 @@ UNREACHED_DEPTH = 1.0e4
 
 
 def measure(geometry, length, root, flow_time, initial_angle=22.0, dt=2e-5, bed_depth=18.0, freeze_depth=0.0,
-            interval=0.125, skip=0.25, name=None, wedge_angle=HeapSetup.wedge_angle, base=HeapSetup.base):
-    """Run one heap and return its cost per simulated second over the flow runs that start after `skip`."""
+            interval=0.125, skip=0.25, name=None, wedge_angle=HeapSetup.wedge_angle, base=HeapSetup.base,
+            width=HeapSetup.width):
+    """Run one heap and return its cost per simulated second over the flow runs that start after `skip`.
+    A width other than the set-up's default keeps its refill rate per unit width."""
     intervals = geometry == "wedge"
     setup = HeapSetup(length=length, geometry=geometry, pile_height=round(0.5 * length + 4.0, 1),
-                      wedge_angle=wedge_angle, base=base,
+                      wedge_angle=wedge_angle, base=base, width=width,
+                      rate=HeapSetup.rate * width / HeapSetup.width,
                       settle_time=0.25, relax_time=0.02, flow_time=flow_time, dump_interval=flow_time,
                       initial_angle=initial_angle, dt=dt, bed_depth=bed_depth,
                       freeze_depth=(freeze_depth or UNREACHED_DEPTH) if intervals else 0.0,
@@ -113,16 +119,21 @@ def main():
     parser.add_argument("--dt", type=float, default=2e-5, help="time step, s [%(default)s]")
     parser.add_argument("--bed-depth", type=float, default=18.0, help="reduced heap's bed depth, d [%(default)s]")
     parser.add_argument("--freeze-depth", type=float, help="frozen run's freeze depth, d [the bed depth]")
-    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen", "parallel", "sealed"),
+    parser.add_argument("--wide-width", type=float, default=15.0,
+                        help="the wide variant's width, d (the others are 5 d wide) [%(default)s]")
+    parser.add_argument("--variants", nargs="+", choices=("box", "wedge", "frozen", "parallel", "sealed", "wide"),
                         default=["wedge", "frozen"],
                         help="the filled box, the reduced heap with every grain free, the reduced heap frozen "
                         "(its wedge at the set-up's default angle), the reduced heap frozen with its wedge "
                         "parallel to the initial surface (a bed of one depth everywhere), the reduced heap "
-                        "frozen over a sealed base with no wall under the wedge [%(default)s]")
+                        "frozen over a sealed base with no wall under the wedge, the sealed one --wide-width wide "
+                        "[%(default)s]")
     parser.add_argument("--out", help="keep the run directories here")
     args = parser.parse_args()
     if not 0.0 <= args.skip < args.flow_time:
         parser.error(f"--skip {args.skip:g} must be in [0, --flow-time {args.flow_time:g})")
+    if not args.wide_width > 0.0:
+        parser.error(f"--wide-width {args.wide_width:g} d: a width must be positive")
     if args.freeze_depth is not None and args.freeze_depth < FREEZE_MIN_DEPTH:
         parser.error(f"--freeze-depth {args.freeze_depth:g} d: at least {FREEZE_MIN_DEPTH:g} d (leave out the "
                      f"frozen variant instead of freezing nothing)")
@@ -132,7 +143,8 @@ def main():
     known = {"box": {"geometry": "box"}, "wedge": {"geometry": "wedge"},
              "frozen": {"geometry": "wedge", "freeze_depth": freeze},
              "parallel": {"geometry": "wedge", "freeze_depth": freeze, "wedge_angle": args.initial_angle},
-             "sealed": {"geometry": "wedge", "freeze_depth": freeze, "base": "sealed"}}
+             "sealed": {"geometry": "wedge", "freeze_depth": freeze, "base": "sealed"},
+             "wide": {"geometry": "wedge", "freeze_depth": freeze, "base": "sealed", "width": args.wide_width}}
     rows = []
     for L in args.lengths:
         for v in args.variants:
