@@ -22,7 +22,8 @@ by default, near the long heaps' steady angle), a bed of one depth at the start,
 from the engine's own cost per grain; the variant "sealed" lays the wedge's glued grains so densely that they
 hold the bed without the wedge's mesh wall (dem/bed.py), which is most of the fixes' time; the variant "wide"
 is the sealed one --wide-width wide (15 d by default against the set-up's 5 d) at the same refill rate per
-unit width, to say what a width test's heap costs against the narrow one's. The filled box
+unit width, to estimate what a width test's heap costs against the narrow one's (an estimate: the
+benchmark's heap is shorter, shallower and fed at its own rate, not the campaign's). The filled box
 runs its flow as one run,
 so its cost includes the opening. A straight line through log(cost) against log(L) gives the exponent
 (target for the reduced heap: <= 1.2; the filled box is near 2). A second table says where the counted

@@ -196,6 +196,9 @@ def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, c
     text = compare.to_markdown(compare.compare_rows(longer + box, wedge, across_geometry=True))
     assert text.index("| 30, 5, 2000 |") < text.index("| 45, 5, 2000 |")
     assert "θ_heap wedge [deg]" in text and "θ_heap - [deg]" not in text
+    # Points sorted with numbers as numbers: 45 d before 240 d (as text, "240" came first).
+    rows = compare.compare_rows(box + [r | {"length": 240.0} for r in box], wedge, across_geometry=True)
+    assert [r["length"] for r in rows] == [45.0, 240.0]
 
 
 def test_cli_prints_markdown_and_writes_csv_and_md_that_read_back(tmp_path, capsys):

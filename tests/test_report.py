@@ -8,7 +8,7 @@ import pytest
 from granflow import ModelParameters, measurements, theta_ero, theta_sed
 from granflow.fitting import FitError, fit, model_angles
 from granflow.report import (JOINT, Confrontation, confront, heap_measurements, paper_differences,
-                             plane_measurements, render_markdown)
+                             plane_measurements, render_markdown, width_verdict)
 
 
 def heap_row(length, rate, seed, theta, r, theta_std=0.2, r_std=0.1, steady=True, intermittent=False,
@@ -323,13 +323,31 @@ def test_the_width_test_is_a_section_with_its_verdict_and_its_seeds():
     result = confront(model_made(p), p, bootstrap=0, width=[r | {"source": "narrow + wide"} for r in same])
     text = result.markdown()
     assert "## Box width" in text and "| wedge, 240, 500 |" in text and "W = 5 d" in text and "W = 15 d" in text
-    assert "agree between the widths at all 1 point(s)" in text and "Provisional" not in text
+    assert "agree between the widths (within 2σ) at the 1 point(s) compared" in text
+    assert "Provisional" not in text and "Not compared" not in text and "not a test" not in text
     assert "Campaigns (narrow + wide): narrow + wide." in text
     # The wide heap 2 deg steeper, ten of its sigma: said so, naming the point; one seed a side: provisional.
     apart = compare_rows(side(5.0, [21.8]), side(15.0, [23.8]), across_width=True)
     text = confront(model_made(p), p, bootstrap=0, width=apart).markdown()
     assert "depends on the width here, by more than 2σ: θ_heap at L = 240 d, Q/W = 500 grains/(s d)" in text
-    assert "Provisional: fewer than 2 seeds a side at L = 240 d, Q/W = 500 grains/(s d) (1 and 1)." in text
+    assert "Provisional: fewer than 2 usable seeds a side at L = 240 d, Q/W = 500 grains/(s d) (1 and 1)." in text
+    assert "agree between the widths" not in text
+    # A wide side whose runs are steady but not usable stands in, flagged: no agreement is claimed, and
+    # its usable seeds (none) make the verdict provisional too.
+    stand_in = compare_rows(side(5.0, [21.8, 21.9]), [r | {"usable": False} for r in side(15.0, [21.9, 22.0])],
+                            across_width=True)
+    verdict = width_verdict(stand_in)
+    assert "No usable run on one side" in verdict and "(W = 15 d)" in verdict
+    assert "agree between the widths" not in verdict and "(2 and 0)" in verdict
+    # R unknown on the wide side: R is not compared there, and not said to agree.
+    no_r = compare_rows(side(5.0, [21.8, 21.9]), [r | {"R_vertical": math.nan} for r in side(15.0, [21.9, 22.0])],
+                        across_width=True)
+    verdict = width_verdict(no_r)
+    assert "Not compared (no value on one side): R at L = 240 d" in verdict and "agree between" not in verdict
+    # A table from before the rate-per-width column is matched by rate / width.
+    old = [{k: v for k, v in r.items() if k != "rate_per_width"} for r in side(15.0, [21.9, 22.0])]
+    (row,) = compare_rows(side(5.0, [21.8, 21.9]), old, across_width=True)
+    assert row["rate_per_width"] == 500.0 and row["agree"] is True
     # A point only one width has is no test: no rows, no section.
     lone = compare_rows(side(5.0, [21.8]), [r | {"rate_per_width": 300.0} for r in side(15.0, [21.9])],
                         across_width=True)

@@ -368,6 +368,9 @@ def test_the_width_test_pairs_the_narrow_and_wide_heaps_by_rate_per_width_and_lo
     (row,) = width_test(tmp_path, log=lines.append)
     assert (row["length"], row["rate_per_width"], row["width_a"], row["width_b"]) == (240.0, 500.0, "5", "15")
     assert row["delta"] == pytest.approx(0.0) and row["agree"] is True and row["source"] == f"{narrow} + {wide}"
+    place(wide, [r | {"theta_heap": r["theta_heap"] + 3.0} for r in pair])  # the wide heap 3 deg steeper
+    (row,) = width_test(tmp_path, log=lines.append)
+    assert row["delta"] == pytest.approx(3.0) and row["agree"] is False
     place(wide, [r | {"bed_depth": 18.0} for r in pair])  # another bed: not a test of the width alone
     assert width_test(tmp_path, log=lines.append) == []
     assert len(lines) == 1 and "[width]" in lines[0] and "left out" in lines[0] and "bed_depth" in lines[0]

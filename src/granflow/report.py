@@ -291,9 +291,9 @@ class Confrontation:
         Fig. S2's points, per geometry and box length (:func:`granflow.reproduce.box_length_points`);
         empty where none was given.
     width : tuple of dict
-        The width test, one row per heap point (geometry, length, refill rate per unit width) that both
-        widths have (:func:`granflow.dem.compare.compare_rows` across widths, with a ``source`` naming the
-        two campaigns); empty where none was given.
+        The width test, one row per heap point (geometry, length, refill rate per unit width) with a
+        result on both sides (:func:`granflow.dem.compare.compare_rows` across widths, with a ``source``
+        naming the two campaigns); empty where none was given.
     """
 
     params: object
@@ -765,23 +765,33 @@ def _box_length_section(result):
 def width_verdict(rows):
     """The width test's verdict, as a sentence: whether theta_heap (the interface), its surface angle and R
     agree between the two widths at every point compared (within 2 sigma, no floor:
-    :func:`granflow.dem.compare.compare_rows`), and where a side has fewer than
-    SATURATION_MIN_SEEDS seeds, that the verdict is provisional."""
+    :func:`granflow.dem.compare.compare_rows`). It names the points where one of them differs, where one
+    could not be compared (NaN on a side), and where a side has no usable run (its steady runs stand
+    in); agreement is claimed only where none of these is found. Where a side has fewer than
+    SATURATION_MIN_SEEDS usable seeds, the verdict is provisional."""
     def where(row):
         return f"L = {row['length']:g} d, Q/W = {row['rate_per_width']:g} grains/(s d)"
 
     checks = (("θ_heap", "agree"), ("the surface angle", "agree_surface"), ("R", "agree_R"))
     apart = [f"{name} at {where(r)}" for name, key in checks for r in rows if r.get(key) is False]
+    missing = [f"{name} at {where(r)}" for name, key in checks for r in rows if r.get(key) is None]
+    unusable = [f"{where(r)} (W = {r[f'width_{s}']} d)" for r in rows for s in "ab" if r.get(f"usable_{s}") is False]
+    parts = []
     if apart:
-        text = f"The heap depends on the width here, by more than 2σ: {', '.join(apart)}."
-    else:
-        text = (f"θ_heap, the surface angle and R agree between the widths at all {len(rows)} point(s) "
-                "compared (within 2σ): the narrow box stands for the wide one.")
-    few = [f"{where(r)} ({r['n_seeds_a']} and {r['n_seeds_b']})" for r in rows
-           if min(r["n_seeds_a"], r["n_seeds_b"]) < SATURATION_MIN_SEEDS]
+        parts.append(f"The heap depends on the width here, by more than 2σ: {', '.join(apart)}.")
+    if missing:
+        parts.append(f"Not compared (no value on one side): {', '.join(missing)}.")
+    if unusable:
+        parts.append("No usable run on one side, its steady runs standing in (not a test): "
+                     + ", ".join(unusable) + ".")
+    if not parts:
+        parts.append(f"θ_heap, the surface angle and R agree between the widths (within 2σ) at the "
+                     f"{len(rows)} point(s) compared: there the narrow box stands for the wide one.")
+    few = [f"{where(r)} ({r['n_usable_a']} and {r['n_usable_b']})" for r in rows
+           if min(r["n_usable_a"], r["n_usable_b"]) < SATURATION_MIN_SEEDS]
     if few:
-        text += (f" Provisional: fewer than {SATURATION_MIN_SEEDS} seeds a side at " + ", ".join(few) + ".")
-    return text
+        parts.append(f"Provisional: fewer than {SATURATION_MIN_SEEDS} usable seeds a side at " + ", ".join(few) + ".")
+    return " ".join(parts)
 
 
 def _width_section(result):

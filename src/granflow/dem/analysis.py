@@ -448,6 +448,8 @@ def is_parallel(theta_interface, interface_err, theta_surface, surface_err=math.
     surface = surface_err if math.isfinite(surface_err) else 0.0
     return bool(math.isfinite(gap) and math.isfinite(interface_err)
                 and gap <= PARALLEL_SIGMAS * math.hypot(interface_err, surface))
+
+
 #: Mean downslope speed above which a depth counts as flowing for the guard (about 0.1 sqrt(g d)). [m/s]
 GUARD_SPEED = 0.01
 #: The guard: the flowing region must stay this far above the glued base (the wedge, or the floor) and

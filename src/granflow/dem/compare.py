@@ -144,7 +144,22 @@ def plane_points(rows):
 
 
 def _heap_key(row, point):
-    return tuple((row.get(c) or "box") if c == "geometry" else row.get(c) for c in point)
+    """A heap row's point: its values of the `point` columns, a missing geometry as "box" and a missing
+    rate per unit width (tables from before the column) as rate / width."""
+    def value(column):
+        if column == "geometry":
+            return row.get(column) or "box"
+        if column == "rate_per_width" and row.get(column) is None and _finite(row.get("rate")) \
+                and _finite(row.get("width")) and row["width"] > 0:
+            return float(row["rate"]) / float(row["width"])
+        return row.get(column)
+
+    return tuple(value(c) for c in point)
+
+
+def _sort_key(key):
+    """A point's key sorted numbers as numbers (60 before 240), text as text."""
+    return tuple((0, float(v), "") if _finite(v) else (1, 0.0, str(v)) for v in key)
 
 
 def _vertical_error(row):
@@ -198,7 +213,7 @@ def heap_points(rows, point=HEAP_POINT):
     A point without a steady run has NaN values. [deg, d]
     """
     out = {}
-    for key in sorted({_heap_key(r, point) for r in rows}, key=str):
+    for key in sorted({_heap_key(r, point) for r in rows}, key=_sort_key):
         group = [r for r in rows if _heap_key(r, point) == key]
         steady = [r for r in group if r.get("steady") is True and _finite(_theta_heap(r)[0])]
         usable = [r for r in steady if _is_usable(r)]
@@ -301,7 +316,7 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     nan_side = dict.fromkeys(SIDE_COLUMNS[kind], math.nan) | {"n_seeds": 0} | (
         {"n_usable": 0, "usable": None} if kind == "heap" else {})
     out = []
-    for key in sorted(set(side_a) | set(side_b), key=lambda k: k if kind == "plane" else tuple(map(str, k))):
+    for key in sorted(set(side_a) | set(side_b), key=lambda k: k if kind == "plane" else _sort_key(k)):
         a, b = side_a.get(key, nan_side), side_b.get(key, nan_side)
         row = dict(zip(key_names, key if kind == "heap" else (key,)))
         row |= {"engine_a": engine_a, "engine_b": engine_b}
