@@ -140,6 +140,22 @@ def test_heap_points_use_the_steady_seeds_and_their_own_errors():
     assert "none usable" in compare.to_markdown([flagged])
 
 
+def test_heap_set_ups_are_checked_at_the_points_both_tables_have():
+    # A filled box's pile height goes with its length: LIGGGHTS at 45 and 60 d against LAMMPS at 45 d
+    # alone is one point compared, not a set-up difference (it was refused: pile_height [26.5, 34] vs [26.5]).
+    def box(length, seed, engine="liggghts", **change):
+        return heap_row(length, 2000.0, seed, 24.0, 0.3, engine=engine) | {
+            "geometry": "box", "pile_height": 0.5 * length + 4.0, "friction": 0.5} | change
+
+    a = [box(45.0, 1), box(45.0, 2), box(60.0, 1)]
+    rows = compare.compare_rows(a, [box(45.0, 1, "lammps")])
+    assert [(r["length"], r["agree"]) for r in rows] == [(45.0, True), (60.0, None)]
+    # A difference at the shared point is still refused, and one at a point only A has is not looked at.
+    with pytest.raises(ValueError, match="friction"):
+        compare.compare_rows(a, [box(45.0, 1, "lammps", friction=0.3)])
+    assert len(compare.compare_rows(a[:2] + [box(60.0, 1, friction=0.3)], [box(45.0, 1, "lammps")])) == 2
+
+
 def test_across_geometry_matches_box_and_wedge_points_and_compares_R(tmp_path, capsys):
     # Issue 10's equivalence: a filled box (A) against the reduced heap (B) at the same L, W, Q.
     box = [heap_row(45.0, 2000.0, s, t, 0.3) | {"geometry": "box", "pile_height": 26.5, "R": r, "R_std": 0.2,

@@ -251,7 +251,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         One engine's table each, of the same kind (plane or heap).
     check_setup : bool
         Refuse tables whose protocol differs (footprint, grains, time step, ...): a difference between
-        engines is only meaningful for the same set-up.
+        engines is only meaningful for the same set-up. For heap tables with points in common, only
+        those points' runs are checked (a point one table lacks is not compared).
     across_geometry : bool
         Heap tables only: match points by length, width and rate whatever their geometry (the reduced
         heap against the filled box, issue 10's equivalence), leave the geometry's own columns
@@ -293,7 +294,17 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     setup = _PLANE_SETUP if kind == "plane" else _HEAP_SETUP
     if across_geometry:
         setup = tuple(c for c in setup if c not in GEOMETRY_COLUMNS)
-    differ = _setup_differences(rows_a, rows_b, setup)
+    key_names = (("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across_geometry
+                 else ACROSS_WIDTH_POINT if across_width else HEAP_POINT)
+    checked_a, checked_b = rows_a, rows_b
+    if kind == "heap":
+        # Only the points both tables have are compared, so only their set-ups need agree: a filled
+        # box's pile height goes with its length, and a length one table lacks is no difference.
+        shared = {_heap_key(r, key_names) for r in rows_a} & {_heap_key(r, key_names) for r in rows_b}
+        if shared:
+            checked_a = [r for r in rows_a if _heap_key(r, key_names) in shared]
+            checked_b = [r for r in rows_b if _heap_key(r, key_names) in shared]
+    differ = _setup_differences(checked_a, checked_b, setup)
     # Compared anyway: each side is named by the set-up columns in which they differ (e.g. "dt = 2e-05"),
     # leaving out columns one table lacks (older tables); a name of more than SIDE_NAME_MAX characters
     # falls back to the engines' names (the CSV keeps it whole).
@@ -306,8 +317,6 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
             text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
             raise ValueError(f"{names[0]} and {names[1]} differ in their set-up ({text}); "
                              f"pass check_setup=False (CLI --any-setup) to compare anyway")
-    key_names = (("R_nominal",) if kind == "plane" else ACROSS_GEOMETRY_POINT if across_geometry
-                 else ACROSS_WIDTH_POINT if across_width else HEAP_POINT)
     if kind == "plane":
         side_a, side_b = plane_points(rows_a), plane_points(rows_b)
     else:
