@@ -105,7 +105,7 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 360 --rates 2000 --se
 $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 2 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-sealed --workers 2
 #   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-wedge-sealed --any-setup --out data/dem/heap-base-sealed
-# (its 240 d and 360 d rows are "missing": only L = 60 d ran over the sealed base)
+# (its 120, 240 and 360 d rows are "missing": only L = 60 d ran over the sealed base)
 # Width: W = 15 d against W = 5 d at the saturated length, 240 d, at one rate per width: the theta_heap(R)
 # campaign below (heap-saturated-rates) at Q = 2500 grains/s (500 grains/(s d)) against the same heap
 # 15 d wide at Q = 7500, so the pair differs in width alone. A 15 d heap holds three times the grains:
