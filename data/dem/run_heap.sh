@@ -64,8 +64,9 @@ $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 120 --rates 2000 -
 $gf dem heap --geometry wedge --initial-angle 25 --lengths 60 --rates 2000 --seeds 1 --flow-time 8 \
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --checkpoint-interval 1 \
     --out data/dem/heap-checkpointed --workers 1
-#   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-checkpointed --any-setup --out data/dem/heap-checkpointed-check
-# (--any-setup: pile_height, set per length, differs between the folders' rows at other lengths)
+#   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-checkpointed --out data/dem/heap-checkpointed-check
+# (set-ups are checked at the points both folders have, here L = 60 d; until 2026-12-24 the rows at other
+# lengths took part and --any-setup was needed)
 # L = 240 d was not saturated (theta_heap 1.1 deg under L = 120 d). L = 480 d started at 22 deg (2026-12-16,
 # stopped after 2.8 s of flow, no result): from a surface below theta_stop of the flowing layer the flow
 # front advances by deposition at about 60 d/s (x = 114 d at 2.05 s, 160 d at 2.8 s), so it would reach
