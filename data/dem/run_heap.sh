@@ -139,8 +139,10 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # 2026-12-24, 58 min on 2 ranks: usable, R = 13.79 d vertical, guard 4.1 d; 1800 was stopped at the
 # session's end). Then seed 1 at the other rates (--rates 1800 2500 3500 --seeds 1, 2026-12-24: 1800 resumed
 # from its 5 finished segments on the same machine, 68 min in all, usable, R = 7.38 d vertical; 2500 in
-# 52 min, usable, R = 8.32 d), then seed 2 at all four by the whole command:
-$gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 5000 1800 2500 3500 \
+# 52 min, usable, R = 8.32 d), then seed 2 at all four by the whole command, its rates in run order
+# (seed 2 at 5000 first, 2026-12-24: 103 min on 2 ranks on a slower machine, usable, R = 13.82 d vertical,
+# guard 3.6 d; 2500 was stopped as it began, for the session's end):
+$gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 5000 2500 3500 1800 \
     --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
     --out data/dem/heap-saturated-rates --workers 1
 # (a deeper bed and freeze depth than at Q = 2000: the flow reaches deeper at higher Q; check the guard.
