@@ -348,13 +348,14 @@ def test_a_hysteresis_pair_the_test_refuses_is_left_out_with_a_line_not_an_error
 
 
 def test_the_width_test_pairs_the_narrow_and_wide_heaps_by_rate_per_width_and_logs_a_refused_pair(tmp_path):
-    # the shipped theta_heap(R) table as the narrow side, and its Q = 2500 runs as if 15 d wide at three
-    # times the rate as the wide side: one point compared (500 grains/(s d)), the other rates only narrow
+    # the shipped theta_heap(R) table standing in for the narrow side, and its Q = 2500 runs as if 15 d
+    # wide at three times the rate for the wide side: one point compared (500 grains/(s d)), the other
+    # rates only narrow
     from granflow.dem.campaign import HEAP_COLUMNS, TABLES, read_table
     from granflow.reproduce import WIDTH_PAIRS, width_test
 
     narrow, wide = WIDTH_PAIRS[0]
-    shipped = read_table(DATA_DIR / narrow / "heap.csv")
+    shipped = read_table(DATA_DIR / "dem" / "heap-saturated-rates" / "heap.csv")
     pair = [r | {"width": 15.0, "rate": 3 * r["rate"]} for r in shipped if r["rate"] == 2500.0]
     assert pair and all(r["rate_per_width"] == 500.0 for r in pair)
 

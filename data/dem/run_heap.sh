@@ -107,15 +107,23 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
     --bed-depth 18 --freeze-depth 18 --freeze-line bins --dt 2e-5 --out data/dem/heap-wedge-sealed --workers 2
 #   $gf dem compare data/dem/heap-wedge-lengths data/dem/heap-wedge-sealed --any-setup --out data/dem/heap-base-sealed
 # (its 120, 240 and 360 d rows are "missing": only L = 60 d ran over the sealed base)
-# Width: W = 15 d against W = 5 d at the saturated length, 240 d, at one rate per width: the theta_heap(R)
-# campaign below (heap-saturated-rates) at Q = 2500 grains/s (500 grains/(s d)) against the same heap
-# 15 d wide at Q = 7500, so the pair differs in width alone. A 15 d heap holds three times the grains:
-# about 2.5 h a run on 2 ranks (3 x a 5 d run's 50 min), so run it alone from a session's start.
+# Width: W = 15 d against W = 5 d at the saturated length, 240 d, at one rate per width, 500 grains/(s d):
+# the theta_heap(R) campaign's set-up (heap-saturated-rates, below) at Q = 2500 grains/s 5 d wide and at
+# Q = 7500 15 d wide, so the pair differs in width alone. Both with 5 s of flow, not 8: the 15 d heap costs
+# 3.52 times the 5 d one per simulated second (bench_heap.py --variants sealed wide --lengths 90,
+# 2026-12-24, one core, idle: 760.6 against 216.1 s, 24 933 against 8339 grains), so 8 s would take
+# about 3 h on 2 ranks (3.5 x the 5 d run's 52 min), more than a session; with 5 s about 2 h. Run each
+# 15 d seed alone from a session's start.
+#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 2500 \
+#       --seeds 1 2 --flow-time 5 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+#       --out data/dem/heap-width-5 --workers 1
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
-#       --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+#       --seeds 1 2 --flow-time 5 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-width-15 --workers 1
-#   $gf dem compare data/dem/heap-saturated-rates data/dem/heap-width-15 --across-width --out data/dem/heap-width
-# (its rows at the other rates per width are "missing": only Q = 2500 has a 15 d pair)
+#   $gf dem compare data/dem/heap-width-5 data/dem/heap-width-15 --across-width --out data/dem/heap-width
+# and what the shorter flow does to the 5 d heap (5 s against the campaign's 8 s at Q = 2500; its other
+# rates "missing"):
+#   $gf dem compare data/dem/heap-saturated-rates data/dem/heap-width-5 --any-setup --out data/dem/heap-width-window
 # theta_heap(R) at the saturated length: the box-length study (both L = 360 d seeds at 12 s, 2026-12-22)
 # gives 240 -> 360 d -0.21 +- 0.26 deg, under the 0.3 deg criterion, so L = 240 d; >= 4 rates
 # spanning R = 3-12 d, 2 seeds; Fig. 3 and the report take it once two rates are usable there. The rates

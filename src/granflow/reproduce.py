@@ -53,8 +53,9 @@ HYSTERESIS_PAIRS = (("dem/heap-wedge-equivalence", "dem/heap-hysteresis-pilot-be
 #: test's heaps approached from above at L = 120 d, the round-1 boxes at L = 45 d. The first with usable runs at two rates or more is used.
 HEAP_POINT_CAMPAIGNS = ("dem/heap-saturated-rates", "dem/heap-hysteresis-above", HEAP_RATES)
 #: The width test's campaign pairs (narrow, wide): the heap at the saturated length W = 5 d against W = 15 d,
-#: matched by refill rate per unit width (issue 10). Absent pairs are skipped.
-WIDTH_PAIRS = (("dem/heap-saturated-rates", "dem/heap-width-15"),)
+#: matched by refill rate per unit width (issue 10), both with 5 s of flow (a 15 d heap with the θ_heap(R)
+#: campaign's 8 s would outlast a 3 h session: bench_heap.py's "wide" variant). Absent pairs are skipped.
+WIDTH_PAIRS = (("dem/heap-width-5", "dem/heap-width-15"),)
 HEAP_STUDY_LENGTH = 45.0
 HEAP_STUDY_RATE = 2000.0
 HEAP_SNAPSHOT = "dem/heap-rates/snapshot_L45-Q2000.dump.gz"
