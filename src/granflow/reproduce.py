@@ -306,26 +306,36 @@ def heap_point_campaign(data_dir):
     return HEAP_POINT_CAMPAIGNS[-1], _read_table(data_dir / HEAP_POINT_CAMPAIGNS[-1] / HEAP_CSV_NAME)
 
 
+def _paired_tests(data_dir, pairs, test, kept, label, log):
+    """Rows of `test` (rows_a, rows_b, names -> list of dict) on each pair of heap campaigns present under
+    `data_dir`, each with a ``source`` ("a + b"); rows for which kept(row) is False are left out. A pair
+    the test refuses (ValueError) is skipped with a line to `log`, tagged with `label`."""
+    from granflow.dem.campaign import HEAP_CSV_NAME
+
+    out = []
+    for a, b in pairs:
+        rows_a = _read_table(data_dir / a / HEAP_CSV_NAME)
+        rows_b = _read_table(data_dir / b / HEAP_CSV_NAME)
+        if not (rows_a and rows_b):
+            continue
+        try:
+            rows = test(rows_a, rows_b, (a, b))
+        except ValueError as exc:
+            log(f"[{label}] {a} + {b} left out: {exc}")
+            continue
+        out += [r | {"source": f"{a} + {b}"} for r in rows if kept(r)]
+    return out
+
+
 def hysteresis_test(data_dir, params, log=print):
     """Rows of the DEM hysteresis test over :data:`HYSTERESIS_PAIRS` present under `data_dir`, each with
     a ``source`` ("above + below"); points lacking a side are left out. A pair the test refuses (set-ups
     that differ in more than their start, starts the wrong way round) is skipped with a line to `log`."""
-    from granflow.dem.campaign import HEAP_CSV_NAME
     from granflow.dem.compare import hysteresis_rows
 
-    out = []
-    for above, below in HYSTERESIS_PAIRS:
-        rows_above = _read_table(data_dir / above / HEAP_CSV_NAME)
-        rows_below = _read_table(data_dir / below / HEAP_CSV_NAME)
-        if not (rows_above and rows_below):
-            continue
-        try:
-            rows = hysteresis_rows(rows_above, rows_below, params=params, names=(above, below))
-        except ValueError as exc:
-            log(f"[hysteresis] {above} + {below} left out: {exc}")
-            continue
-        out += [r | {"source": f"{above} + {below}"} for r in rows if r["two_angles"] is not None]
-    return out
+    return _paired_tests(data_dir, HYSTERESIS_PAIRS,
+                         lambda a, b, names: hysteresis_rows(a, b, params=params, names=names),
+                         lambda r: r["two_angles"] is not None, "hysteresis", log)
 
 
 def width_test(data_dir, log=print):
@@ -333,22 +343,11 @@ def width_test(data_dir, log=print):
     (:func:`granflow.dem.compare.compare_rows` across widths), each with a ``source`` ("narrow + wide");
     points lacking a side are left out. A pair whose set-ups differ in more than the width is skipped
     with a line to `log`."""
-    from granflow.dem.campaign import HEAP_CSV_NAME
     from granflow.dem.compare import compare_rows
 
-    out = []
-    for narrow, wide in WIDTH_PAIRS:
-        rows_narrow = _read_table(data_dir / narrow / HEAP_CSV_NAME)
-        rows_wide = _read_table(data_dir / wide / HEAP_CSV_NAME)
-        if not (rows_narrow and rows_wide):
-            continue
-        try:
-            rows = compare_rows(rows_narrow, rows_wide, names=(narrow, wide), across_width=True)
-        except ValueError as exc:
-            log(f"[width] {narrow} + {wide} left out: {exc}")
-            continue
-        out += [r | {"source": f"{narrow} + {wide}"} for r in rows if r["agree"] is not None]
-    return out
+    return _paired_tests(data_dir, WIDTH_PAIRS,
+                         lambda a, b, names: compare_rows(a, b, names=names, across_width=True),
+                         lambda r: r["agree"] is not None, "width", log)
 
 
 def _point_of(result):
