@@ -59,6 +59,23 @@ def test_heap_points_need_a_parallel_interface_and_a_guarded_flow():
     assert data.R[0] == pytest.approx(5.2 / math.cos(math.radians(24.1)))
 
 
+def test_report_names_the_seeds_behind_each_heap_point():
+    rows = [heap_row(240, 5000, 1, 21.5, 13.8), heap_row(240, 5000, 2, 21.4, 13.8),
+            heap_row(240, 2500, 1, 21.8, 8.3), heap_row(240, 2500, 2, 21.0, 8.0, steady=False)]
+    data = heap_measurements(rows)
+    # per point: the seeds averaged and every run at the point, the unsteady one included
+    assert data.meta["points"] == [{"length": 240.0, "rate": 5000.0, "runs": 2, "seeds": [1, 2]},
+                                   {"length": 240.0, "rate": 2500.0, "runs": 2, "seeds": [1]}]
+    p = ModelParameters()
+    text = confront(model_made(p) | {"DEM heap": data}, p, bootstrap=0).markdown()
+    section = text.split("## DEM heap points")[1].split("\n## ")[0]  # theta_err: hypot(0.2, 0.0707)
+    assert "| 240 | 5000 | 13.80 ± 0.10 | 21.45 ± 0.21 | 2 (1, 2) | 2 |" in section
+    assert "| 240 | 2500 | 8.30 ± 0.10 | 21.80 ± 0.20 | 1 (1) | 2 |" in section
+    assert "1 of 2 point(s) rest on one seed" in section
+    # heap points made by hand carry no such record: no section, rather than one that guesses
+    assert "## DEM heap points" not in confront(model_made(p), p, bootstrap=0).markdown()
+
+
 def test_plane_points_are_counted_vertically():
     summary = [{"R_nominal": 10, "R_measured": 9.6, "theta_stop": 22.0, "error": 0.25, "seed_std": 0.3}]
     assert plane_measurements(summary).R[0] == pytest.approx(9.6 / math.cos(math.radians(22.0)))

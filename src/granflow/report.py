@@ -182,16 +182,22 @@ def heap_measurements(rows, source="granflow DEM, heap"):
     Returns
     -------
     Measurements or None
-        None when no run is usable.
+        None when no run is usable. Its ``meta["points"]`` says, per point in order, the box length,
+        the rate, the seeds averaged and the runs at that point in all (usable or not).
     """
     keep = usable_heap_rows(rows)
     if not keep:
         return None
-    groups = {}
+    groups, runs = {}, {}
+    for r in rows:
+        key = (_number(r["length"]), _number(r["rate"]))
+        runs[key] = runs.get(key, 0) + 1
     for r in keep:
         groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
-    theta, radius, theta_err, radius_err = [], [], [], []
-    for group in groups.values():
+    theta, radius, theta_err, radius_err, points = [], [], [], [], []
+    for (length, rate), group in groups.items():
+        points.append({"length": length, "rate": rate, "runs": runs[(length, rate)],
+                       "seeds": sorted(int(_number(r["seed"])) for r in group)})
         t = np.array([heap_theta(r) for r in group])
         h = np.array([_heap_radius(r) for r in group])
         seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
@@ -203,7 +209,7 @@ def heap_measurements(rows, source="granflow DEM, heap"):
         theta_err.append(math.hypot(blocks_t, seeds_t))
         radius_err.append(math.hypot(blocks_h, seeds_h))
     return measurements.make(theta, radius, "heap", theta_err, radius_err,
-                             material="d = 1 mm spheres (DEM)", source=source)
+                             material="d = 1 mm spheres (DEM)", source=source, meta={"points": points})
 
 
 # --------------------------------------------------------------------------------------------------
@@ -553,6 +559,25 @@ def _data_section(result):
     return lines + [""]
 
 
+def _heap_points_section(result):
+    """Each DEM heap point with the seeds behind it: a point of one seed has only its time blocks'
+    spread for an error, so a reader weighs it so."""
+    data = result.datasets.get("DEM heap")
+    points = data.meta.get("points") if data is not None else None
+    if not points or len(points) != len(data):
+        return []
+    lines = ["## DEM heap points", "", "| L [d] | Q [grains/s] | R vertical [d] | θ_heap [deg] | seeds averaged "
+             "| runs at the point |", "| --- | --- | --- | --- | --- | --- |"]
+    for p, theta, theta_err, r, r_err in zip(points, data.theta, data.theta_err, data.R, data.R_err):
+        lines.append(f"| {p['length']:g} | {p['rate']:g} | {r:.2f} ± {r_err:.2f} | {theta:.2f} ± {theta_err:.2f} "
+                     f"| {len(p['seeds'])} ({', '.join(map(str, p['seeds']))}) | {p['runs']} |")
+    few = sum(len(p["seeds"]) < 2 for p in points)
+    if few:
+        lines += ["", f"{few} of {len(points)} point(s) rest on one seed: their error is the spread over time "
+                  "blocks alone, with no spread over seeds."]
+    return lines + [""]
+
+
 def _at_params_section(result):
     title = ("## The paper's parameters on this data" if result.uses_paper_parameters
              else f"## The model at the parameters used (xi = {result.params.xi:g}, D = {result.params.D:g}) on this data")
@@ -762,13 +787,17 @@ def _box_length_section(result):
     return lines
 
 
+#: Usable seeds a side issue 10's width test asks for before its verdict stands. [-]
+WIDTH_MIN_SEEDS = 2
+
+
 def width_verdict(rows):
     """The width test's verdict, as a sentence: whether theta_heap (the interface), its surface angle and R
     agree between the two widths at every point compared (within 2 sigma, no floor:
     :func:`granflow.dem.compare.compare_rows`). It names the points where one of them differs, where one
     could not be compared (NaN on a side), and where a side has no usable run (its steady runs stand
     in); agreement is claimed only where none of these is found. Where a side has fewer than
-    SATURATION_MIN_SEEDS usable seeds, the verdict is provisional."""
+    WIDTH_MIN_SEEDS usable seeds, the verdict is provisional."""
     def where(row):
         return f"L = {row['length']:g} d, Q/W = {row['rate_per_width']:g} grains/(s d)"
 
@@ -788,9 +817,9 @@ def width_verdict(rows):
         parts.append(f"θ_heap, the surface angle and R agree between the widths (within 2σ) at the "
                      f"{len(rows)} point(s) compared: there the narrow box stands for the wide one.")
     few = [f"{where(r)} ({r['n_usable_a']} and {r['n_usable_b']})" for r in rows
-           if min(r["n_usable_a"], r["n_usable_b"]) < SATURATION_MIN_SEEDS]
+           if min(r["n_usable_a"], r["n_usable_b"]) < WIDTH_MIN_SEEDS]
     if few:
-        parts.append(f"Provisional: fewer than {SATURATION_MIN_SEEDS} usable seeds a side at " + ", ".join(few) + ".")
+        parts.append(f"Provisional: fewer than {WIDTH_MIN_SEEDS} usable seeds a side at " + ", ".join(few) + ".")
     return " ".join(parts)
 
 
@@ -806,11 +835,11 @@ def _width_section(result):
 
 
 def render_markdown(result):
-    """The report of a :class:`Confrontation`, as Markdown (data, the model at the parameters used,
-    fits, residuals, model comparisons, box length and width, the hysteresis test, claims)."""
+    """The report of a :class:`Confrontation`, as Markdown (data, the heap points' seeds, the model at
+    the parameters used, fits, residuals, model comparisons, box length and width, the hysteresis test, claims)."""
     lines = ["# granflow: the model against the data", ""]
-    for section in (_parameters_section, _data_section, _at_params_section, _fits_section, _residuals_section,
-                    _comparisons_section, _box_length_section, _width_section, _hysteresis_section,
-                    _claims_section):
+    for section in (_parameters_section, _data_section, _heap_points_section, _at_params_section, _fits_section,
+                    _residuals_section, _comparisons_section, _box_length_section, _width_section,
+                    _hysteresis_section, _claims_section):
         lines += section(result)
     return "\n".join(lines) + "\n"

@@ -349,8 +349,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
 
 
 def _geometries(rows, key, key_names):
-    return "+".join(sorted({r.get("geometry") or "box" for r in rows
-                            if tuple(r.get(c) for c in key_names) == key})) or "-"
+    """The geometries of the rows at the point `key`, matched as :func:`_heap_key` matches them."""
+    return "+".join(sorted({r.get("geometry") or "box" for r in rows if _heap_key(r, key_names) == key})) or "-"
 
 
 def _widths(rows, key, key_names):
