@@ -183,7 +183,8 @@ def heap_measurements(rows, source="granflow DEM, heap"):
     -------
     Measurements or None
         None when no run is usable. Its ``meta["points"]`` says, per point in order, the box length,
-        the rate, the seeds averaged and the runs at that point in all (usable or not).
+        the rate, the seeds averaged and the runs at that point in all (usable or not);
+        ``meta["left_out"]`` each run that gives no point, with :func:`heap_unusable_reasons`.
     """
     keep = usable_heap_rows(rows)
     if not keep:
@@ -195,6 +196,9 @@ def heap_measurements(rows, source="granflow DEM, heap"):
     for r in keep:
         groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
     theta, radius, theta_err, radius_err, points = [], [], [], [], []
+    used = {id(r) for r in keep}
+    left_out = [{"length": _number(r["length"]), "rate": _number(r["rate"]), "seed": int(_number(r["seed"])),
+                 "reasons": heap_unusable_reasons(r)} for r in rows if id(r) not in used]
     for (length, rate), group in groups.items():
         points.append({"length": length, "rate": rate, "runs": runs[(length, rate)],
                        "seeds": sorted(int(_number(r["seed"])) for r in group)})
@@ -209,7 +213,8 @@ def heap_measurements(rows, source="granflow DEM, heap"):
         theta_err.append(math.hypot(blocks_t, seeds_t))
         radius_err.append(math.hypot(blocks_h, seeds_h))
     return measurements.make(theta, radius, "heap", theta_err, radius_err,
-                             material="d = 1 mm spheres (DEM)", source=source, meta={"points": points})
+                             material="d = 1 mm spheres (DEM)", source=source,
+                             meta={"points": points, "left_out": left_out})
 
 
 # --------------------------------------------------------------------------------------------------
@@ -575,6 +580,11 @@ def _heap_points_section(result):
     if few:
         lines += ["", f"{few} of {len(points)} point(s) rest on one seed: their error is the spread over time "
                   "blocks alone, with no spread over seeds."]
+    left_out = data.meta.get("left_out") or []
+    if left_out:
+        lines += ["", "Runs that give no point: " + "; ".join(
+            f"L = {r['length']:g} d, Q = {r['rate']:g}, seed {r['seed']} ({', '.join(r['reasons']) or 'not usable'})"
+            for r in left_out) + "."]
     return lines + [""]
 
 
