@@ -149,7 +149,10 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # from its 5 finished segments on the same machine, 68 min in all, usable, R = 7.38 d vertical; 2500 in
 # 52 min, usable, R = 8.32 d), then seed 2 at all four by the whole command, its rates in run order
 # (seed 2 at 5000 first, 2026-12-24: 103 min on 2 ranks on a slower machine, usable, R = 13.82 d vertical,
-# guard 3.6 d; 2500 was stopped as it began, for the session's end):
+# guard 3.6 d; 2500 was stopped as it began, for the session's end. Seed 2 at 2500 and 3500 were then
+# started side by side on one rank each, --ranks 1 --workers 2, and stopped after 21 min: each made the
+# bed's settling in 807 s against 361-473 s on 2 ranks. Seed 2 at 2500 on 2 ranks, 2026-12-24: 97 min,
+# usable, R = 8.45 d vertical, guard 7.8 d; 3500 was stopped as it began, for the session's end):
 $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 5000 2500 3500 1800 \
     --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
     --out data/dem/heap-saturated-rates --workers 1
