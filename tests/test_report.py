@@ -152,6 +152,23 @@ def test_report_on_model_made_data_supports_the_claims():
     assert "## The paper's parameters on this data" in text
 
 
+def test_two_angles_the_wrong_way_round_are_not_the_papers():
+    """Heap angles under the stop angles: one angle per process still beats BCRE's one, but it is the
+    reverse of the paper's order, and the claim says so rather than support it."""
+    p = ModelParameters()
+    data = model_made(p)
+    low = measurements.make([theta_sed(r, p) - 3.0 for r in (4.0, 6.0, 9.0)], [4.0, 6.0, 9.0], "heap", 0.2)
+    res = confront(data | {"DEM heap": low}, p, bootstrap=0)
+    claim = next(c for c in res.claims if c.statement == "Does the data need two angles?")
+    assert not claim.supported
+    assert "yes, two angles are decisively preferred" in claim.verdict
+    assert "the reverse of the paper's order" in claim.verdict
+    assert f"heap {res.two_constants.values['heap']:.2f}°" in claim.evidence
+    # the paper's order, from the model itself: supported, with no such remark
+    claim = next(c for c in confront(data, p, bootstrap=0).claims if c.statement == "Does the data need two angles?")
+    assert claim.supported and "reverse" not in claim.verdict
+
+
 def test_the_aic_verdict_is_graded_and_corrected_for_few_points():
     from types import SimpleNamespace
 

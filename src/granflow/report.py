@@ -492,10 +492,18 @@ def claims(result):
                           no="Not supported on every point."))
         one, two = result.bcre, result.two_constants
         delta = aicc(one) - aicc(two)
+        stop, heap_angle = two.values.get("stop", math.nan), two.values.get("heap", math.nan)
+        verdict = _aic_verdict(delta)
+        # Two angles the other way round (the heap's under the plane's) are not the paper's two.
+        reversed_ = delta > AIC_PREFERRED and heap_angle < stop
+        if reversed_:
+            verdict += (f" But the heap's angle lies {stop - heap_angle:.2f}° under the stop angle, the reverse of "
+                        "the paper's order (θ_heap ≃ θ_ero above θ_stop ≃ θ_sed): not the paper's two angles.")
         out.append(_claim("Does the data need two angles?",
-                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f} on "
-                          f"{len(one.residuals)} points; with the small-sample correction (AICc) ΔAICc {delta:+.1f}:",
-                          delta > AIC_PREFERRED, yes=_aic_verdict(delta), no=_aic_verdict(delta)))
+                          f"one neutral angle (BCRE) AIC {one.aic:.1f} against one per process {two.aic:.1f} "
+                          f"(stop {stop:.2f}°, heap {heap_angle:.2f}°) on {len(one.residuals)} points; with the "
+                          f"small-sample correction (AICc) ΔAICc {delta:+.1f}:",
+                          delta > AIC_PREFERRED and not reversed_, yes=verdict, no=verdict))
     if result.hysteresis:
         out.append(_hysteresis_claim(result.hysteresis))
     return out
