@@ -73,6 +73,10 @@ def test_report_names_the_seeds_behind_each_heap_point():
     assert "| 240 | 2500 | 8.30 ± 0.10 | 21.80 ± 0.20 | 1 (1) | 2 |" in section
     assert "1 of 2 point(s) rest on one seed" in section
     assert "Runs that give no point: L = 240 d, Q = 2500, seed 2 (never steady)." in section
+    # a table without seeds (made by hand) still gives its points, with no seeds to name
+    bare = [{k: v for k, v in r.items() if k != "seed"} for r in rows]
+    assert [p["seeds"] for p in heap_measurements(bare).meta["points"]] == [[], []]
+    assert heap_measurements(bare).meta["left_out"][0]["seed"] is None
     # heap points made by hand carry no such record: no section, rather than one that guesses
     assert "## DEM heap points" not in confront(model_made(p), p, bootstrap=0).markdown()
 

@@ -171,6 +171,12 @@ def _heap_radius(row):
     return float(vertical_thickness(_number(row["R"]), _number(row["theta_surface"])))
 
 
+def _seed(row):
+    """A run's seed as an int, None where its row has none (a table made by hand)."""
+    seed = _number(row.get("seed"))
+    return int(seed) if math.isfinite(seed) else None
+
+
 def heap_measurements(rows, source="granflow DEM, heap"):
     """Heap points from a heap campaign's rows: one point per (box length, rate), averaged over seeds.
 
@@ -197,11 +203,11 @@ def heap_measurements(rows, source="granflow DEM, heap"):
         groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
     theta, radius, theta_err, radius_err, points = [], [], [], [], []
     used = {id(r) for r in keep}
-    left_out = [{"length": _number(r["length"]), "rate": _number(r["rate"]), "seed": int(_number(r["seed"])),
+    left_out = [{"length": _number(r["length"]), "rate": _number(r["rate"]), "seed": _seed(r),
                  "reasons": heap_unusable_reasons(r)} for r in rows if id(r) not in used]
     for (length, rate), group in groups.items():
         points.append({"length": length, "rate": rate, "runs": runs[(length, rate)],
-                       "seeds": sorted(int(_number(r["seed"])) for r in group)})
+                       "seeds": sorted(seed for r in group if (seed := _seed(r)) is not None)})
         t = np.array([heap_theta(r) for r in group])
         h = np.array([_heap_radius(r) for r in group])
         seeds_t = float(np.std(t, ddof=1)) if len(t) > 1 else 0.0
@@ -582,16 +588,18 @@ def _heap_points_section(result):
     lines = ["## DEM heap points", "", "| L [d] | Q [grains/s] | R vertical [d] | θ_heap [deg] | seeds averaged "
              "| runs at the point |", "| --- | --- | --- | --- | --- | --- |"]
     for p, theta, theta_err, r, r_err in zip(points, data.theta, data.theta_err, data.R, data.R_err):
+        seeds = f"{len(p['seeds'])} ({', '.join(map(str, p['seeds']))})" if p["seeds"] else "-"
         lines.append(f"| {p['length']:g} | {p['rate']:g} | {r:.2f} ± {r_err:.2f} | {theta:.2f} ± {theta_err:.2f} "
-                     f"| {len(p['seeds'])} ({', '.join(map(str, p['seeds']))}) | {p['runs']} |")
-    few = sum(len(p["seeds"]) < 2 for p in points)
+                     f"| {seeds} | {p['runs']} |")
+    few = sum(len(p["seeds"]) == 1 for p in points)
     if few:
         lines += ["", f"{few} of {len(points)} point(s) rest on one seed: their error is the spread over time "
                   "blocks alone, with no spread over seeds."]
     left_out = data.meta.get("left_out") or []
     if left_out:
         lines += ["", "Runs that give no point: " + "; ".join(
-            f"L = {r['length']:g} d, Q = {r['rate']:g}, seed {r['seed']} ({', '.join(r['reasons']) or 'not usable'})"
+            f"L = {r['length']:g} d, Q = {r['rate']:g}, seed {r['seed'] if r['seed'] is not None else '-'} "
+            f"({', '.join(r['reasons']) or 'not usable'})"
             for r in left_out) + "."]
     return lines + [""]
 
