@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -195,16 +196,17 @@ def heap_measurements(rows, source="granflow DEM, heap"):
     keep = usable_heap_rows(rows)
     if not keep:
         return None
-    groups, runs = {}, {}
-    for r in rows:
-        key = (_number(r["length"]), _number(r["rate"]))
-        runs[key] = runs.get(key, 0) + 1
+    def point(row):
+        return _number(row["length"]), _number(row["rate"])
+
+    runs = collections.Counter(map(point, rows))
+    groups = {}
     for r in keep:
-        groups.setdefault((_number(r["length"]), _number(r["rate"])), []).append(r)
-    theta, radius, theta_err, radius_err, points = [], [], [], [], []
+        groups.setdefault(point(r), []).append(r)
     used = {id(r) for r in keep}
-    left_out = [{"length": _number(r["length"]), "rate": _number(r["rate"]), "seed": _seed(r),
-                 "reasons": heap_unusable_reasons(r)} for r in rows if id(r) not in used]
+    left_out = [dict(zip(("length", "rate"), point(r)), seed=_seed(r), reasons=heap_unusable_reasons(r))
+                for r in rows if id(r) not in used]
+    theta, radius, theta_err, radius_err, points = [], [], [], [], []
     for (length, rate), group in groups.items():
         points.append({"length": length, "rate": rate, "runs": runs[(length, rate)],
                        "seeds": sorted(seed for r in group if (seed := _seed(r)) is not None)})
