@@ -72,6 +72,8 @@ def test_report_names_the_seeds_behind_each_heap_point():
     assert "| 240 | 5000 | 13.80 ± 0.10 | 21.45 ± 0.21 | 2 (1, 2) | 2 |" in section
     assert "| 240 | 2500 | 8.30 ± 0.10 | 21.80 ± 0.20 | 1 (1) | 2 |" in section
     assert "1 of 2 point(s) rest on one seed" in section
+    # the error is named for what it is: one run's scatter, not the standard error of the seeds' mean
+    assert "one run's scatter about the point" in section
     assert "Runs that give no point: L = 240 d, Q = 2500, seed 2 (never steady)." in section
     # a table without seeds (made by hand) still gives its points, with no seeds to name
     bare = [{k: v for k, v in r.items() if k != "seed"} for r in rows]

@@ -184,7 +184,9 @@ def heap_measurements(rows, source="granflow DEM, heap"):
     Only :func:`usable_heap_rows` count. theta_err combines the spread of theta_heap over time blocks
     (mean over seeds) with the spread over seeds (sample standard deviation, when there are several);
     R_err likewise. Where a run has too few blocks for a spread, :data:`HEAP_THETA_FLOOR` stands in.
-    Neither catches systematic errors such as the fit range (about 1 deg in short boxes).
+    Neither catches systematic errors such as the fit range (about 1 deg in short boxes). This is one
+    run's scatter about the point, not the standard error of the seeds' mean that
+    :func:`granflow.dem.compare.heap_points` gives (about sqrt(seeds) times smaller).
 
     Returns
     -------
@@ -593,6 +595,10 @@ def _heap_points_section(result):
         seeds = f"{len(p['seeds'])} ({', '.join(map(str, p['seeds']))})" if p["seeds"] else "-"
         lines.append(f"| {p['length']:g} | {p['rate']:g} | {r:.2f} ± {r_err:.2f} | {theta:.2f} ± {theta_err:.2f} "
                      f"| {seeds} | {p['runs']} |")
+    lines += ["", "θ_heap's error here is one run's scatter about the point (its time blocks' spread, mean over the "
+              "seeds, and the spread over seeds, combined), which the fits weigh the point by; the standard error "
+              "of the seeds' mean, which `granflow dem compare` and data/dem/README.md give, is about √(seeds) "
+              "times smaller."]
     few = sum(len(p["seeds"]) == 1 for p in points)
     if few:
         lines += ["", f"{few} of {len(points)} point(s) rest on one seed: their error is the spread over time "
