@@ -154,7 +154,8 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # bed's settling in 807 s against 361-473 s on 2 ranks. Seed 2 at 2500 on 2 ranks, 2026-12-24: 97 min,
 # usable, R = 8.45 d vertical, guard 7.8 d; 3500 was stopped as it began, for the session's end. Seed 2
 # at 3500 on 2 ranks, 2026-12-24: 97 min, usable, R = 11.00 d vertical, guard 5.4 d; 1800 was stopped
-# after 2 of its 8 segments, for the session's end: a rerun on the machine that holds them goes on from there):
+# after 2 of its 8 segments, for the session's end, and resumed from them on the same machine, 2026-12-25:
+# 96 min in all over two sessions, usable, R = 6.78 d vertical, guard 9.3 d. All four rates have 2 seeds):
 $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 5000 2500 3500 1800 \
     --seeds 1 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
     --out data/dem/heap-saturated-rates --workers 1
