@@ -117,7 +117,8 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --rates 2500 \
 #       --seeds 1 2 --flow-time 5 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-width-5 --workers 1
-# (seed 1, 2026-12-25: 53 min on 2 ranks, bed settling 348 s, usable, R = 8.57 d vertical, guard 8.3 d.
+# (seed 1, 2026-12-25: 53 min on 2 ranks, bed settling 348 s, usable, R = 8.57 d vertical, guard 8.3 d;
+# seed 2 next, 55 min, usable, R = 9.00 d vertical, guard 7.7 d.
 # A 15 d seed was first started on that machine and stopped after 8 min: its bed settled 3.4 times
 # slower than the 5 d one, 16.7 against 57 steps/s, which puts a 15 d run near 3.5 h there.)
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
