@@ -75,6 +75,10 @@ def test_report_names_the_seeds_behind_each_heap_point():
     # the error is named for what it is: one run's scatter, not the standard error of the seeds' mean
     assert "one run's scatter about the point" in section
     assert "Runs that give no point: L = 240 d, Q = 2500, seed 2 (never steady)." in section
+    # points of one seed each have no seeds' mean: the sentence setting the error beside it is left out
+    lone = confront(model_made(p) | {"DEM heap": heap_measurements(rows[2:])}, p, bootstrap=0).markdown()
+    lone = lone.split("## DEM heap points")[1].split("\n## ")[0]
+    assert "1 of 1 point(s) rest on one seed" in lone and "seeds' mean" not in lone
     # a table without seeds (made by hand) still gives its points, with no seeds to name
     bare = [{k: v for k, v in r.items() if k != "seed"} for r in rows]
     assert [p["seeds"] for p in heap_measurements(bare).meta["points"]] == [[], []]
@@ -394,3 +398,9 @@ def test_the_width_test_is_a_section_with_its_verdict_and_its_seeds():
                         across_width=True)
     bare = confront(model_made(p), p, bootstrap=0, width=lone)
     assert bare.width == () and "Box width" not in bare.markdown()
+    # a pair with one side only says so in place of a verdict (granflow.reproduce.width_pending)
+    pending = ("The width test has not run: dem/heap-width-15 has no finished run yet, "
+               "dem/heap-width-5 has 2 finished runs.",)
+    text = confront(model_made(p), p, bootstrap=0, width=lone, width_pending=pending).markdown()
+    section = text.split("## Box width")[1].split("\n## ")[0]
+    assert pending[0] in section and "agree between" not in section and "|" not in section

@@ -352,7 +352,7 @@ def test_the_width_test_pairs_the_narrow_and_wide_heaps_by_rate_per_width_and_lo
     # wide at three times the rate for the wide side: one point compared (500 grains/(s d)), the other
     # rates only narrow
     from granflow.dem.campaign import HEAP_COLUMNS, TABLES, read_table
-    from granflow.reproduce import WIDTH_PAIRS, width_test
+    from granflow.reproduce import WIDTH_PAIRS, width_pending, width_test
 
     narrow, wide = WIDTH_PAIRS[0]
     shipped = read_table(DATA_DIR / "dem" / "heap-saturated-rates" / "heap.csv")
@@ -362,10 +362,15 @@ def test_the_width_test_pairs_the_narrow_and_wide_heaps_by_rate_per_width_and_lo
     def place(folder, rows):
         TABLES["heap"].write(tmp_path / folder / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])
 
-    place(narrow, shipped)
     lines = []
-    assert width_test(tmp_path, log=lines.append) == []  # no wide side yet: no test, no line
+    assert width_pending(tmp_path) == []  # neither side: nothing to say
+    place(narrow, shipped)
+    assert width_test(tmp_path, log=lines.append) == []  # no wide side yet: no test, no line,
+    # but a sentence for the report that the test has not run, naming the side that is missing
+    assert width_pending(tmp_path) == [f"The width test has not run: {wide} has no finished run yet, "
+                                       f"{narrow} has {len(shipped)} finished runs."]
     place(wide, pair)
+    assert width_pending(tmp_path) == []
     (row,) = width_test(tmp_path, log=lines.append)
     assert (row["length"], row["rate_per_width"], row["width_a"], row["width_b"]) == (240.0, 500.0, "5", "15")
     assert row["delta"] == pytest.approx(0.0) and row["agree"] is True and row["source"] == f"{narrow} + {wide}"

@@ -315,6 +315,9 @@ class Confrontation:
         The width test, one row per heap point (geometry, length, refill rate per unit width) with a
         result on both sides (:func:`granflow.dem.compare.compare_rows` across widths, with a ``source``
         naming the two campaigns); empty where none was given.
+    width_pending : tuple of str
+        Sentences naming the width test's campaign pairs that have one side only
+        (:func:`granflow.reproduce.width_pending`): the report says the test has not run there.
     """
 
     params: object
@@ -333,6 +336,7 @@ class Confrontation:
     hysteresis: tuple = ()
     box_length: tuple = ()
     width: tuple = ()
+    width_pending: tuple = ()
 
     @property
     def uses_paper_parameters(self):
@@ -372,7 +376,8 @@ def _fit_plans(datasets):
     return plans
 
 
-def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), box_length=(), width=()):
+def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), box_length=(), width=(),
+             width_pending=()):
     """Confront the model with `datasets`: the model at `params`, fits, model comparisons and claims.
 
     Parameters
@@ -393,6 +398,9 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
     width : sequence of dict
         Rows of the width test (:func:`granflow.dem.compare.compare_rows` across widths): the report's
         width section; rows missing a side are left out.
+    width_pending : sequence of str
+        Sentences on width pairs with one side only (:func:`granflow.reproduce.width_pending`), which the
+        width section shows in place of a verdict it cannot give.
 
     Returns
     -------
@@ -424,7 +432,8 @@ def confront(datasets, params=DEFAULT_PARAMETERS, bootstrap=200, hysteresis=(), 
                             comparison_label=label, claims=[], bootstrap=bootstrap,
                             hysteresis=tuple(r for r in hysteresis if r.get("two_angles") is not None),
                             box_length=tuple(box_length),
-                            width=tuple(r for r in width if r.get("agree") is not None))
+                            width=tuple(r for r in width if r.get("agree") is not None),
+                            width_pending=tuple(width_pending))
     return dataclasses.replace(partial, claims=claims(partial))
 
 
@@ -595,11 +604,12 @@ def _heap_points_section(result):
         seeds = f"{len(p['seeds'])} ({', '.join(map(str, p['seeds']))})" if p["seeds"] else "-"
         lines.append(f"| {p['length']:g} | {p['rate']:g} | {r:.2f} ± {r_err:.2f} | {theta:.2f} ± {theta_err:.2f} "
                      f"| {seeds} | {p['runs']} |")
-    lines += ["", "θ_heap's error here is one run's scatter about the point (its time blocks' spread, mean over the "
-              "seeds, and the spread over seeds, combined), which the fits weigh the point by; the standard error "
-              "of the seeds' mean, which `granflow dem compare` and data/dem/README.md give, is about √(seeds) "
-              "times smaller."]
     few = sum(len(p["seeds"]) == 1 for p in points)
+    if few < len(points):  # a point of one seed has no seeds' mean to set its error beside
+        lines += ["", "θ_heap's error here is one run's scatter about the point (its time blocks' spread, mean over "
+                  "the seeds, and the spread over seeds, combined), which the fits weigh the point by; the standard "
+                  "error of the seeds' mean, which `granflow dem compare` and data/dem/README.md give, is about "
+                  "√(seeds) times smaller."]
     if few:
         lines += ["", f"{few} of {len(points)} point(s) rest on one seed: their error is the spread over time "
                   "blocks alone, with no spread over seeds."]
@@ -858,14 +868,16 @@ def width_verdict(rows):
 
 
 def _width_section(result):
-    if not result.width:
+    if not (result.width or result.width_pending):
         return []
     from granflow.dem.compare import to_markdown
 
-    sources = sorted({r.get("source", "") for r in result.width} - {""})
-    return ["## Box width: a narrow heap against a wide one at the same refill rate per unit width", "",
-            to_markdown(list(result.width)).rstrip("\n"), "", width_verdict(result.width), "",
-            *([f"Campaigns (narrow + wide): {', '.join(sources)}.", ""] if sources else [])]
+    lines = ["## Box width: a narrow heap against a wide one at the same refill rate per unit width", ""]
+    if result.width:
+        sources = sorted({r.get("source", "") for r in result.width} - {""})
+        lines += [to_markdown(list(result.width)).rstrip("\n"), "", width_verdict(result.width), "",
+                  *([f"Campaigns (narrow + wide): {', '.join(sources)}.", ""] if sources else [])]
+    return lines + [" ".join(result.width_pending), ""] if result.width_pending else lines
 
 
 def render_markdown(result):

@@ -350,6 +350,23 @@ def width_test(data_dir, log=print):
                          lambda r: r["agree"] is not None, "width", log)
 
 
+def width_pending(data_dir):
+    """Sentences for the pairs of :data:`WIDTH_PAIRS` of which `data_dir` holds one side and not the
+    other, so that the report says the width test has not run there instead of leaving it out."""
+    from granflow.dem.campaign import HEAP_CSV_NAME
+
+    out = []
+    for pair in WIDTH_PAIRS:
+        runs = {folder: len(_read_table(data_dir / folder / HEAP_CSV_NAME)) for folder in pair}
+        have = [folder for folder in pair if runs[folder]]
+        if len(have) == 1:
+            (absent,) = [folder for folder in pair if not runs[folder]]
+            n = runs[have[0]]
+            out.append(f"The width test has not run: {absent} has no finished run yet, "
+                       f"{have[0]} has {n} finished run{'s' if n > 1 else ''}.")
+    return out
+
+
 def _point_of(result):
     """A heap result's point, as the hysteresis test keys it: (geometry, length, width, rate)."""
     return ((result.get("setup") or {}).get("geometry", "box"), float(result["length"]), float(result["width"]),
@@ -433,7 +450,7 @@ def collect(data_dir=None, params=DEFAULT_PARAMETERS, *, bootstrap=200, log=prin
     confrontation = report.confront(data, params, bootstrap=bootstrap,
                                     hysteresis=hysteresis_test(data_dir, params, log=log),
                                     box_length=box_length_points(heap_lengths),
-                                    width=width_test(data_dir, log=log))
+                                    width=width_test(data_dir, log=log), width_pending=width_pending(data_dir))
     log(f"[fits] {', '.join(f'{k} ({len(v)} points)' for k, v in data.items())} from {data_dir}: "
         f"{len(confrontation.fits)} fits, {bootstrap} bootstrap refits each ({time.perf_counter() - start:.1f} s)")
     return PaperResults(params=params, data_dir=data_dir, plane_summary=plane_summary, heap_rates=heap_rates,
