@@ -120,7 +120,8 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # (seed 1, 2026-12-25: 53 min on 2 ranks, bed settling 348 s, usable, R = 8.57 d vertical, guard 8.3 d;
 # seed 2 next, 55 min, usable, R = 9.00 d vertical, guard 7.7 d.
 # A 15 d seed was first started on that machine and stopped after 8 min: its bed settled 3.4 times
-# slower than the 5 d one, 16.7 against 57 steps/s, which puts a 15 d run near 3.5 h there.)
+# slower than the 5 d one, 16.7 against 57 steps/s. Seed 1 ran alone in a later session on that machine:
+# 156 min on 2 ranks, usable; seed 2 to come, about 2.5 h there.)
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
 #       --seeds 1 2 --flow-time 5 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-width-15 --workers 1
