@@ -79,8 +79,7 @@ def test_a_recorded_table_is_what_its_command_makes_of_the_shipped_runs(argv, tm
     out = argv[argv.index("--out") + 1]
     inputs = [a for a in argv[2:argv.index("--out")] if a.startswith("data/")]
     # a campaign folder counts once it has a table: one in progress has its runs and no table yet
-    if not all((ROOT / a).exists() and not ((ROOT / a).is_dir() and not any((ROOT / a).glob("*.csv")))
-               for a in inputs):
+    if not all((ROOT / a).is_file() or any((ROOT / a).glob("*.csv")) for a in inputs):
         pytest.skip(f"not all of {inputs} are shipped yet")
     shipped = [ROOT / f"{out}{ext}" for ext in (".csv", ".md")]
     assert all(p.exists() for p in shipped), f"{out}: its command is recorded but its table is not shipped"

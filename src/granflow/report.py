@@ -877,7 +877,9 @@ def _width_section(result):
         sources = sorted({r.get("source", "") for r in result.width} - {""})
         lines += [to_markdown(list(result.width)).rstrip("\n"), "", width_verdict(result.width), "",
                   *([f"Campaigns (narrow + wide): {', '.join(sources)}.", ""] if sources else [])]
-    return lines + [" ".join(result.width_pending), ""] if result.width_pending else lines
+    if result.width_pending:
+        lines += [" ".join(result.width_pending), ""]
+    return lines
 
 
 def render_markdown(result):
