@@ -137,7 +137,9 @@ def test_heap_points_use_the_steady_seeds_and_their_own_errors():
     assert flagged["theta_a"] == pytest.approx(24.2)
     s = 0.4 / math.sqrt(2.0)
     assert flagged["sigma_a"] == pytest.approx(math.sqrt(s ** 2 / 2 + (0.3 ** 2 + 0.4 ** 2) / 4), rel=1e-12)
-    assert "none usable" in compare.to_markdown([flagged])
+    assert "(2 seeds, none usable)" in compare.to_markdown([flagged])
+    # One seed is named in the singular.
+    assert "(1 seed)" in compare.to_markdown([row]) and "1 seeds" not in compare.to_markdown([row])
 
 
 def test_heap_set_ups_are_checked_at_the_points_both_tables_have():

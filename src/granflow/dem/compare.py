@@ -425,7 +425,8 @@ def _fmt(value, digits=2):
 
 def _seeds(row, side):
     """'2 seeds', and for heap points whose runs are not usable (steady runs standing in) that they are not."""
-    text = f"{row[f'n_seeds_{side}']} seeds"
+    n = row[f"n_seeds_{side}"]
+    text = f"{n} seed" if n == 1 else f"{n} seeds"
     if row.get(f"usable_{side}") is False:
         text += ", none usable"
     return text
