@@ -376,6 +376,36 @@ def test_status_pace_averages_the_latest_ten_minutes_of_engine_runs_so_one_slowe
     assert _recent_pace([latest, tmp_path / "missing.txt"]) is None
 
 
+def test_status_pace_in_the_flow_leaves_the_slower_settling_out(tmp_path):
+    # A frozen heap's first segment as LIGGGHTS 3.8 prints it (steps as in the shipped runs): run 1, the
+    # bed's settling (20000 steps, 1000 s: 20 steps/s), its relaxing (2500 steps, 50 s), then flow
+    # intervals of 12500 steps at 125 s (100 steps/s). Over the latest 600 s the settling would count
+    # (two intervals, the relax and the settle: 47500 steps / 1300 s, 36.5 steps/s); in the flow, from
+    # step 22500 on, the two intervals alone count: 100 steps/s, and the time left follows them.
+    from granflow.dem.campaign import _engine_progress, _recent_pace, status_text
+
+    def run(first, steps, seconds):
+        return f"   {first}    50000\n   {first + steps}    50000\nLoop time of {seconds} on 2 procs for {steps} steps with 50000 atoms\n"
+
+    run_dir = tmp_path / "L240-Q2500-s1"
+    run_dir.mkdir()
+    (run_dir / "params.json").write_text(json.dumps({"deck": {"settle_steps": 20000, "relax_steps": 2500,
+                                                              "flow_steps": 250000, "dt": 2e-5}}))
+    out = run_dir / "stdout.txt"
+    start = run(0, 1, 0.5) + run(1, 20000, 1000.0) + run(20001, 2500, 50.0)
+    out.write_text(start + run(22501, 12500, 125.0) + run(35001, 12500, 125.0) + "   50000    50000\n")
+    assert _recent_pace([out]) == pytest.approx(47500 / 1300.0)
+    assert _recent_pace([out], since=22500) == pytest.approx(100.0)
+    step, total, pace, _ = _engine_progress(run_dir)
+    assert (step, total, pace) == (50000, 272500, pytest.approx(100.0))
+    text = status_text({"folder": str(tmp_path), "kind": "heap", "runner": None, "runs": [
+        {"key": run_dir.name, "state": "running", "step": step, "steps": total, "pace": pace}]})
+    assert f"about {(total - step) / 100.0 / 60.0:.0f} min left at its recent pace" in text
+    # Before the flow's first interval has finished, the latest runs' pace stands in (settling and all).
+    out.write_text(start + "   30000    50000\n")
+    assert _engine_progress(run_dir)[2] == pytest.approx(22500 / 1050.0)
+
+
 def test_status_tells_a_run_the_runner_has_not_reached_yet_from_the_one_it_runs(tmp_path):
     # A heap campaign of two runs, one worker. The first runner stopped during the first run (its
     # job.json, written at its start, an hour ago); a new runner took the folder 10 min ago and runs the

@@ -39,6 +39,8 @@ def test_timing_breakdowns_of_both_engines_recorded_logs():
     assert first["pair"] == 0.0399823 and first["other"] == 0.00700872 and "modify" not in first
     assert (first["nlocal"], first["nghost"]) == (137.0, 117.0)
     assert sum(first[k] for k in ("pair", "neigh", "comm", "output", "other")) == pytest.approx(first["loop"], rel=1e-4)
+    # Each run's last thermo step: the probe's runs of 2000 steps go on from step 30000.
+    assert [run["last_step"] for run in runs[:3]] == [32000, 34000, 36000]
     # LAMMPS (the recorded heap log): the section table's average column, Modify apart, Other's lone cell.
     runs = parse_timing(DATA / "lammps_heap.log.gz")
     assert len(runs) == 5
@@ -47,10 +49,12 @@ def test_timing_breakdowns_of_both_engines_recorded_logs():
     assert first["modify"] == 0.078449 and first["other"] == 0.002106 and first["nghost"] == 248.0
     assert sum(first[k] for k in ("pair", "neigh", "comm", "output", "modify", "other")) == pytest.approx(
         first["loop"], rel=1e-3)
+    # LAMMPS's default thermo (step, then a temperature in floating point) gives the last step too.
+    assert [run["last_step"] for run in runs] == [2000, 4000, 6000, 26000, 56000]
     # a run cut short has no loop line: nothing; a loop line on its own: the loop alone
     assert parse_timing("Step Atoms\n0 10\n") == []
     assert parse_timing("Loop time of 2.5 on 2 procs for 100 steps with 50 atoms, finish time x\n") == [
-        {"loop": 2.5, "procs": 2, "steps": 100, "atoms": 50}]
+        {"loop": 2.5, "procs": 2, "steps": 100, "atoms": 50, "last_step": None}]
 
 
 def test_prepare_log_has_settle_kick_and_flow_runs():

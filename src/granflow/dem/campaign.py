@@ -756,17 +756,19 @@ PACE_MAX_READ = 1 << 24
 
 
 def _loop_runs(path, wanted=PACE_WINDOW):
-    """(steps, loop time [s]) of the engine runs of at least PACE_MIN_STEPS steps that an engine's output
-    reports ("Loop time of T on P procs for N steps", both engines), latest first: the latest ones whose
+    """(steps, loop time [s], last step or None) of the engine runs of at least PACE_MIN_STEPS steps that
+    an engine's output reports ("Loop time of T on P procs for N steps", both engines; the last step is
+    that of the thermo line before it, :func:`~granflow.dem.parsers.parse_timing`), latest first: the latest ones whose
     loop times add up to `wanted`, or all the output holds. The output is read back from its end in
     growing pieces, up to PACE_MAX_READ (a long run's thermo lines push the last loop line far back)."""
     from granflow.dem.parsers import parse_timing
 
     size = 65536
     while True:
-        runs = [(run["steps"], run["loop"]) for run in reversed(parse_timing("\n".join(_tail(path, size)) + "\n"))
+        runs = [(run["steps"], run["loop"], run["last_step"])
+                for run in reversed(parse_timing("\n".join(_tail(path, size)) + "\n"))
                 if run["steps"] >= PACE_MIN_STEPS and run["loop"] > 0.0]
-        if sum(loop for _, loop in runs) >= wanted:
+        if sum(loop for _, loop, _ in runs) >= wanted:
             return runs
         try:
             whole = size >= path.stat().st_size
@@ -777,13 +779,16 @@ def _loop_runs(path, wanted=PACE_WINDOW):
         size *= 8
 
 
-def _recent_pace(paths, window=PACE_WINDOW):
+def _recent_pace(paths, window=PACE_WINDOW, since=None):
     """Steps per wall second of the latest finished engine runs in the outputs at `paths` (latest output
     first), over the latest of them whose loop times add up to `window` [s] (all there are if less);
-    None before one has finished."""
+    None before one has finished. With `since` [step], only the runs that began at or after it count
+    (a run whose last step is not known counts): the flow's pace without the bed's settling before it."""
     steps = loop = 0.0
     for path in paths:
-        for n, seconds in _loop_runs(path, window - loop):
+        for n, seconds, last in _loop_runs(path, window - loop):
+            if since is not None and last is not None and last - n < since:
+                return steps / loop if loop > 0.0 else None
             steps, loop = steps + n, loop + seconds
             if loop >= window:
                 return steps / loop
@@ -800,7 +805,8 @@ def _engine_progress(run_dir):
     the engine flushes its log rarely, its stdout as it goes. The pace [steps/s] is the latest finished
     engine runs' over PACE_WINDOW of their wall time (:func:`_recent_pace`; a frozen heap's flow runs in
     intervals, each one reported), None before one: the settling of a full pour is slower per step than
-    the flow, so the average since the start misleads.
+    the flow, so the average since the start misleads, and once a flow run has finished the pace is the
+    flow's runs' alone (the bed's settling and relaxing left out).
     The balance, during the flow only, is :func:`_grains_balance` (None before the flow or unknown).
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
@@ -834,7 +840,9 @@ def _engine_progress(run_dir):
         balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - flow else None
     except (KeyError, TypeError, ValueError):
         balance = None
-    pace = _recent_pace([f / n for f, n, _ in logged])
+    # In the flow, the flow's runs alone once one has finished: the settling before it is slower per step.
+    outputs = [f / n for f, n, _ in logged]
+    pace = (_recent_pace(outputs, since=total - flow) if step > total - flow else None) or _recent_pace(outputs)
     return step, total, pace, balance
 
 

@@ -68,24 +68,39 @@ _LAMMPS_SECTION = {"Pair": "pair", "Neigh": "neigh", "Comm": "comm", "Output": "
                    "Other": "other"}
 
 
+def _is_number(word):
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
+
+
 def parse_timing(source):
     """Where each run's wall time went: one dict per "Loop time of" line of a LIGGGHTS or LAMMPS log.
 
     Each dict holds loop [s], procs, steps, atoms, the sections of :data:`TIMING_SECTIONS` [s] that the
     breakdown gives (LIGGGHTS 3.8: "Pair  time (%) = T (P)", no Modify line, so its fixes count in
     Other; LAMMPS: the "Section | min | avg | max | %varavg | %total" table, its average column), and
-    nlocal, nghost (the average per rank) where printed. A run cut short has no line and no dict.
+    nlocal, nghost (the average per rank) where printed, and last_step, the step of the run's last
+    thermo line (a line opening with an integer and a number) where one came before its "Loop time"
+    line. A run cut short has no line and no dict.
     """
     runs = []
+    step = None  # the step of the latest thermo line since the last "Loop time" line
     for line in _text(source).splitlines():
         words = line.split()
         if line.startswith("Loop time of"):
             # Loop time of T on P procs for N steps with A atoms[, finish time ...]
             try:
                 runs.append({"loop": float(words[3]), "procs": int(words[5]), "steps": int(words[8]),
-                             "atoms": int(words[11].rstrip(","))})
+                             "atoms": int(words[11].rstrip(",")), "last_step": step})
             except (IndexError, ValueError):
                 continue
+            finally:
+                step = None
+        elif len(words) >= 2 and words[0].isdigit() and _is_number(words[1]):
+            step = int(words[0])
         elif not runs:
             continue
         elif len(words) >= 5 and words[1] == "time" and words[2] == "(%)" and words[0] in _LIGGGHTS_SECTION:
