@@ -14,7 +14,7 @@ import pytest
 
 from granflow.cli import main
 from granflow.dem.campaign import (CSV_NAME, command_history, HEAP_CSV_NAME, TABLES, Campaign, CampaignLock, HeapCampaign,
-                                   gather, read_table)
+                                   failed_runs, gather, read_table)
 from granflow.dem.engine import EngineProfile
 from granflow.dem.errors import CampaignBusy, ConfigError
 from granflow.dem.files import TMP_PREFIX, read_result, remove_stale_tmp, write_atomic
@@ -109,7 +109,8 @@ def test_a_campaign_with_a_failed_run_exits_non_zero_after_saving(tmp_path, caps
     failing.chmod(failing.stat().st_mode | stat.S_IXUSR)
     out = tmp_path / "c"
     assert main(["dem", "plane", "--R", "2", "--out", str(out), "--binary", str(failing)]) == 1
-    assert "1 runs failed (R2-s1)" in capsys.readouterr().err
+    assert "granflow: 1 run failed (R2-s1); their errors are in" in capsys.readouterr().err
+    assert failed_runs(["R2-s1", "R6-s1"]) == "2 runs failed (R2-s1, R6-s1)"
     assert "ERROR: this engine always fails" in (out / "results" / "R2-s1.error.txt").read_text()
     assert not (out / "results" / "R2-s1.json").exists()
     assert read_table(out / CSV_NAME) == []  # the table is written, with what succeeded: nothing
@@ -385,7 +386,8 @@ def test_status_pace_in_the_flow_leaves_the_slower_settling_out(tmp_path):
     from granflow.dem.campaign import _engine_progress, _recent_pace, status_text
 
     def run(first, steps, seconds):
-        return f"   {first}    50000\n   {first + steps}    50000\nLoop time of {seconds} on 2 procs for {steps} steps with 50000 atoms\n"
+        return (f"   {first}    50000\n   {first + steps}    50000\n"
+                f"Loop time of {seconds} on 2 procs for {steps} steps with 50000 atoms\n")
 
     run_dir = tmp_path / "L240-Q2500-s1"
     run_dir.mkdir()

@@ -706,7 +706,7 @@ def run_study(study, log=None, command=None):
         The study folder holds runs of other grains or another protocol (:func:`folder_conflicts`), the
         executor cannot be built, or (when every run succeeded) the analysis is refused.
     """
-    from granflow.dem.campaign import say
+    from granflow.dem.campaign import failed_runs, say
 
     log = log or say
     check_folder(study)
@@ -725,7 +725,7 @@ def run_study(study, log=None, command=None):
     else:
         log(f"wrote {', '.join(p.name for p in written)} into {study.out_dir}")
     if failed:
-        log(f"{len(failed)} runs failed ({', '.join(failed)}); rerun the same command to retry them")
+        log(f"{failed_runs(failed)}; rerun the same command to retry them")
         return 1
     return 0
 

@@ -302,6 +302,11 @@ def say(line):
     sys.stdout.flush()
 
 
+def failed_runs(keys):
+    """'1 run failed (R2-s1)', '2 runs failed (R2-s1, R6-s1)': the runs a campaign or study lost."""
+    return f"{len(keys)} {'run' if len(keys) == 1 else 'runs'} failed ({', '.join(keys)})"
+
+
 def run_job(spec):
     """Run one measurement of a campaign; module-level so any executor can pickle it. Returns the result.
 
@@ -1532,7 +1537,7 @@ class Runner:
                     executor.shutdown()
             rows = gather(self.out_dir, self.kind, warn)
         if self.failed:
-            log(f"{len(self.failed)} runs failed ({', '.join(self.failed)}); rerun the same command to retry them")
+            log(f"{failed_runs(self.failed)}; rerun the same command to retry them")
         return rows
 
     def _record_failure(self, spec, exc):

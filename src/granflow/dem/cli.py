@@ -134,10 +134,12 @@ def _profile(args):
 
 
 def _finish(campaign, rows, table):
+    from granflow.dem.campaign import failed_runs
+
     print(f"{len(rows)} results in {campaign.out_dir / table}")
     failed = getattr(campaign, "failed", [])
     if failed:
-        print(f"granflow: {len(failed)} runs failed ({', '.join(failed)}); their errors are in "
+        print(f"granflow: {failed_runs(failed)}; their errors are in "
               f"{campaign.out_dir / 'results'}/<key>.error.txt; rerun the same command to retry them",
               file=sys.stderr)
         return EXIT_FAILED_RUNS
