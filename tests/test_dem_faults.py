@@ -331,6 +331,13 @@ def test_status_says_what_is_done_running_stopped_failed_and_to_run(tmp_path, ca
                                               "   10000    58233          58025  0.1     0.7\n")
         (run,) = [r for r in campaign_status(folder)["runs"] if r["key"] == "L120-Q2000-s2"]
         assert run["step"] == 10000 and "grains" not in run
+        # nor is the time since its start a pace for the whole run (its bed settles slower per step than
+        # its flow runs): the time left of the bed's making alone, 8 min for 10000 steps, so 10 min more
+        started = time.time() - 480.0
+        os.utime(running / "params.json", (started, started))
+        text_settling = status_text(campaign_status(folder))
+        assert ("step 10000 of 422500 (2%), making its bed (its first 22500 steps): about 10 min left of it; "
+                "the whole run's time left shows once its flow has run an interval") in text_settling
     assert text.splitlines()[0].endswith(
         f"4 runs: 1 done, 1 of them usable, 1 running, 1 to run, 1 failed (runner pid {os.getpid()})")
     assert "  L120-Q2000-s2: running, step 211250 of 422500 (50%)" in text and "L120-Q2000-s1" not in text
@@ -398,14 +405,23 @@ def test_status_pace_in_the_flow_leaves_the_slower_settling_out(tmp_path):
     out.write_text(start + run(22501, 12500, 125.0) + run(35001, 12500, 125.0) + "   50000    50000\n")
     assert _recent_pace([out]) == pytest.approx(47500 / 1300.0)
     assert _recent_pace([out], since=22500) == pytest.approx(100.0)
-    step, total, pace, _ = _engine_progress(run_dir)
-    assert (step, total, pace) == (50000, 272500, pytest.approx(100.0))
-    text = status_text({"folder": str(tmp_path), "kind": "heap", "runner": None, "runs": [
-        {"key": run_dir.name, "state": "running", "step": step, "steps": total, "pace": pace}]})
-    assert f"about {(total - step) / 100.0 / 60.0:.0f} min left at its recent pace" in text
-    # Before the flow's first interval has finished, the latest runs' pace stands in (settling and all).
+    progress = _engine_progress(run_dir)
+    assert {k: progress[k] for k in ("step", "steps", "flow_from", "pace_before_flow")} == {
+        "step": 50000, "steps": 272500, "flow_from": 22500, "pace_before_flow": False}
+    assert progress["pace"] == pytest.approx(100.0)
+
+    def status(progress):
+        return status_text({"folder": str(tmp_path), "kind": "heap", "runner": None, "runs": [
+            {"key": run_dir.name, "state": "running"} | progress]})
+
+    assert "step 50000 of 272500 (18%), about 37 min left at its recent pace" in status(progress)
+    # Before the flow's first interval has finished, the latest runs' pace stands in (settling and all),
+    # and the status says so.
     out.write_text(start + "   30000    50000\n")
-    assert _engine_progress(run_dir)[2] == pytest.approx(22500 / 1050.0)
+    progress = _engine_progress(run_dir)
+    assert progress["pace"] == pytest.approx(22500 / 1050.0) and progress["pace_before_flow"] is True
+    assert ("about 189 min left at the pace of its bed's making, until its flow's first interval has run"
+            in status(progress))
 
 
 def test_status_tells_a_run_the_runner_has_not_reached_yet_from_the_one_it_runs(tmp_path):

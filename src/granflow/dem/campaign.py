@@ -801,7 +801,11 @@ def _recent_pace(paths, window=PACE_WINDOW, since=None):
 
 
 def _engine_progress(run_dir):
-    """(last step, total steps, pace, balance) of a heap run, from its deck's step counts; None if unknown.
+    """A heap run's progress from its deck's step counts and its engine's output, as a dict; None if
+    unknown: step (the last one logged), steps (in all), flow_from (the step its flow begins after: the
+    bed's settling and relaxing come first), pace [steps/s or None], pace_before_flow (True where the
+    flow has begun and the pace is still that of the runs before it) and, during the flow, grains and
+    grains_rate (:func:`_grains_balance`, where the thermo lines give them).
     A checkpointed heap's totals are its first segment's settle and relax (its params) and its job's
     flow_time (job.json: no segment records the whole flow's, which a rerun may lengthen), its step (the
     restart keeps the step count) in its latest segment's logs.
@@ -812,7 +816,6 @@ def _engine_progress(run_dir):
     intervals, each one reported), None before one: the settling of a full pour is slower per step than
     the flow, so the average since the start misleads, and once a flow run has finished the pace is the
     flow's runs' alone (the bed's settling and relaxing left out).
-    The balance, during the flow only, is :func:`_grains_balance` (None before the flow or unknown).
     """
     from granflow.dem.engine import ENGINES, STDOUT_NAME
     from granflow.dem.heap import segment_folders
@@ -841,14 +844,22 @@ def _engine_progress(run_dir):
     if not logged:
         return None
     folder, name, step = logged[0]
-    try:
-        balance = _grains_balance(_tail(folder / name), float(deck["dt"])) if step > total - flow else None
-    except (KeyError, TypeError, ValueError):
-        balance = None
-    # In the flow, the flow's runs alone once one has finished: the settling before it is slower per step.
+    flow_from = total - flow
+    out = {"step": step, "steps": total, "flow_from": flow_from}
     outputs = [f / n for f, n, _ in logged]
-    pace = (_recent_pace(outputs, since=total - flow) if step > total - flow else None) or _recent_pace(outputs)
-    return step, total, pace, balance
+    if step > flow_from:
+        # the flow's runs alone once one has finished: the settling before it is slower per step
+        out["pace"] = _recent_pace(outputs, since=flow_from)
+        out["pace_before_flow"] = out["pace"] is None
+        try:
+            balance = _grains_balance(_tail(folder / name), float(deck["dt"]))
+        except (KeyError, TypeError, ValueError):
+            balance = None
+        if balance is not None:
+            out["grains"], out["grains_rate"] = balance
+    if out.get("pace") is None:
+        out["pace"] = _recent_pace(outputs)
+    return out
 
 
 def _logged_progress(run_dir):
@@ -897,9 +908,10 @@ def campaign_status(folder):
         a result: it is not done, and a rerun sets the file aside), and same_job (False where its
         job.json is not the job campaign.json's command asks for, so that a rerun of that command
         starts it anew; absent where campaign.json does not say), and for a running
-        heap run step, steps, elapsed [s] (since its deck was written) and pace [steps/s, the latest
-        finished engine runs', or None: :func:`_recent_pace`] where its engine log says, and during the flow grains (in the
-        box) and grains_rate (their change per simulated second, :func:`_grains_balance`); for a
+        heap run step, steps, flow_from, elapsed [s] (since its deck was written) and pace [steps/s, the latest
+        finished engine runs', or None: :func:`_recent_pace`] where its engine log says, and during the
+        flow pace_before_flow, grains (in the box) and grains_rate (their change per simulated second):
+        :func:`_engine_progress`; for a
         running run that has logged progress, last (its progress log's last line), probes (a plane
         run's so far) and a plane run's elapsed [s].
 
@@ -962,11 +974,14 @@ def campaign_status(folder):
             if run["state"] == "running":
                 progress = _engine_progress(run_dir)
                 if progress is not None:
-                    run["step"], run["steps"], run["pace"], balance = progress
-                    if balance is not None:
-                        run["grains"], run["grains_rate"] = balance
-                    if not (run_dir / "segment-01").is_dir():  # a resumed checkpointed heap's would mislead
-                        run["elapsed"] = max(0.0, time.time() - (run_dir / "params.json").stat().st_mtime)
+                    run.update(progress)
+                    # A resumed checkpointed heap's time since its start would mislead; its bed is made in
+                    # its first segment, from that segment's start.
+                    params = run_dir / "params.json"
+                    if (run_dir / "segment-01").is_dir():
+                        params = run_dir / "segment-01" / "params.json" if run["step"] <= run["flow_from"] else None
+                    if params is not None:
+                        run["elapsed"] = max(0.0, time.time() - params.stat().st_mtime)
                 run.update(_logged_progress(run_dir))
         elif (results / f"{key}.error.txt").exists():
             run["state"] = "failed"
@@ -1138,8 +1153,17 @@ def status_text(status):
         if "step" in run and run["steps"] > 0:
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
-            if run.get("pace"):
-                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its recent pace"
+            flow_from = run.get("flow_from")
+            if flow_from and run["step"] <= flow_from and not run.get("pace"):
+                # Its bed settles slower per step than its flow runs: no estimate of the whole run yet.
+                if run["step"] > 0 and "elapsed" in run:
+                    text += (f", making its bed (its first {flow_from} steps): about "
+                             f"{run['elapsed'] * (flow_from - run['step']) / run['step'] / 60.0:.0f} min left of it")
+                text += "; the whole run's time left shows once its flow has run an interval"
+            elif run.get("pace"):
+                basis = ("the pace of its bed's making, until its flow's first interval has run"
+                         if run.get("pace_before_flow") else "its recent pace")
+                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at {basis}"
             elif share > 0.02 and "elapsed" in run:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
             if "grains" in run:
