@@ -415,13 +415,13 @@ def test_status_pace_in_the_flow_leaves_the_slower_settling_out(tmp_path):
             {"key": run_dir.name, "state": "running"} | progress]})
 
     assert "step 50000 of 272500 (18%), about 37 min left at its recent pace" in status(progress)
-    # Before the flow's first interval has finished, the latest runs' pace stands in (settling and all),
-    # and the status says so.
+    # Before the flow's first interval has finished, the pace is the bed's making's (settling and all),
+    # which would put the end at 189 min: the status gives no time left until the flow's has run.
     out.write_text(start + "   30000    50000\n")
     progress = _engine_progress(run_dir)
     assert progress["pace"] == pytest.approx(22500 / 1050.0) and progress["pace_before_flow"] is True
-    assert ("about 189 min left at the pace of its bed's making, until its flow's first interval has run"
-            in status(progress))
+    assert status(progress).endswith(
+        "step 30000 of 272500 (11%); the whole run's time left shows once its flow has run an interval")
 
 
 def test_status_tells_a_run_the_runner_has_not_reached_yet_from_the_one_it_runs(tmp_path):

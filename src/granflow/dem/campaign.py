@@ -1154,16 +1154,15 @@ def status_text(status):
             share = min(1.0, run["step"] / run["steps"])
             text += f", step {run['step']} of {run['steps']} ({share:.0%})"
             flow_from = run.get("flow_from")
-            if flow_from and run["step"] <= flow_from and not run.get("pace"):
+            making_bed = flow_from and run["step"] <= flow_from and not run.get("pace")
+            if making_bed or run.get("pace_before_flow"):
                 # Its bed settles slower per step than its flow runs: no estimate of the whole run yet.
-                if run["step"] > 0 and "elapsed" in run:
+                if making_bed and run["step"] > 0 and "elapsed" in run:
                     text += (f", making its bed (its first {flow_from} steps): about "
                              f"{run['elapsed'] * (flow_from - run['step']) / run['step'] / 60.0:.0f} min left of it")
                 text += "; the whole run's time left shows once its flow has run an interval"
             elif run.get("pace"):
-                basis = ("the pace of its bed's making, until its flow's first interval has run"
-                         if run.get("pace_before_flow") else "its recent pace")
-                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at {basis}"
+                text += f", about {max(0, run['steps'] - run['step']) / run['pace'] / 60.0:.0f} min left at its recent pace"
             elif share > 0.02 and "elapsed" in run:
                 text += f", about {run['elapsed'] * (1.0 - share) / share / 60.0:.0f} min left"
             if "grains" in run:
