@@ -7,7 +7,7 @@ import pytest
 
 from granflow.dem.engine import check_log, engine_version
 from granflow.dem.errors import LostGrains, OutputError, RunFailed, RunIncomplete, TimestepWarning
-from granflow.dem.parsers import parse_ave_time, parse_dump, parse_thermo, parse_timing
+from granflow.dem.parsers import parse_ave_time, parse_dump, parse_thermo, parse_timing, thermo_step
 from granflow.dem.plane import PlaneSetup, measure_thickness
 
 DATA = pathlib.Path(__file__).parent / "data"
@@ -55,6 +55,20 @@ def test_timing_breakdowns_of_both_engines_recorded_logs():
     assert parse_timing("Step Atoms\n0 10\n") == []
     assert parse_timing("Loop time of 2.5 on 2 procs for 100 steps with 50 atoms, finish time x\n") == [
         {"loop": 2.5, "procs": 2, "steps": 100, "atoms": 50, "last_step": None}]
+
+
+def test_thermo_step_reads_both_engines_thermo_lines_and_nothing_else(tmp_path):
+    assert thermo_step("   12500   123171   4021   1.5e-3") == 12500  # a deck's custom thermo: step atoms ...
+    assert thermo_step("2000    0.35121   0   0") == 2000  # LAMMPS's default: step, then a temperature
+    for line in ("Step Atoms nflow", "WARNING: 3 atoms lost", "Loop time of 2.5 on 2 procs for 100 steps",
+                 "Pair  time (%) = 0.04 (81.7)", "  1 by 2 by 1 MPI processor grid", "-5 10", "12 x", "", "7"):
+        assert thermo_step(line) is None, line
+    # dem status's last step reads by the same rule: a LAMMPS log whose last thermo line has a temperature
+    from granflow.dem.campaign import _last_step
+
+    path = tmp_path / "log.lammps"
+    path.write_text("Step Temp E_pair\n0 0 0\n1000 0.0231 -1.5\nLoop time of 1.0 on 1 procs for 1000 steps with 9 atoms\n")
+    assert _last_step(path) == 1000
 
 
 def test_prepare_log_has_settle_kick_and_flow_runs():

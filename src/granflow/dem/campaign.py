@@ -718,11 +718,14 @@ def _tail(path, size=65536):
 
 
 def _last_step(path):
-    """The step of the last thermo line in the tail of an engine's output file, or None."""
+    """The step of the last thermo line (:func:`~granflow.dem.parsers.thermo_step`) in the tail of an
+    engine's output file, or None."""
+    from granflow.dem.parsers import thermo_step
+
     for line in reversed(_tail(path)):
-        words = line.split()
-        if len(words) >= 2 and words[0].isdigit() and words[1].isdigit():
-            return int(words[0])
+        step = thermo_step(line)
+        if step is not None:
+            return step
     return None
 
 

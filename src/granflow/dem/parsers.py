@@ -76,6 +76,16 @@ def _is_number(word):
     return True
 
 
+def thermo_step(line):
+    """The step of a thermo line, or None: a line that opens with an integer (the step) and a number
+    (the next column, an atom count or a temperature). The one rule :func:`parse_timing` and
+    ``dem status`` read thermo lines by; headers, warnings and a timing breakdown's lines fail it."""
+    words = line.split(maxsplit=2)
+    if len(words) >= 2 and words[0].isdigit() and _is_number(words[1]):
+        return int(words[0])
+    return None
+
+
 def parse_timing(source):
     """Where each run's wall time went: one dict per "Loop time of" line of a LIGGGHTS or LAMMPS log.
 
@@ -83,8 +93,8 @@ def parse_timing(source):
     breakdown gives (LIGGGHTS 3.8: "Pair  time (%) = T (P)", no Modify line, so its fixes count in
     Other; LAMMPS: the "Section | min | avg | max | %varavg | %total" table, its average column), and
     nlocal, nghost (the average per rank) where printed, and last_step, the step of the run's last
-    thermo line (a line opening with an integer and a number) where one came before its "Loop time"
-    line. A run cut short has no line and no dict.
+    thermo line (:func:`thermo_step`) where one came before its "Loop time" line. A run cut short has
+    no line and no dict.
     """
     runs = []
     step = None  # the step of the latest thermo line since the last "Loop time" line
@@ -99,8 +109,8 @@ def parse_timing(source):
                 continue
             finally:
                 step = None
-        elif len(words) >= 2 and words[0].isdigit() and _is_number(words[1]):
-            step = int(words[0])
+        elif (found := thermo_step(line)) is not None:
+            step = found
         elif not runs:
             continue
         elif len(words) >= 5 and words[1] == "time" and words[2] == "(%)" and words[0] in _LIGGGHTS_SECTION:
