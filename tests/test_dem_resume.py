@@ -498,3 +498,11 @@ def test_a_table_that_cannot_be_rewritten_mid_campaign_stops_no_run(tmp_path, fa
     rows = campaign.run(executor=_InTurn(lambda spec: None), log=lines.append)
     assert "warning: the table was not rewritten after R2-s1: OSError: No space left on device" in lines
     assert not campaign.failed and [row["R_nominal"] for row in rows] == [2.0, 4.0] and len(calls) == 2
+
+
+def test_the_runner_counts_one_run_as_one_run(tmp_path, fake_engine):
+    lines = []
+    campaign = Campaign(tmp_path, (2.0,), (1,), TINY, profile=EngineProfile(binary=sys.executable), precision=4.0)
+    campaign.run(executor=_InTurn(lambda spec: None), log=lines.append)
+    assert not campaign.failed
+    assert f"campaign {tmp_path}: 1 run, 0 already done, 1 to run" in lines

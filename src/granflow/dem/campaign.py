@@ -1491,7 +1491,7 @@ class Runner:
             todo = self.pending(warn)
             total = len(self.setups)
             done = total - len(todo)
-            log(f"campaign {self.out_dir}: {total} runs, {done} already done, {len(todo)} to run")
+            log(f"campaign {self.out_dir}: {_count(total, 'run')}, {done} already done, {len(todo)} to run")
             for spec in todo:
                 run_dir = pathlib.Path(spec["run_dir"])
                 done_before = read_result(pathlib.Path(spec["result_path"]), self.table.required)
