@@ -735,3 +735,23 @@ def test_heap_unusable_reasons_agree_with_what_the_tables_count_on_every_shipped
     for row in rows:
         assert (not heap_unusable_reasons(row)) is _is_usable(row), (row["length"], row["rate"], row["seed"])
     assert sum(_is_usable(r) for r in rows) < len(rows)  # the shipped rows include runs that give no point
+
+
+def test_a_finished_heap_runs_line_says_why_it_gives_no_point_instead_of_nans():
+    from granflow.dem.campaign import heap_headline
+
+    usable = {"usable": True, "steady": True, "theta_heap": 21.466, "R": 7.79, "steady_start": 2.3, "intermittent": False,
+              "wall_time": 9327.4}
+    assert heap_headline(usable) == "theta_heap = 21.47 deg, R = 7.79 d, steady from 2.30 s, intermittent = False"
+    assert HeapCampaign.headline(usable).endswith("intermittent = False; 9327 s")
+    # never steady (the width test's 15 d seed 2 in its first 5 s): no NaNs, and how to lengthen it
+    never = {"steady": False, "theta_heap": float("nan"), "R": float("nan"), "steady_start": float("nan"),
+             "intermittent": None, "wall_time": 10650.0, "setup": {"flow_time": 5.0, "checkpoint_interval": 1.0}}
+    line = HeapCampaign.headline(never)
+    assert "nan" not in line and line.startswith("not usable: never steady in its 5 s of flow; its command with a "
+                                                 "longer --flow-time reads its segments back")
+    one_run = never | {"setup": {"flow_time": 8.0, "checkpoint_interval": 0.0}}
+    assert "again from the start" in heap_headline(one_run)
+    # steady but flagged: its numbers, then why not
+    guard = usable | {"usable": False, "guard_ok": False, "guard_distance": 1.2, "parallel": True}
+    assert heap_headline(guard).startswith("theta_heap = 21.47 deg") and "not usable: the flow came 1.2 d" in heap_headline(guard)

@@ -154,9 +154,27 @@ def _measure_heap(spec, run_dir, profile, log, resume=False):
     log(f"heap L={setup.length:g} d, Q={setup.rate:g} grains/s: running {setup.settle_time + setup.flow_time:g} s"
         f"{segments}")
     result = heap_experiment(setup, run_dir, profile, resume=resume, log=log if setup.checkpoint_interval else None)
-    log(f"theta_heap={result['theta_heap']:.2f} deg, R={result['R']:.2f} d, steady from {result['steady_start']:.2f} s, "
-        f"intermittent={result['intermittent']}")
+    log(heap_headline(result))
     return result
+
+
+def heap_headline(result):
+    """One line on a finished heap run: its angle, thickness and steady start where it gives a point;
+    else why it does not (:func:`granflow.report.heap_unusable_reasons`), and for one never steady,
+    how to lengthen it, instead of a line of NaNs."""
+    from granflow.report import heap_unusable_reasons
+
+    reasons = heap_unusable_reasons(result)
+    if reasons == ["never steady"]:
+        setup = result.get("setup") if isinstance(result.get("setup"), dict) else {}
+        flow = setup.get("flow_time")
+        within = f" in its {flow:g} s of flow" if isinstance(flow, (int, float)) else ""
+        how = ("reads its segments back and runs only the new ones" if setup.get("checkpoint_interval")
+               else "runs it again from the start (it is one engine run: --checkpoint-interval makes a run lengthenable)")
+        return f"not usable: never steady{within}; its command with a longer --flow-time {how}"
+    line = (f"theta_heap = {result['theta_heap']:.2f} deg, R = {result['R']:.2f} d, steady from "
+            f"{result['steady_start']:.2f} s, intermittent = {result['intermittent']}")
+    return line + (f"; not usable: {'; '.join(reasons)}" if reasons else "")
 
 
 def _check_plane(setup, profile):
@@ -1819,8 +1837,7 @@ class HeapCampaign(Runner):
 
     @staticmethod
     def headline(result):
-        return (f"theta_heap = {result['theta_heap']:.2f} deg, R = {result['R']:.2f} d, "
-                f"intermittent = {result['intermittent']}, {result['wall_time']:.0f} s")
+        return f"{heap_headline(result)}; {result['wall_time']:.0f} s"
 
 
 #: The old name of the shared runner.
