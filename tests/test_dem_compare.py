@@ -409,6 +409,15 @@ def test_across_width_matches_points_at_one_rate_per_width(tmp_path, capsys):
     assert row["tolerance"] == pytest.approx(2.0 * math.hypot(side, side)) and row["agree"] is False
     with pytest.raises(ValueError, match="not both"):
         compare.compare_rows(narrow, wide, across_width=True, across_geometry=True)
+    # One wide seed lengthened from 5 to 8 s of flow (the shipped 15 d seed 2): how long the steady state
+    # was watched, not the set-up; compared, and the table names the difference. A time step is refused.
+    narrow5 = [r | {"flow_time": 5.0} for r in narrow]
+    wide58 = [wide[0] | {"flow_time": 5.0}, wide[1] | {"flow_time": 8.0}]
+    (row,) = compare.compare_rows(narrow5, wide58, across_width=True)
+    assert row["delta"] == pytest.approx(-0.6)
+    assert (row["setup_a"], row["setup_b"]) == ("flow_time = 5.0", "flow_time = 5.0/8.0")
+    with pytest.raises(ValueError, match=r"differ in their set-up \(dt: "):
+        compare.compare_rows(narrow5, [r | {"dt": 1e-5} for r in wide58], across_width=True)
     for name, rows in (("w5", narrow), ("w15", wide)):
         (tmp_path / name).mkdir()
         TABLES["heap"].write(tmp_path / name / "heap.csv", [{c: r.get(c) for c in HEAP_COLUMNS} for r in rows])

@@ -67,6 +67,11 @@ GEOMETRY_COLUMNS = ("geometry", "bed_depth", "wedge_angle", "initial_angle", "ex
 #: bisections, :func:`granflow.dem.campaign.plane_defaults`).
 _PLANE_SETUP = SETUP_COLUMNS + ("protocol", "longest_dwell", "rate")
 _HEAP_SETUP = tuple(c for c in HEAP_SETUP_COLUMNS if c not in HEAP_POINT)
+#: Heap set-up columns of how long a run's steady state is watched, not of its physics: tables that
+#: differ in them are compared all the same, each point on its usable runs, which are judged steady over
+#: their own windows (5 s against 8 s of flow at L = 240 d: data/dem/heap-width-window.md, within 0.08
+#: deg). The table still names them on each side (setup_a, setup_b), as it does any difference.
+OBSERVATION_COLUMNS = ("flow_time",)
 #: Columns of one side in the comparison table (suffixed _a and _b).
 SIDE_COLUMNS = {"plane": ("R_measured", "theta", "sigma", "seed_std", "low", "high", "n_seeds"),
                 "heap": ("theta", "sigma", "seed_std", "surface", "surface_sigma", "R", "R_sigma", "n_seeds",
@@ -251,7 +256,8 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
         One engine's table each, of the same kind (plane or heap).
     check_setup : bool
         Refuse tables whose protocol differs (footprint, grains, time step, ...): a difference between
-        engines is only meaningful for the same set-up. For heap tables with points in common, only
+        engines is only meaningful for the same set-up. Heap tables that differ only in how long their
+        flow ran (:data:`OBSERVATION_COLUMNS`) are compared, the difference named in setup_a and setup_b. For heap tables with points in common, only
         those points' runs are checked (a point one table lacks is not compared).
     across_geometry : bool
         Heap tables only: match points by length, width and rate whatever their geometry (the reduced
@@ -312,9 +318,10 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     named = {c: v for c, v in differ.items() if None not in v[0] and None not in v[1] and c not in per_run}
     varied = {side: ", ".join(f"{c} = {'/'.join(map(str, values[i]))}" for c, values in named.items())
               for i, side in enumerate("ab")}
+    refused = {c: v for c, v in differ.items() if not (kind == "heap" and c in OBSERVATION_COLUMNS)}
     if check_setup:
-        if differ:
-            text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in differ.items())
+        if refused:
+            text = "; ".join(f"{c}: {a} vs {b}" for c, (a, b) in refused.items())
             raise ValueError(f"{names[0]} and {names[1]} differ in their set-up ({text}); "
                              f"pass check_setup=False (CLI --any-setup) to compare anyway")
     if kind == "plane":
