@@ -121,9 +121,13 @@ $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 60 --ra
 # seed 2 next, 55 min, usable, R = 9.00 d vertical, guard 7.7 d.
 # A 15 d seed was first started on that machine and stopped after 8 min: its bed settled 3.4 times
 # slower than the 5 d one, 16.7 against 57 steps/s. Seed 1 ran alone in a later session on that machine:
-# 156 min on 2 ranks, usable; seed 2 to come, about 2.5 h there.)
+# 156 min on 2 ranks, usable; seed 2 alone across two sessions there, never steady in its 5 s (the heap
+# breathed, period near 2 s), then lengthened to 8 s by the second command below: 265 min in all, usable.)
 #   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
 #       --seeds 1 2 --flow-time 5 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
+#       --out data/dem/heap-width-15 --workers 1
+#   $gf dem heap --geometry wedge --base sealed --initial-angle 25 --lengths 240 --width 15 --rates 7500 \
+#       --seeds 2 --flow-time 8 --bed-depth 24 --freeze-depth 24 --dt 2e-5 --ranks 2 --checkpoint-interval 1 \
 #       --out data/dem/heap-width-15 --workers 1
 #   $gf dem compare data/dem/heap-width-5 data/dem/heap-width-15 --across-width --out data/dem/heap-width
 # and what the shorter flow does to the 5 d heap (5 s against the campaign's 8 s at Q = 2500; its other
