@@ -759,12 +759,15 @@ def _grains_balance(lines, dt, window=BALANCE_WINDOW):
     A steady heap loses what it is fed: the change is near zero. An eroding one (started steeper than
     its steady angle) loses grains, a building one (started shallower) gains them.
     """
+    from granflow.dem.parsers import thermo_step
+
     rows = []
     for line in lines:
         words = line.split()
-        if len(words) >= 3 and words[0].isdigit() and words[1].isdigit():
+        step = thermo_step(line)
+        if step is not None and len(words) >= 3 and words[1].isdigit():  # the deck's atoms column
             try:
-                rows.append((int(words[0]), float(words[2])))
+                rows.append((step, float(words[2])))
             except ValueError:
                 continue
     if len(rows) < 2:

@@ -257,8 +257,9 @@ def compare_rows(rows_a, rows_b, *, check_setup=True, names=("A", "B"), across_g
     check_setup : bool
         Refuse tables whose protocol differs (footprint, grains, time step, ...): a difference between
         engines is only meaningful for the same set-up. Heap tables that differ only in how long their
-        flow ran (:data:`OBSERVATION_COLUMNS`) are compared, the difference named in setup_a and setup_b. For heap tables with points in common, only
-        those points' runs are checked (a point one table lacks is not compared).
+        flow ran (:data:`OBSERVATION_COLUMNS`) are compared, the difference named in setup_a and
+        setup_b. For heap tables with points in common, only those points' runs are checked (a point
+        one table lacks is not compared).
     across_geometry : bool
         Heap tables only: match points by length, width and rate whatever their geometry (the reduced
         heap against the filled box, issue 10's equivalence), leave the geometry's own columns
